@@ -1,0 +1,468 @@
+//! MCAP files on the `mcap` crate's record parser, memory-mapped.
+//!
+//! Two ways through a file: a linear walk over every record (the only way for a file with no
+//! summary, and the recovery path for a truncated one: it stops at the last complete record),
+//! and an indexed read that visits only the chunks whose index says they hold a wanted
+//! channel in the wanted time range. Messages are handed out as slices of the map (or of
+//! the chunk's decompression buffer), never copied.
+
+use std::borrow::Cow;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use mcap::records::{self, Record};
+
+use super::{BagError, ChannelSpec, Filter, RawMessage, Recovery};
+
+const MAGIC: &[u8] = mcap::MAGIC;
+/// Opcode (1) + record length (8).
+const RECORD_PREFIX: usize = 9;
+
+/// Where a linear walk ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum WalkEnd {
+    /// Footer and end magic seen.
+    Complete,
+    /// The file stops inside (or instead of) a record at `offset`.
+    Truncated { offset: u64, reason: String },
+}
+
+/// What the visitor of a walk wants next.
+pub enum Flow {
+    Continue,
+    Stop,
+}
+
+/// An open MCAP file.
+pub struct McapFile {
+    path: PathBuf,
+    map: memmap2::Mmap,
+    /// The summary section, when the file has a readable one.
+    summary: Option<mcap::Summary>,
+    /// Channels known before reading: from the summary, or from a discovery walk.
+    channels: BTreeMap<u16, ChannelSpec>,
+    /// Messages per channel id, start and end log time, chunk compressions.
+    pub(crate) stats: FileStats,
+    /// How a discovery walk of a file without summary ended.
+    pub(crate) recovery: Option<Recovery>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct FileStats {
+    pub counts: BTreeMap<u16, u64>,
+    pub start_ns: Option<u64>,
+    pub end_ns: Option<u64>,
+    pub compressions: BTreeSet<String>,
+    pub chunks: u64,
+}
+
+impl FileStats {
+    fn add(&mut self, channel: u16, log_time: u64) {
+        *self.counts.entry(channel).or_default() += 1;
+        self.start_ns = Some(self.start_ns.map_or(log_time, |s| s.min(log_time)));
+        self.end_ns = Some(self.end_ns.map_or(log_time, |e| e.max(log_time)));
+    }
+}
+
+impl McapFile {
+    pub fn open(path: &Path) -> Result<Self, BagError> {
+        let io = |source| BagError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        // SAFETY: the map is read-only; a bag modified while we read it gives wrong bytes or
+        // a decode error, which every read below already handles as data, never as UB in
+        // safe code that relies on the contents.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        if map.len() < MAGIC.len() || &map[..MAGIC.len()] != MAGIC {
+            return Err(BagError::NotABag {
+                path: path.to_path_buf(),
+                reason: "no MCAP magic at the start".into(),
+            });
+        }
+        let mut file = McapFile {
+            path: path.to_path_buf(),
+            map,
+            summary: None,
+            channels: BTreeMap::new(),
+            stats: FileStats::default(),
+            recovery: None,
+        };
+        match mcap::Summary::read(&file.map) {
+            Ok(Some(summary)) if summary.stats.is_some() || !summary.channels.is_empty() => {
+                file.load_summary(summary);
+            }
+            Ok(_) => file.discover()?,
+            Err(e) => {
+                tracing::debug!("{}: summary unreadable ({e}), reading linearly", path.display());
+                file.discover()?;
+            }
+        }
+        Ok(file)
+    }
+
+    fn load_summary(&mut self, summary: mcap::Summary) {
+        for (id, ch) in &summary.channels {
+            self.channels.insert(*id, ChannelSpec::from_mcap(ch));
+        }
+        if let Some(st) = &summary.stats {
+            self.stats.counts = st
+                .channel_message_counts
+                .iter()
+                .map(|(k, v)| (*k, *v))
+                .collect();
+            if st.message_count > 0 {
+                self.stats.start_ns = Some(st.message_start_time);
+                self.stats.end_ns = Some(st.message_end_time);
+            }
+            self.stats.chunks = st.chunk_count as u64;
+        }
+        for ci in &summary.chunk_indexes {
+            self.stats.compressions.insert(ci.compression.clone());
+        }
+        if summary.stats.is_none() {
+            self.stats.chunks = summary.chunk_indexes.len() as u64;
+        }
+        self.summary = Some(summary);
+    }
+
+    /// A walk without decoding, for a file with no summary: channels, counts, time range, and
+    /// where a truncated file stops.
+    fn discover(&mut self) -> Result<(), BagError> {
+        let mut stats = FileStats::default();
+        let mut channels = BTreeMap::new();
+        let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+        let end = walk(&self.path, &self.map, &mut |_, rec| {
+            match rec {
+                Record::Schema { header, data } => {
+                    schemas
+                        .entry(header.id)
+                        .or_insert((header.name, header.encoding, data.into_owned()));
+                }
+                Record::Channel(ch) => {
+                    channels.entry(ch.id).or_insert(ch);
+                }
+                Record::Message { header, .. } => stats.add(header.channel_id, header.log_time),
+                _ => {}
+            }
+            Ok(Flow::Continue)
+        })?;
+        stats.compressions = chunk_compressions(&self.map);
+        stats.chunks = stats.compressions.len() as u64;
+        for (id, ch) in channels {
+            let schema = schemas.get(&ch.schema_id);
+            self.channels
+                .insert(id, ChannelSpec::from_records(&ch, schema));
+        }
+        self.stats = stats;
+        if let WalkEnd::Truncated { offset, reason } = end {
+            let messages: u64 = self.stats.counts.values().sum();
+            if messages == 0 && self.channels.is_empty() {
+                return Err(BagError::Unrecoverable {
+                    path: self.path.clone(),
+                    reason: format!("byte {offset}: {reason}"),
+                });
+            }
+            self.recovery = Some(Recovery {
+                offset,
+                file_len: self.map.len() as u64,
+                messages,
+                reason,
+            });
+        }
+        Ok(())
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn len(&self) -> u64 {
+        self.map.len() as u64
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.map.is_empty()
+    }
+
+    pub fn channels(&self) -> &BTreeMap<u16, ChannelSpec> {
+        &self.channels
+    }
+
+    pub fn has_summary(&self) -> bool {
+        self.summary.is_some()
+    }
+
+    /// Every record of the file in order, chunks expanded: the streamed view.
+    pub fn walk(
+        &self,
+        visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
+    ) -> Result<WalkEnd, BagError> {
+        walk(&self.path, &self.map, visit)
+    }
+
+    /// Messages that pass `filter`, in file order, each with the file offset of its record
+    /// (or of its chunk).
+    pub fn read(
+        &self,
+        filter: &Filter,
+        visit: &mut dyn FnMut(RawMessage<'_>) -> Result<Flow, BagError>,
+    ) -> Result<(), BagError> {
+        let wanted: Option<BTreeSet<u16>> = filter.topics.as_ref().map(|topics| {
+            self.channels
+                .iter()
+                .filter(|(_, c)| topics.iter().any(|t| t == &c.topic))
+                .map(|(id, _)| *id)
+                .collect()
+        });
+        let keep = |ch: u16, t: u64| {
+            wanted.as_ref().is_none_or(|w| w.contains(&ch)) && filter.contains_time(t)
+        };
+        let mut on_message = |offset: u64, rec: Record<'_>| -> Result<Flow, BagError> {
+            if let Record::Message { header, data } = rec {
+                if keep(header.channel_id, header.log_time) {
+                    let data: &[u8] = &data;
+                    return visit(RawMessage {
+                        channel: header.channel_id,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        sequence: header.sequence,
+                        data,
+                        offset,
+                    });
+                }
+            }
+            Ok(Flow::Continue)
+        };
+        let indexed = self
+            .summary
+            .as_ref()
+            .filter(|s| !s.chunk_indexes.is_empty() && (wanted.is_some() || filter.has_time()));
+        let Some(summary) = indexed else {
+            walk(&self.path, &self.map, &mut on_message)?;
+            return Ok(());
+        };
+        let mut chunks: Vec<&records::ChunkIndex> = summary
+            .chunk_indexes
+            .iter()
+            .filter(|ci| {
+                let overlaps = filter.overlaps(ci.message_start_time, ci.message_end_time);
+                // A writer that left message indexes out leaves the offsets empty: read it.
+                let has_channel = ci.message_index_offsets.is_empty()
+                    || wanted
+                        .as_ref()
+                        .is_none_or(|w| ci.message_index_offsets.keys().any(|k| w.contains(k)));
+                overlaps && has_channel
+            })
+            .collect();
+        chunks.sort_by_key(|ci| ci.chunk_start_offset);
+        for ci in chunks {
+            let offset = ci.chunk_start_offset;
+            let (header, body) = self.chunk_at(offset)?;
+            let data = decompress_chunk(&self.path, offset, &header, body)?;
+            if let Flow::Stop = walk_chunk(&self.path, offset, &data, &mut on_message)? {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn chunk_at(&self, offset: u64) -> Result<(records::ChunkHeader, &[u8]), BagError> {
+        let corrupt = |reason: String| BagError::Corrupt {
+            path: self.path.clone(),
+            offset,
+            reason,
+        };
+        let (op, body) = record_at(&self.map, offset as usize)
+            .ok_or_else(|| corrupt("chunk index points past the end of the file".into()))?;
+        if op != records::op::CHUNK {
+            return Err(corrupt(format!(
+                "chunk index points at a record of opcode {op:#04x}"
+            )));
+        }
+        match mcap::read::parse_record(op, body) {
+            Ok(Record::Chunk { header, data }) => match data {
+                Cow::Borrowed(d) => Ok((header, d)),
+                Cow::Owned(_) => Err(corrupt("unexpected owned chunk".into())),
+            },
+            Ok(_) => Err(corrupt("not a chunk".into())),
+            Err(e) => Err(corrupt(format!("chunk header: {e}"))),
+        }
+    }
+}
+
+/// The record at `pos`: its opcode and body, if it lies wholly inside `buf`.
+fn record_at(buf: &[u8], pos: usize) -> Option<(u8, &[u8])> {
+    let prefix = buf.get(pos..pos.checked_add(RECORD_PREFIX)?)?;
+    let op = prefix[0];
+    let len = u64::from_le_bytes(prefix[1..9].try_into().ok()?);
+    let start = pos + RECORD_PREFIX;
+    let end = start.checked_add(usize::try_from(len).ok()?)?;
+    Some((op, buf.get(start..end)?))
+}
+
+/// Compressions named by the chunks of a file without a summary (a cheap header-only pass).
+fn chunk_compressions(buf: &[u8]) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    let mut pos = MAGIC.len();
+    while let Some((op, body)) = record_at(buf, pos) {
+        if op == records::op::CHUNK {
+            if let Ok(Record::Chunk { header, .. }) = mcap::read::parse_record(op, body) {
+                out.insert(header.compression);
+            }
+        }
+        if op == records::op::FOOTER {
+            break;
+        }
+        pos += RECORD_PREFIX + body.len();
+    }
+    out
+}
+
+/// Walks every record from the start magic on, expanding chunks.
+fn walk(
+    path: &Path,
+    buf: &[u8],
+    visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
+) -> Result<WalkEnd, BagError> {
+    let mut pos = MAGIC.len();
+    loop {
+        if pos == buf.len() {
+            return Ok(WalkEnd::Truncated {
+                offset: pos as u64,
+                reason: "the file ends without a footer".into(),
+            });
+        }
+        let Some((op, body)) = record_at(buf, pos) else {
+            let left = buf.len() - pos;
+            let reason = if left < RECORD_PREFIX {
+                format!("the file ends {left} bytes into a record header")
+            } else {
+                let len = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().unwrap_or_default());
+                format!(
+                    "record of opcode {:#04x} claims {len} bytes, {} remain",
+                    buf[pos],
+                    left - RECORD_PREFIX
+                )
+            };
+            return Ok(WalkEnd::Truncated {
+                offset: pos as u64,
+                reason,
+            });
+        };
+        let offset = pos as u64;
+        pos += RECORD_PREFIX + body.len();
+        let rec = mcap::read::parse_record(op, body).map_err(|e| BagError::Corrupt {
+            path: path.to_path_buf(),
+            offset,
+            reason: format!("record of opcode {op:#04x}: {e}"),
+        })?;
+        match rec {
+            Record::Chunk { header, data } => {
+                let data: &[u8] = &data;
+                let plain = decompress_chunk(path, offset, &header, data)?;
+                if let Flow::Stop = walk_chunk(path, offset, &plain, visit)? {
+                    return Ok(WalkEnd::Complete);
+                }
+            }
+            Record::Footer(f) => {
+                if let Flow::Stop = visit(offset, Record::Footer(f))? {
+                    return Ok(WalkEnd::Complete);
+                }
+                return Ok(if buf[pos..].starts_with(MAGIC) {
+                    WalkEnd::Complete
+                } else {
+                    WalkEnd::Truncated {
+                        offset: pos as u64,
+                        reason: "no end magic after the footer".into(),
+                    }
+                });
+            }
+            rec => {
+                if let Flow::Stop = visit(offset, rec)? {
+                    return Ok(WalkEnd::Complete);
+                }
+            }
+        }
+    }
+}
+
+/// Walks the records inside one decompressed chunk; `offset` is the chunk's in the file.
+fn walk_chunk(
+    path: &Path,
+    offset: u64,
+    data: &[u8],
+    visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
+) -> Result<Flow, BagError> {
+    let mut pos = 0;
+    while pos < data.len() {
+        let (op, body) = record_at(data, pos).ok_or_else(|| BagError::Corrupt {
+            path: path.to_path_buf(),
+            offset,
+            reason: format!("chunk ends inside a record at chunk byte {pos}"),
+        })?;
+        let rec = mcap::read::parse_record(op, body).map_err(|e| BagError::Corrupt {
+            path: path.to_path_buf(),
+            offset,
+            reason: format!("record of opcode {op:#04x} at chunk byte {pos}: {e}"),
+        })?;
+        pos += RECORD_PREFIX + body.len();
+        if let Flow::Stop = visit(offset, rec)? {
+            return Ok(Flow::Stop);
+        }
+    }
+    Ok(Flow::Continue)
+}
+
+/// A chunk's records: borrowed when stored plain, else decompressed into a buffer that can
+/// never grow past the size the chunk declares (nor past what the input really expands to).
+fn decompress_chunk<'a>(
+    path: &Path,
+    offset: u64,
+    header: &records::ChunkHeader,
+    data: &'a [u8],
+) -> Result<Cow<'a, [u8]>, BagError> {
+    let corrupt = |reason: String| BagError::Corrupt {
+        path: path.to_path_buf(),
+        offset,
+        reason,
+    };
+    let size = header.uncompressed_size;
+    let out: Cow<'a, [u8]> = match header.compression.as_str() {
+        "" => Cow::Borrowed(data),
+        c @ ("zstd" | "lz4") => {
+            let mut buf = Vec::new();
+            // Reserve what the input could plausibly expand to, not what a header claims.
+            let plausible = (data.len() as u64).saturating_mul(32).saturating_add(1 << 16);
+            buf.reserve(size.min(plausible) as usize);
+            let limit = size.saturating_add(1);
+            let read = if c == "zstd" {
+                zstd::stream::read::Decoder::with_buffer(data)
+                    .and_then(|d| d.take(limit).read_to_end(&mut buf))
+            } else {
+                lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(&mut buf))
+            };
+            read.map_err(|e| corrupt(format!("{c} chunk does not decompress: {e}")))?;
+            Cow::Owned(buf)
+        }
+        other => return Err(corrupt(format!("unsupported chunk compression `{other}`"))),
+    };
+    if out.len() as u64 != size {
+        return Err(corrupt(format!(
+            "chunk declares {size} bytes uncompressed, holds {}",
+            out.len()
+        )));
+    }
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&out);
+        if crc != header.uncompressed_crc {
+            return Err(corrupt(format!(
+                "chunk CRC mismatch (stored {:08x}, computed {crc:08x})",
+                header.uncompressed_crc
+            )));
+        }
+    }
+    Ok(out)
+}

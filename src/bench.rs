@@ -1,0 +1,181 @@
+//! Benchmarks behind `soccerdata bench`: figures to report, never assertions.
+
+use std::fmt;
+use std::path::Path;
+use std::time::Instant;
+
+use crate::bag::{Bag, BagError, Extracted, Filter, Flow, McapFile, Projection};
+
+/// Fields the fast path pulls per message type (what an import needs).
+pub fn import_fields(type_name: &str) -> Option<&'static [&'static str]> {
+    Some(match crate::bag::normalize_type_name(type_name).as_str() {
+        "sensor_msgs/JointState" => &["header.stamp.sec", "header.stamp.nanosec", "name", "position"],
+        "bitbots_msgs/JointCommand" => &["header.stamp.sec", "header.stamp.nanosec", "joint_names", "positions"],
+        "sensor_msgs/Imu" => &[
+            "header.stamp.sec",
+            "header.stamp.nanosec",
+            "orientation.x",
+            "orientation.y",
+            "orientation.z",
+            "orientation.w",
+        ],
+        "tf2_msgs/TFMessage" => &[
+            "transforms.header.frame_id",
+            "transforms.child_frame_id",
+            "transforms.transform.rotation.x",
+            "transforms.transform.rotation.y",
+            "transforms.transform.rotation.z",
+            "transforms.transform.rotation.w",
+        ],
+        "sensor_msgs/Image" => &["header.stamp.sec", "height", "width", "encoding", "step", "data"],
+        "sensor_msgs/CompressedImage" => &["header.stamp.sec", "format", "data"],
+        "game_controller_hl_interfaces/GameState" => &["game_state", "penalized"],
+        _ => return None,
+    })
+}
+
+/// One measured pass over a bag.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Pass {
+    pub name: String,
+    pub seconds: f64,
+    pub messages: u64,
+    pub mb_per_s: f64,
+    pub messages_per_s: f64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReadFigures {
+    pub bag: String,
+    pub bytes: u64,
+    pub passes: Vec<Pass>,
+}
+
+impl fmt::Display for ReadFigures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "{} ({:.1} MB), best of the repeats:", self.bag, self.bytes as f64 / 1e6)?;
+        for p in &self.passes {
+            writeln!(
+                f,
+                "  {:<28} {:>8.3} s  {:>9} msgs  {:>9.1} MB/s  {:>12.0} msgs/s",
+                p.name, p.seconds, p.messages, p.mb_per_s, p.messages_per_s
+            )?;
+        }
+        Ok(())
+    }
+}
+
+fn best(repeat: u32, bytes: u64, name: &str, mut run: impl FnMut() -> Result<u64, BagError>) -> Result<Pass, BagError> {
+    let mut best = f64::INFINITY;
+    let mut messages = 0;
+    for _ in 0..repeat.max(1) {
+        let t = Instant::now();
+        messages = run()?;
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok(Pass {
+        name: name.to_string(),
+        seconds: best,
+        messages,
+        mb_per_s: bytes as f64 / 1e6 / best,
+        messages_per_s: messages as f64 / best,
+    })
+}
+
+/// Bare scan (every chunk decompressed, nothing decoded) next to the tree decoder and the
+/// projection fast path, over the same file in one run.
+pub fn read(path: &Path, repeat: u32) -> Result<ReadFigures, BagError> {
+    let bag = Bag::open(path)?;
+    let bytes = bag.size();
+    let mut passes = Vec::new();
+    let files: Vec<_> = bag.files().into_iter().map(Path::to_path_buf).collect();
+    let mcaps: Vec<McapFile> = files
+        .iter()
+        .filter(|f| f.extension().is_none_or(|e| e != "db3"))
+        .map(|f| McapFile::open(f))
+        .collect::<Result<_, _>>()?;
+    if !mcaps.is_empty() {
+        passes.push(best(repeat, bytes, "bare scan (decompress only)", || {
+            let mut n = 0;
+            for m in &mcaps {
+                m.walk(&mut |_, rec| {
+                    if let mcap::records::Record::Message { data, .. } = rec {
+                        std::hint::black_box(data.len());
+                        n += 1;
+                    }
+                    Ok(Flow::Continue)
+                })?;
+            }
+            Ok(n)
+        })?);
+    }
+    passes.push(best(repeat, bytes, "decode to value tree", || {
+        let mut n = 0;
+        bag.read(&Filter::default(), |m| {
+            std::hint::black_box(m.decode()?);
+            n += 1;
+            Ok::<_, BagError>(Flow::Continue)
+        })?;
+        Ok(n)
+    })?);
+    let projections: Vec<Option<Projection>> = bag
+        .topics()
+        .iter()
+        .map(|t| {
+            let plan = t.decoder.as_ref().ok()?;
+            Projection::new(plan, import_fields(&t.type_name)?).ok()
+        })
+        .collect();
+    let mut outs: Vec<Extracted> = projections
+        .iter()
+        .map(|p| p.as_ref().map(Projection::output).unwrap_or_default())
+        .collect();
+    passes.push(best(repeat, bytes, "projection (import fields)", || {
+        let mut n = 0;
+        bag.read(&Filter::default(), |m| {
+            let i = bag
+                .topics()
+                .iter()
+                .position(|t| std::ptr::eq(t, m.topic))
+                .unwrap_or(0);
+            if let Some(p) = &projections[i] {
+                p.extract(m.data, &mut outs[i]).map_err(|e| m.error(e))?;
+            }
+            n += 1;
+            Ok::<_, BagError>(Flow::Continue)
+        })?;
+        Ok(n)
+    })?);
+    if let Some(t) = bag.topics().iter().find(|t| t.type_name.ends_with("JointState")) {
+        let plan = t.decoder.as_ref().map_err(|e| BagError::Schema {
+            type_name: t.type_name.clone(),
+            reason: e.clone(),
+        })?;
+        let p = Projection::new(plan, &["name", "position"])?;
+        let mut out = p.output();
+        let mut payloads = Vec::new();
+        bag.read(&Filter::topics([t.name.clone()]), |m| {
+            payloads.push(m.data.to_vec());
+            Ok::<_, BagError>(Flow::Continue)
+        })?;
+        let size: u64 = payloads.iter().map(|p| p.len() as u64).sum();
+        let rounds = (2_000_000 / payloads.len().max(1)).max(1);
+        passes.push(best(repeat, size * rounds as u64, "JointState projection (in memory)", || {
+            for _ in 0..rounds {
+                for d in &payloads {
+                    p.extract(d, &mut out).map_err(|e| BagError::Schema {
+                        type_name: "sensor_msgs/JointState".into(),
+                        reason: e.to_string(),
+                    })?;
+                    std::hint::black_box(out.floats(1));
+                }
+            }
+            Ok((payloads.len() * rounds) as u64)
+        })?);
+    }
+    Ok(ReadFigures {
+        bag: path.display().to_string(),
+        bytes,
+        passes,
+    })
+}

@@ -1,0 +1,21 @@
+//! soccerdata: ROS 2 robot-soccer recordings, read exactly and fast.
+//!
+//! ```
+//! use soccerdata::bag::{Bag, Filter, Flow};
+//!
+//! let bag = Bag::open("fixtures/sample.mcap")?;
+//! let mut joint_states = 0;
+//! bag.read(&Filter::topics(["/joint_states"]), |msg| {
+//!     let value = msg.decode()?;
+//!     assert!(value.get("position").is_some());
+//!     joint_states += 1;
+//!     Ok::<_, soccerdata::bag::BagError>(Flow::Continue)
+//! })?;
+//! assert!(joint_states > 0);
+//! # Ok::<(), soccerdata::bag::BagError>(())
+//! ```
+
+pub mod bag;
+pub mod bench;
+pub mod joints;
+pub mod synth;

@@ -1,0 +1,235 @@
+//! The `soccerdata` command line: argument parsing and output only; the work is in the library.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use soccerdata::bag::{Bag, BytesAs, Filter, Flow, OpenOptions};
+
+#[derive(Parser)]
+#[command(name = "soccerdata", version, about = "ROS 2 robot-soccer recordings: read, import, train")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Topics, types, counts, rates, time range and compression of a bag.
+    Info {
+        /// An .mcap file, a .db3 file or a rosbag2 directory.
+        bag: PathBuf,
+        #[arg(long)]
+        json: bool,
+        /// Directories of .msg files for bags that carry no definitions (.db3).
+        #[arg(long = "msg-path")]
+        msg_path: Vec<PathBuf>,
+    },
+    /// Every message decoded, one JSON object a line, in file order.
+    Cat {
+        bag: PathBuf,
+        #[arg(long)]
+        topic: Vec<String>,
+        #[arg(long)]
+        limit: Option<u64>,
+        /// Accepted for symmetry with other commands: output is always JSON lines.
+        #[arg(long)]
+        json: bool,
+        /// How uint8[] payloads are printed.
+        #[arg(long, value_enum, default_value_t = BytesArg::Digest)]
+        bytes: BytesArg,
+        #[arg(long = "msg-path")]
+        msg_path: Vec<PathBuf>,
+    },
+    /// Writes a deterministic Bit-Bots-shaped bag (for tests, benchmarks and the sample).
+    Fixture(soccerdata::synth::FixtureArgs),
+    /// Benchmarks (figures on stdout, never asserted).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Decode throughput of a bag next to a bare scan that only decompresses its chunks.
+    Read {
+        bag: PathBuf,
+        #[arg(long, default_value_t = 3)]
+        repeat: u32,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BytesArg {
+    Digest,
+    Base64,
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_target(false)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<i32> {
+    match cli.command {
+        Command::Info {
+            bag,
+            json,
+            msg_path,
+        } => info(bag, json, msg_path),
+        Command::Cat {
+            bag,
+            topic,
+            limit,
+            json: _,
+            bytes,
+            msg_path,
+        } => cat(bag, topic, limit, bytes, msg_path),
+        Command::Fixture(args) => {
+            let report = soccerdata::synth::write_fixture(&args)
+                .with_context(|| format!("writing {}", args.output.display()))?;
+            println!("{report}");
+            Ok(0)
+        }
+        Command::Bench { what } => match what {
+            BenchCommand::Read { bag, repeat, json } => {
+                let figures = soccerdata::bench::read(&bag, repeat)
+                    .with_context(|| format!("benchmarking {}", bag.display()))?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&figures)?);
+                } else {
+                    println!("{figures}");
+                }
+                Ok(0)
+            }
+        },
+    }
+}
+
+fn open(path: &PathBuf, msg_paths: Vec<PathBuf>) -> Result<Bag> {
+    Bag::open_with(path, &OpenOptions { msg_paths }).with_context(|| format!("opening {}", path.display()))
+}
+
+fn info(path: PathBuf, json: bool, msg_paths: Vec<PathBuf>) -> Result<i32> {
+    let bag = open(&path, msg_paths)?;
+    let (start, end) = bag.time_range().unwrap_or((0, 0));
+    let seconds = (end.saturating_sub(start)) as f64 / 1e9;
+    let rate = |count: u64| if seconds > 0.0 { count as f64 / seconds } else { 0.0 };
+    if json {
+        let topics: Vec<_> = bag
+            .topics()
+            .iter()
+            .map(|t| {
+                serde_json::json!({
+                    "topic": t.name,
+                    "type": t.type_name,
+                    "count": t.count,
+                    "rate_hz": rate(t.count),
+                    "decodable": t.decoder.is_ok(),
+                })
+            })
+            .collect();
+        let out = serde_json::json!({
+            "path": bag.path(),
+            "files": bag.files(),
+            "size_bytes": bag.size(),
+            "compression": bag.compression(),
+            "start_ns": bag.time_range().map(|r| r.0),
+            "end_ns": bag.time_range().map(|r| r.1),
+            "duration_s": seconds,
+            "messages": bag.topics().iter().map(|t| t.count).sum::<u64>(),
+            "topics": topics,
+            "warnings": bag.warnings(),
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(0);
+    }
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "path:        {}", bag.path().display())?;
+    for f in bag.files() {
+        writeln!(out, "file:        {}", f.display())?;
+    }
+    writeln!(out, "size:        {:.1} MB", bag.size() as f64 / 1e6)?;
+    writeln!(out, "compression: {}", bag.compression().join(", "))?;
+    writeln!(out, "start:       {start} ns")?;
+    writeln!(out, "end:         {end} ns")?;
+    writeln!(out, "duration:    {seconds:.3} s")?;
+    writeln!(out, "messages:    {}", bag.topics().iter().map(|t| t.count).sum::<u64>())?;
+    writeln!(out, "topics:")?;
+    let width = bag.topics().iter().map(|t| t.name.len()).max().unwrap_or(0);
+    for t in bag.topics() {
+        let note = if t.decoder.is_ok() { "" } else { "  (not decodable)" };
+        writeln!(
+            out,
+            "  {:width$}  {:>8} msgs  {:>8.1} Hz  {}{note}",
+            t.name,
+            t.count,
+            rate(t.count),
+            t.type_name
+        )?;
+    }
+    Ok(0)
+}
+
+fn cat(
+    path: PathBuf,
+    topics: Vec<String>,
+    limit: Option<u64>,
+    bytes: BytesArg,
+    msg_paths: Vec<PathBuf>,
+) -> Result<i32> {
+    let bag = open(&path, msg_paths)?;
+    for t in &topics {
+        if bag.topic(t).is_none() {
+            anyhow::bail!("{}: no topic {t}", path.display());
+        }
+    }
+    let filter = Filter {
+        topics: (!topics.is_empty()).then_some(topics),
+        ..Filter::default()
+    };
+    let bytes = match bytes {
+        BytesArg::Digest => BytesAs::Digest,
+        BytesArg::Base64 => BytesAs::Base64,
+    };
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let mut n = 0u64;
+    bag.read(&filter, |msg| -> Result<Flow> {
+        if limit.is_some_and(|l| n >= l) {
+            return Ok(Flow::Stop);
+        }
+        let value = msg.decode()?;
+        let line = serde_json::json!({
+            "topic": msg.topic.name,
+            "schema": msg.topic.type_name,
+            "log_time": msg.log_time,
+            "publish_time": msg.publish_time,
+            "sequence": msg.sequence,
+            "msg": value.to_json(bytes),
+        });
+        serde_json::to_writer(&mut out, &line)?;
+        out.write_all(b"\n")?;
+        n += 1;
+        Ok(Flow::Continue)
+    })?;
+    out.flush()?;
+    Ok(0)
+}

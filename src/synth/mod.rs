@@ -1,0 +1,585 @@
+//! A deterministic generator of Hamburg Bit-Bots-shaped ROS 2 bags, written with the `mcap`
+//! crate: the test and benchmark input we control, with knobs for every nastiness a real
+//! recorder produces (jitter, reordering, clock jumps, truncation, partial command sets).
+
+pub mod motion;
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::io::BufWriter;
+use std::path::PathBuf;
+
+use crate::bag::{DecodePlan, MsgLibrary, Value};
+use crate::joints::{CANONICAL_JOINTS, HEAD_JOINTS, JOINTS};
+pub use motion::{quaternion_from_roll_pitch, Motion, SplitMix};
+
+/// Image width and height of the Bit-Bots Basler camera with binning 4.
+pub const RAW_WIDTH: u32 = 512;
+pub const RAW_HEIGHT: u32 = 384;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ImageKind {
+    /// `sensor_msgs/Image`, bgr8 512x384, as the robots record.
+    Raw,
+    /// `sensor_msgs/CompressedImage` holding JPEG.
+    Jpeg,
+    None,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CommandLayout {
+    /// RoboCup 2024: header, joint_names, positions, velocities, accelerations, max_currents.
+    #[value(name = "2024")]
+    Y2024,
+    /// 2025-01: `bool from_hcm` after the header.
+    #[value(name = "2025-01")]
+    Y2025,
+    /// 2026-04: `max_currents` renamed `max_torques`.
+    #[value(name = "2026-04")]
+    Y2026,
+    /// HEAD: `kp` and `kd` added.
+    Head,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ChunkCompression {
+    None,
+    Zstd,
+    Lz4,
+}
+
+/// Every knob of a generated bag.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FixtureArgs {
+    /// Where to write the `.mcap`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Recorded seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    #[arg(long, default_value_t = 200.0)]
+    pub joint_rate: f64,
+    #[arg(long, default_value_t = 200.0)]
+    pub imu_rate: f64,
+    /// Rate of body-joint commands (the head's have their own rate when partial).
+    #[arg(long, default_value_t = 100.0)]
+    pub command_rate: f64,
+    #[arg(long, default_value_t = 20.0)]
+    pub head_command_rate: f64,
+    #[arg(long, default_value_t = 50.0)]
+    pub tf_rate: f64,
+    #[arg(long, default_value_t = 10.0)]
+    pub camera_rate: f64,
+    #[arg(long, default_value_t = 2.0)]
+    pub gamestate_rate: f64,
+    #[arg(long, value_enum, default_value_t = ImageKind::Raw)]
+    pub images: ImageKind,
+    /// Leave `/imu/data` out (orientation then only in `/tf`).
+    #[arg(long)]
+    pub no_imu: bool,
+    #[arg(long, value_enum, default_value_t = CommandLayout::Y2024)]
+    pub command_layout: CommandLayout,
+    /// Command all 20 joints in every message instead of body and head apart.
+    #[arg(long)]
+    pub full_commands: bool,
+    /// Command topic name (`/joint_command` on newer robots).
+    #[arg(long, default_value = "/DynamixelController/command")]
+    pub command_topic: String,
+    /// publish_time = stamp + uniform(0, jitter) microseconds.
+    #[arg(long, default_value_t = 5000)]
+    pub jitter_us: u64,
+    /// Fraction of messages written one place late (out of order in the file).
+    #[arg(long, default_value_t = 0.0)]
+    pub out_of_order: f64,
+    /// At this many seconds the clock jumps backwards by `clock_jump_by`.
+    #[arg(long)]
+    pub clock_jump_at: Option<f64>,
+    #[arg(long, default_value_t = 5.0)]
+    pub clock_jump_by: f64,
+    /// Cut the finished file to this many bytes (a crashed recorder).
+    #[arg(long)]
+    pub truncate: Option<u64>,
+    #[arg(long, value_enum, default_value_t = ChunkCompression::None)]
+    pub compression: ChunkCompression,
+    /// Uncompressed chunk size in bytes (rosbag2's default is 768 KiB).
+    #[arg(long, default_value_t = 786_432)]
+    pub chunk_size: u64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Recording start, seconds since the epoch.
+    #[arg(long, default_value_t = 1_721_483_360)]
+    pub start_sec: u64,
+}
+
+impl FixtureArgs {
+    /// The defaults, writing to `output`.
+    pub fn new(output: impl Into<PathBuf>) -> Self {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Wrap {
+            #[command(flatten)]
+            args: FixtureArgs,
+        }
+        let mut args = Wrap::parse_from(["fixture", "--output", "x"]).args;
+        args.output = output.into();
+        args
+    }
+
+    pub fn start_ns(&self) -> u64 {
+        self.start_sec * 1_000_000_000
+    }
+}
+
+/// What was written.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FixtureReport {
+    pub path: PathBuf,
+    pub bytes: u64,
+    pub messages: BTreeMap<String, u64>,
+}
+
+impl fmt::Display for FixtureReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "{}: {} bytes", self.path.display(), self.bytes)?;
+        for (t, n) in &self.messages {
+            writeln!(f, "  {t}: {n}")?;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FixtureError {
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("mcap: {0}")]
+    Mcap(#[from] mcap::McapError),
+    #[error("{0}")]
+    Bag(#[from] crate::bag::BagError),
+    #[error("cdr: {0}")]
+    Cdr(#[from] crate::bag::CdrError),
+    #[error("jpeg: {0}")]
+    Image(#[from] image::ImageError),
+    #[error("{0}")]
+    Args(String),
+}
+
+/// The streams of a Bit-Bots recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Stream {
+    TfStatic,
+    JointStates,
+    Imu,
+    BodyCommand,
+    HeadCommand,
+    Tf,
+    Camera,
+    GameState,
+}
+
+/// One message to write: which stream, its index there, and its three times.
+#[derive(Debug, Clone, Copy)]
+struct Event {
+    stream: Stream,
+    k: u64,
+    /// Seconds since start: the nominal sample time that the signals are evaluated at.
+    t: f64,
+    stamp_ns: u64,
+    publish_ns: u64,
+    log_ns: u64,
+}
+
+/// Writes the bag `args` describes (to a temporary name, renamed when complete).
+pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> {
+    if !(args.duration > 0.0 && args.duration.is_finite()) {
+        return Err(FixtureError::Args("--duration must be positive".into()));
+    }
+    let events = schedule(args);
+    let lib = MsgLibrary::with_paths(&[]);
+    let command_type = "bitbots_msgs/msg/JointCommand";
+    let mut command_lib = lib.clone();
+    let variant = match args.command_layout {
+        CommandLayout::Y2024 => None,
+        CommandLayout::Y2025 => Some(include_str!("../../schemas/variants/bitbots_msgs/JointCommand.2025-01.msg")),
+        CommandLayout::Y2026 => Some(include_str!("../../schemas/variants/bitbots_msgs/JointCommand.2026-04.msg")),
+        CommandLayout::Head => Some(include_str!("../../schemas/variants/bitbots_msgs/JointCommand.head.msg")),
+    };
+    if let Some(text) = variant {
+        command_lib = MsgLibrary::with_paths(&[]);
+        command_lib.replace("bitbots_msgs/JointCommand", text)?;
+    }
+
+    let tmp = args.output.with_extension("mcap.partial");
+    let file = std::fs::File::create(&tmp)?;
+    let mut writer = mcap::WriteOptions::new()
+        .profile("ros2")
+        .library("soccerdata-synth")
+        .compression(match args.compression {
+            ChunkCompression::None => None,
+            ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
+            ChunkCompression::Lz4 => Some(mcap::Compression::Lz4),
+        })
+        .chunk_size(Some(args.chunk_size))
+        .create(BufWriter::new(file))?;
+
+    let camera_topic = match args.images {
+        ImageKind::Jpeg => "/camera/image_proc/compressed",
+        _ => "/camera/image_proc",
+    };
+    let camera_type = match args.images {
+        ImageKind::Jpeg => "sensor_msgs/msg/CompressedImage",
+        _ => "sensor_msgs/msg/Image",
+    };
+    let streams: Vec<(Stream, &str, &str, &MsgLibrary)> = vec![
+        (Stream::TfStatic, "/tf_static", "tf2_msgs/msg/TFMessage", &lib),
+        (Stream::JointStates, "/joint_states", "sensor_msgs/msg/JointState", &lib),
+        (Stream::Imu, "/imu/data", "sensor_msgs/msg/Imu", &lib),
+        (Stream::BodyCommand, &args.command_topic, command_type, &command_lib),
+        (Stream::Tf, "/tf", "tf2_msgs/msg/TFMessage", &lib),
+        (Stream::Camera, camera_topic, camera_type, &lib),
+        (Stream::GameState, "/gamestate", "game_controller_hl_interfaces/msg/GameState", &lib),
+    ];
+    let mut channels = BTreeMap::new();
+    let mut plans = BTreeMap::new();
+    let mut counts = BTreeMap::new();
+    for (stream, topic, ty, l) in &streams {
+        let used = events.iter().any(|e| {
+            e.stream == *stream || (*stream == Stream::BodyCommand && e.stream == Stream::HeadCommand)
+        });
+        if !used {
+            continue;
+        }
+        let text = l.schema_text(ty)?;
+        let schema = writer.add_schema(ty, "ros2msg", text.as_bytes())?;
+        let durability = if matches!(stream, Stream::TfStatic | Stream::GameState) { 1 } else { 2 };
+        let qos = format!(
+            "- history: 3\n  depth: 0\n  reliability: 1\n  durability: {durability}\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
+        );
+        let meta = BTreeMap::from([("offered_qos_profiles".to_string(), qos)]);
+        let id = writer.add_channel(schema, topic, "cdr", &meta)?;
+        channels.insert(*stream, (id, topic.to_string()));
+        plans.insert(*stream, DecodePlan::compile(&l.registry, ty)?);
+    }
+    // Head commands share the body's channel (partial joint sets on one topic).
+    if let Some(c) = channels.get(&Stream::BodyCommand).cloned() {
+        channels.insert(Stream::HeadCommand, c);
+        if let Some(p) = plans.get(&Stream::BodyCommand).cloned() {
+            plans.insert(Stream::HeadCommand, p);
+        }
+    }
+
+    let motion = Motion::new(args.seed);
+    let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
+    let mut frame = Vec::new();
+    let mut payload_buf = Vec::new();
+    for e in &events {
+        let (channel_id, topic) = &channels[&e.stream];
+        let plan = &plans[&e.stream];
+        let payload = encode_event(args, &motion, plan, e, &mut frame, &mut payload_buf)?;
+        let seq = sequence.entry(*channel_id).or_insert(0);
+        *seq += 1;
+        writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: *channel_id,
+                sequence: *seq,
+                log_time: e.log_ns,
+                publish_time: e.publish_ns,
+            },
+            &payload,
+        )?;
+        *counts.entry(topic.clone()).or_insert(0) += 1;
+    }
+    writer.finish()?;
+    let inner = writer.into_inner();
+    let file = inner.into_inner().map_err(|e| e.into_error())?;
+    file.sync_all()?;
+    if let Some(len) = args.truncate {
+        file.set_len(len.min(file.metadata()?.len()))?;
+    }
+    drop(file);
+    std::fs::rename(&tmp, &args.output)?;
+    Ok(FixtureReport {
+        path: args.output.clone(),
+        bytes: std::fs::metadata(&args.output)?.len(),
+        messages: counts,
+    })
+}
+
+/// Every message of the recording, in the order the recorder writes them.
+fn schedule(args: &FixtureArgs) -> Vec<Event> {
+    let mut rng = SplitMix(args.seed ^ 0x5eed);
+    let mut events = Vec::new();
+    let start = args.start_ns();
+    let head_apart = !args.full_commands;
+    let mut rates = vec![
+        (Stream::JointStates, args.joint_rate),
+        (Stream::BodyCommand, args.command_rate),
+        (Stream::Tf, args.tf_rate),
+        (Stream::GameState, args.gamestate_rate),
+    ];
+    if !args.no_imu {
+        rates.push((Stream::Imu, args.imu_rate));
+    }
+    if head_apart {
+        rates.push((Stream::HeadCommand, args.head_command_rate));
+    }
+    if args.images != ImageKind::None {
+        rates.push((Stream::Camera, args.camera_rate));
+    }
+    events.push(Event {
+        stream: Stream::TfStatic,
+        k: 0,
+        t: 0.0,
+        stamp_ns: start,
+        publish_ns: start,
+        log_ns: start + 66_000,
+    });
+    for (stream, rate) in rates {
+        if !(rate > 0.0) {
+            continue;
+        }
+        let n = (args.duration * rate).floor() as u64;
+        for k in 0..n {
+            let offset = (k as f64 * 1e9 / rate).round() as u64;
+            let stamp = start + offset;
+            let publish = stamp + rng.below(args.jitter_us + 1) * 1000;
+            let log = publish + 20_000 + rng.below(250_001);
+            events.push(Event {
+                stream,
+                k,
+                t: offset as f64 / 1e9,
+                stamp_ns: stamp,
+                publish_ns: publish,
+                log_ns: log,
+            });
+        }
+    }
+    events.sort_by_key(|e| (e.log_ns, e.stream));
+    if args.out_of_order > 0.0 {
+        let mut i = 1;
+        while i + 1 < events.len() {
+            if rng.uniform(0.0, 1.0) < args.out_of_order {
+                events.swap(i, i + 1);
+                i += 2;
+            } else {
+                i += 1;
+            }
+        }
+    }
+    if let Some(at) = args.clock_jump_at {
+        let jump = (args.clock_jump_by * 1e9) as u64;
+        for e in events.iter_mut().filter(|e| e.t >= at) {
+            e.stamp_ns = e.stamp_ns.saturating_sub(jump);
+            e.publish_ns = e.publish_ns.saturating_sub(jump);
+            e.log_ns = e.log_ns.saturating_sub(jump);
+        }
+    }
+    events
+}
+
+fn header(stamp_ns: u64, frame: &str) -> Value<'_> {
+    Value::Struct(vec![
+        (
+            "stamp",
+            Value::Struct(vec![
+                ("sec", Value::Int((stamp_ns / 1_000_000_000) as i64)),
+                ("nanosec", Value::UInt(stamp_ns % 1_000_000_000)),
+            ]),
+        ),
+        ("frame_id", Value::String(Cow::Borrowed(frame))),
+    ])
+}
+
+fn floats(v: impl IntoIterator<Item = f64>) -> Value<'static> {
+    Value::Array(v.into_iter().map(Value::Float).collect())
+}
+
+fn names(idx: &[usize]) -> Value<'static> {
+    Value::Array(
+        idx.iter()
+            .map(|&j| Value::String(Cow::Borrowed(CANONICAL_JOINTS[j])))
+            .collect(),
+    )
+}
+
+fn quaternion(q: [f64; 4]) -> Value<'static> {
+    Value::Struct(vec![
+        ("x", Value::Float(q[0])),
+        ("y", Value::Float(q[1])),
+        ("z", Value::Float(q[2])),
+        ("w", Value::Float(q[3])),
+    ])
+}
+
+fn transform<'a>(stamp: u64, parent: &'a str, child: &'a str, z: f64, q: [f64; 4]) -> Value<'a> {
+    Value::Struct(vec![
+        ("header", header(stamp, parent)),
+        ("child_frame_id", Value::String(Cow::Borrowed(child))),
+        (
+            "transform",
+            Value::Struct(vec![
+                (
+                    "translation",
+                    Value::Struct(vec![("x", Value::Float(0.0)), ("y", Value::Float(0.0)), ("z", Value::Float(z))]),
+                ),
+                ("rotation", quaternion(q)),
+            ]),
+        ),
+    ])
+}
+
+/// The CDR payload of one event.
+fn encode_event(
+    args: &FixtureArgs,
+    motion: &Motion,
+    plan: &DecodePlan,
+    e: &Event,
+    frame: &mut Vec<u8>,
+    jpeg: &mut Vec<u8>,
+) -> Result<Vec<u8>, FixtureError> {
+    let t = e.t;
+    let value = match e.stream {
+        Stream::TfStatic => Value::Struct(vec![(
+            "transforms",
+            Value::Array(vec![
+                transform(e.stamp_ns, "base_link", "imu_frame", 0.05, [0.0, 0.0, 0.0, 1.0]),
+                transform(e.stamp_ns, "head", "camera", 0.04, [0.0, 0.05, 0.0, 0.99875]),
+            ]),
+        )]),
+        Stream::JointStates => {
+            let all: Vec<usize> = (0..JOINTS).collect();
+            Value::Struct(vec![
+                ("header", header(e.stamp_ns, "")),
+                ("name", names(&all)),
+                ("position", floats((0..JOINTS).map(|j| motion.state(j, t)))),
+                ("velocity", floats((0..JOINTS).map(|_| 0.0))),
+                ("effort", floats((0..JOINTS).map(|_| 0.0))),
+            ])
+        }
+        Stream::Imu => {
+            let (roll, pitch) = motion.roll_pitch(t);
+            Value::Struct(vec![
+                ("header", header(e.stamp_ns, "imu_frame")),
+                ("orientation", quaternion(quaternion_from_roll_pitch(roll, pitch))),
+                (
+                    "linear_acceleration",
+                    Value::Struct(vec![("z", Value::Float(9.81))]),
+                ),
+            ])
+        }
+        Stream::BodyCommand | Stream::HeadCommand => {
+            let joints: Vec<usize> = if args.full_commands {
+                (0..JOINTS).collect()
+            } else if e.stream == Stream::HeadCommand {
+                HEAD_JOINTS.to_vec()
+            } else {
+                (0..JOINTS).filter(|j| !HEAD_JOINTS.contains(j)).collect()
+            };
+            let minus_one = || floats(joints.iter().map(|_| -1.0));
+            Value::Struct(vec![
+                ("header", header(e.stamp_ns, "")),
+                ("from_hcm", Value::Bool(false)),
+                ("joint_names", names(&joints)),
+                ("positions", floats(joints.iter().map(|&j| motion.command(j, t)))),
+                ("velocities", minus_one()),
+                ("accelerations", minus_one()),
+                ("max_currents", minus_one()),
+                ("max_torques", minus_one()),
+                ("kp", minus_one()),
+                ("kd", minus_one()),
+            ])
+        }
+        Stream::Tf => {
+            let (roll, pitch) = motion.roll_pitch(t);
+            let q = quaternion_from_roll_pitch(roll, pitch);
+            // base_link -> base_footprint is the inverse of the torso's orientation.
+            let inv = [-q[0], -q[1], -q[2], q[3]];
+            Value::Struct(vec![(
+                "transforms",
+                Value::Array(vec![
+                    transform(e.stamp_ns, "odom", "base_footprint", 0.0, [0.0, 0.0, 0.0, 1.0]),
+                    transform(e.stamp_ns, "base_link", "base_footprint", -0.42, inv),
+                    transform(e.stamp_ns, "neck", "head", 0.05, [0.0, 0.2955, 0.0, 0.9553]),
+                ]),
+            )])
+        }
+        Stream::Camera => {
+            paint_frame(e.k, frame);
+            if args.images == ImageKind::Jpeg {
+                jpeg.clear();
+                let rgb: Vec<u8> = frame.chunks_exact(3).flat_map(|p| [p[2], p[1], p[0]]).collect();
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut *jpeg, 85).encode(
+                    &rgb,
+                    RAW_WIDTH,
+                    RAW_HEIGHT,
+                    image::ExtendedColorType::Rgb8,
+                )?;
+                Value::Struct(vec![
+                    ("header", header(e.stamp_ns, "camera_optical_frame")),
+                    ("format", Value::String(Cow::Borrowed("bgr8; jpeg compressed bgr8"))),
+                    ("data", Value::Bytes(jpeg)),
+                ])
+            } else {
+                Value::Struct(vec![
+                    ("header", header(e.stamp_ns, "camera_optical_frame")),
+                    ("height", Value::UInt(RAW_HEIGHT as u64)),
+                    ("width", Value::UInt(RAW_WIDTH as u64)),
+                    ("encoding", Value::String(Cow::Borrowed("bgr8"))),
+                    ("is_bigendian", Value::UInt(0)),
+                    ("step", Value::UInt(RAW_WIDTH as u64 * 3)),
+                    ("data", Value::Bytes(frame)),
+                ])
+            }
+        }
+        Stream::GameState => {
+            let state = game_state_at(t);
+            Value::Struct(vec![
+                ("header", header(e.stamp_ns, "")),
+                ("game_state", Value::UInt(state.0)),
+                ("first_half", Value::Bool(true)),
+                ("seconds_remaining", Value::Int(600 - t as i64)),
+                ("has_kick_off", Value::Bool(true)),
+                ("penalized", Value::Bool(state.1)),
+                ("team_color", Value::UInt(1)),
+                (
+                    "team_mates_with_penalty",
+                    Value::Array(vec![Value::Bool(false); 4]),
+                ),
+                (
+                    "team_mates_with_red_card",
+                    Value::Array(vec![Value::Bool(false); 4]),
+                ),
+            ])
+        }
+    };
+    Ok(plan.encode(&value)?)
+}
+
+/// The Bit-Bots GameState (`game_state`, `penalized`) at `t` seconds: INITIAL, READY, SET,
+/// then PLAYING, with a penalty from 20 s to 25 s of every minute.
+pub fn game_state_at(t: f64) -> (u64, bool) {
+    let state = match t {
+        t if t < 1.0 => 0,
+        t if t < 3.0 => 1,
+        t if t < 4.0 => 2,
+        _ => 3,
+    };
+    let penalized = (20.0..25.0).contains(&(t % 60.0));
+    (state, penalized)
+}
+
+/// Paints frame `k` (bgr8, 512x384): gradients that move, so frames differ and compress.
+pub fn paint_frame(k: u64, out: &mut Vec<u8>) {
+    let (w, h) = (RAW_WIDTH as usize, RAW_HEIGHT as usize);
+    out.resize(w * h * 3, 0);
+    let shift = (k * 7) as usize;
+    for y in 0..h {
+        let row = &mut out[y * w * 3..(y + 1) * w * 3];
+        for (x, px) in row.chunks_exact_mut(3).enumerate() {
+            px[0] = ((x + shift) & 0xff) as u8;
+            px[1] = ((y + shift / 2) & 0xff) as u8;
+            px[2] = (((x ^ y) + shift) & 0xff) as u8;
+        }
+    }
+}
