@@ -14,7 +14,10 @@ fn collect(dir: &Path, out: &mut Vec<(String, String)>) {
             collect(&path, out);
         } else if path.extension().is_some_and(|e| e == "msg") {
             // schemas/ros2/<pkg>/msg/<Type>.msg
-            let ty = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+            let ty = path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or_default();
             let pkg = path
                 .parent()
                 .and_then(|p| p.parent())

@@ -9,8 +9,18 @@ use crate::bag::{Bag, BagError, Extracted, Filter, Flow, McapFile, Projection};
 /// Fields the fast path pulls per message type (what an import needs).
 pub fn import_fields(type_name: &str) -> Option<&'static [&'static str]> {
     Some(match crate::bag::normalize_type_name(type_name).as_str() {
-        "sensor_msgs/JointState" => &["header.stamp.sec", "header.stamp.nanosec", "name", "position"],
-        "bitbots_msgs/JointCommand" => &["header.stamp.sec", "header.stamp.nanosec", "joint_names", "positions"],
+        "sensor_msgs/JointState" => &[
+            "header.stamp.sec",
+            "header.stamp.nanosec",
+            "name",
+            "position",
+        ],
+        "bitbots_msgs/JointCommand" => &[
+            "header.stamp.sec",
+            "header.stamp.nanosec",
+            "joint_names",
+            "positions",
+        ],
         "sensor_msgs/Imu" => &[
             "header.stamp.sec",
             "header.stamp.nanosec",
@@ -27,7 +37,14 @@ pub fn import_fields(type_name: &str) -> Option<&'static [&'static str]> {
             "transforms.transform.rotation.z",
             "transforms.transform.rotation.w",
         ],
-        "sensor_msgs/Image" => &["header.stamp.sec", "height", "width", "encoding", "step", "data"],
+        "sensor_msgs/Image" => &[
+            "header.stamp.sec",
+            "height",
+            "width",
+            "encoding",
+            "step",
+            "data",
+        ],
         "sensor_msgs/CompressedImage" => &["header.stamp.sec", "format", "data"],
         "game_controller_hl_interfaces/GameState" => &["game_state", "penalized"],
         _ => return None,
@@ -53,7 +70,12 @@ pub struct ReadFigures {
 
 impl fmt::Display for ReadFigures {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "{} ({:.1} MB), best of the repeats:", self.bag, self.bytes as f64 / 1e6)?;
+        writeln!(
+            f,
+            "{} ({:.1} MB), best of the repeats:",
+            self.bag,
+            self.bytes as f64 / 1e6
+        )?;
         for p in &self.passes {
             writeln!(
                 f,
@@ -65,7 +87,12 @@ impl fmt::Display for ReadFigures {
     }
 }
 
-fn best(repeat: u32, bytes: u64, name: &str, mut run: impl FnMut() -> Result<u64, BagError>) -> Result<Pass, BagError> {
+fn best(
+    repeat: u32,
+    bytes: u64,
+    name: &str,
+    mut run: impl FnMut() -> Result<u64, BagError>,
+) -> Result<Pass, BagError> {
     let mut best = f64::INFINITY;
     let mut messages = 0;
     for _ in 0..repeat.max(1) {
@@ -146,7 +173,11 @@ pub fn read(path: &Path, repeat: u32) -> Result<ReadFigures, BagError> {
         })?;
         Ok(n)
     })?);
-    if let Some(t) = bag.topics().iter().find(|t| t.type_name.ends_with("JointState")) {
+    if let Some(t) = bag
+        .topics()
+        .iter()
+        .find(|t| t.type_name.ends_with("JointState"))
+    {
         let plan = t.decoder.as_ref().map_err(|e| BagError::Schema {
             type_name: t.type_name.clone(),
             reason: e.clone(),
@@ -160,18 +191,23 @@ pub fn read(path: &Path, repeat: u32) -> Result<ReadFigures, BagError> {
         })?;
         let size: u64 = payloads.iter().map(|p| p.len() as u64).sum();
         let rounds = (2_000_000 / payloads.len().max(1)).max(1);
-        passes.push(best(repeat, size * rounds as u64, "JointState projection (in memory)", || {
-            for _ in 0..rounds {
-                for d in &payloads {
-                    p.extract(d, &mut out).map_err(|e| BagError::Schema {
-                        type_name: "sensor_msgs/JointState".into(),
-                        reason: e.to_string(),
-                    })?;
-                    std::hint::black_box(out.floats(1));
+        passes.push(best(
+            repeat,
+            size * rounds as u64,
+            "JointState projection (in memory)",
+            || {
+                for _ in 0..rounds {
+                    for d in &payloads {
+                        p.extract(d, &mut out).map_err(|e| BagError::Schema {
+                            type_name: "sensor_msgs/JointState".into(),
+                            reason: e.to_string(),
+                        })?;
+                        std::hint::black_box(out.floats(1));
+                    }
                 }
-            }
-            Ok((payloads.len() * rounds) as u64)
-        })?);
+                Ok((payloads.len() * rounds) as u64)
+            },
+        )?);
     }
     Ok(ReadFigures {
         bag: path.display().to_string(),

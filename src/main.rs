@@ -8,7 +8,11 @@ use clap::{Parser, Subcommand, ValueEnum};
 use soccerdata::bag::{Bag, BytesAs, Filter, Flow, OpenOptions};
 
 #[derive(Parser)]
-#[command(name = "soccerdata", version, about = "ROS 2 robot-soccer recordings: read, import, train")]
+#[command(
+    name = "soccerdata",
+    version,
+    about = "ROS 2 robot-soccer recordings: read, import, train"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -125,14 +129,21 @@ fn run(cli: Cli) -> Result<i32> {
 }
 
 fn open(path: &PathBuf, msg_paths: Vec<PathBuf>) -> Result<Bag> {
-    Bag::open_with(path, &OpenOptions { msg_paths }).with_context(|| format!("opening {}", path.display()))
+    Bag::open_with(path, &OpenOptions { msg_paths })
+        .with_context(|| format!("opening {}", path.display()))
 }
 
 fn info(path: PathBuf, json: bool, msg_paths: Vec<PathBuf>) -> Result<i32> {
     let bag = open(&path, msg_paths)?;
     let (start, end) = bag.time_range().unwrap_or((0, 0));
     let seconds = (end.saturating_sub(start)) as f64 / 1e9;
-    let rate = |count: u64| if seconds > 0.0 { count as f64 / seconds } else { 0.0 };
+    let rate = |count: u64| {
+        if seconds > 0.0 {
+            count as f64 / seconds
+        } else {
+            0.0
+        }
+    };
     if json {
         let topics: Vec<_> = bag
             .topics()
@@ -172,11 +183,19 @@ fn info(path: PathBuf, json: bool, msg_paths: Vec<PathBuf>) -> Result<i32> {
     writeln!(out, "start:       {start} ns")?;
     writeln!(out, "end:         {end} ns")?;
     writeln!(out, "duration:    {seconds:.3} s")?;
-    writeln!(out, "messages:    {}", bag.topics().iter().map(|t| t.count).sum::<u64>())?;
+    writeln!(
+        out,
+        "messages:    {}",
+        bag.topics().iter().map(|t| t.count).sum::<u64>()
+    )?;
     writeln!(out, "topics:")?;
     let width = bag.topics().iter().map(|t| t.name.len()).max().unwrap_or(0);
     for t in bag.topics() {
-        let note = if t.decoder.is_ok() { "" } else { "  (not decodable)" };
+        let note = if t.decoder.is_ok() {
+            ""
+        } else {
+            "  (not decodable)"
+        };
         writeln!(
             out,
             "  {:width$}  {:>8} msgs  {:>8.1} Hz  {}{note}",

@@ -22,7 +22,10 @@ fn map<K: ToString, V: ToString>(m: impl IntoIterator<Item = (K, V)>) -> J {
 /// A record in the suite's JSON form (`{"type", "fields": [[name, value]...]}`, names sorted).
 fn to_json(rec: &Record<'_>) -> Option<J> {
     let (ty, fields): (&str, Vec<(&str, J)>) = match rec {
-        Record::Header(h) => ("Header", vec![("library", s(&h.library)), ("profile", s(&h.profile))]),
+        Record::Header(h) => (
+            "Header",
+            vec![("library", s(&h.library)), ("profile", s(&h.profile))],
+        ),
         Record::Footer(f) => (
             "Footer",
             vec![
@@ -47,7 +50,12 @@ fn to_json(rec: &Record<'_>) -> Option<J> {
                 ("message_encoding", s(&c.message_encoding)),
                 (
                     "metadata",
-                    J::Object(c.metadata.iter().map(|(k, v)| (k.clone(), J::String(v.clone()))).collect()),
+                    J::Object(
+                        c.metadata
+                            .iter()
+                            .map(|(k, v)| (k.clone(), J::String(v.clone())))
+                            .collect(),
+                    ),
                 ),
                 ("schema_id", s(c.schema_id)),
                 ("topic", s(&c.topic)),
@@ -104,7 +112,10 @@ fn to_json(rec: &Record<'_>) -> Option<J> {
             vec![
                 ("attachment_count", s(st.attachment_count)),
                 ("channel_count", s(st.channel_count)),
-                ("channel_message_counts", map(st.channel_message_counts.iter())),
+                (
+                    "channel_message_counts",
+                    map(st.channel_message_counts.iter()),
+                ),
                 ("chunk_count", s(st.chunk_count)),
                 ("message_count", s(st.message_count)),
                 ("message_end_time", s(st.message_end_time)),
@@ -118,14 +129,23 @@ fn to_json(rec: &Record<'_>) -> Option<J> {
             vec![
                 (
                     "metadata",
-                    J::Object(m.metadata.iter().map(|(k, v)| (k.clone(), J::String(v.clone()))).collect()),
+                    J::Object(
+                        m.metadata
+                            .iter()
+                            .map(|(k, v)| (k.clone(), J::String(v.clone())))
+                            .collect(),
+                    ),
                 ),
                 ("name", s(&m.name)),
             ],
         ),
         Record::MetadataIndex(m) => (
             "MetadataIndex",
-            vec![("length", s(m.length)), ("name", s(&m.name)), ("offset", s(m.offset))],
+            vec![
+                ("length", s(m.length)),
+                ("name", s(&m.name)),
+                ("offset", s(m.offset)),
+            ],
         ),
         Record::SummaryOffset(o) => (
             "SummaryOffset",
@@ -138,7 +158,9 @@ fn to_json(rec: &Record<'_>) -> Option<J> {
         Record::DataEnd(d) => ("DataEnd", vec![("data_section_crc", s(d.data_section_crc))]),
         Record::MessageIndex(_) | Record::Chunk { .. } | Record::Unknown { .. } => return None,
     };
-    Some(json!({"type": ty, "fields": fields.into_iter().map(|(k, v)| json!([k, v])).collect::<Vec<_>>()}))
+    Some(
+        json!({"type": ty, "fields": fields.into_iter().map(|(k, v)| json!([k, v])).collect::<Vec<_>>()}),
+    )
 }
 
 #[test]
@@ -154,7 +176,9 @@ fn every_conformance_file_reads_as_expected() {
             if p.extension().is_none_or(|e| e != "mcap") {
                 continue;
             }
-            let expected: J = serde_json::from_str(&std::fs::read_to_string(p.with_extension("json")).unwrap()).unwrap();
+            let expected: J =
+                serde_json::from_str(&std::fs::read_to_string(p.with_extension("json")).unwrap())
+                    .unwrap();
             let file = McapFile::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             let mut got = Vec::new();
             let end = file
@@ -173,9 +197,14 @@ fn every_conformance_file_reads_as_expected() {
 
 #[test]
 fn a_chunk_that_was_never_closed_is_a_clean_error() {
-    let err = Bag::open(shared("mcap-crate/chunk_not_closed.mcap")).err().expect("must fail");
+    let err = Bag::open(shared("mcap-crate/chunk_not_closed.mcap"))
+        .err()
+        .expect("must fail");
     let text = err.to_string();
-    assert!(text.contains("chunk_not_closed.mcap") && text.contains("byte"), "{text}");
+    assert!(
+        text.contains("chunk_not_closed.mcap") && text.contains("byte"),
+        "{text}"
+    );
 }
 
 #[test]

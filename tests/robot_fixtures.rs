@@ -20,12 +20,18 @@ fn check(bag_path: &str, truth_path: &str) {
 
 #[test]
 fn mcap_writer_2024_layout() {
-    check("robot/mcap_ros2_tiny_0.5s.mcap", "robot/mcap_ros2_tiny_0.5s.messages.ndjson");
+    check(
+        "robot/mcap_ros2_tiny_0.5s.mcap",
+        "robot/mcap_ros2_tiny_0.5s.messages.ndjson",
+    );
 }
 
 #[test]
 fn mcap_writer_from_hcm_layout() {
-    check("robot/mcap_ros2_tiny_0.5s_jc2025.mcap", "robot/mcap_ros2_tiny_0.5s_jc2025.messages.ndjson");
+    check(
+        "robot/mcap_ros2_tiny_0.5s_jc2025.mcap",
+        "robot/mcap_ros2_tiny_0.5s_jc2025.messages.ndjson",
+    );
 }
 
 #[test]
@@ -38,12 +44,18 @@ fn mcap_writer_max_torques_layout() {
 
 #[test]
 fn mcap_writer_kp_kd_layout() {
-    check("robot/mcap_ros2_tiny_0.5s_jchead.mcap", "robot/mcap_ros2_tiny_0.5s_jchead.messages.ndjson");
+    check(
+        "robot/mcap_ros2_tiny_0.5s_jchead.mcap",
+        "robot/mcap_ros2_tiny_0.5s_jchead.messages.ndjson",
+    );
 }
 
 #[test]
 fn rosbags_writer_directory() {
-    check("robot/rosbags_tiny_0.5s", "robot/rosbags_tiny_0.5s/rosbags_tiny_0.5s.messages.ndjson");
+    check(
+        "robot/rosbags_tiny_0.5s",
+        "robot/rosbags_tiny_0.5s/rosbags_tiny_0.5s.messages.ndjson",
+    );
 }
 
 #[test]
@@ -59,8 +71,10 @@ fn four_layouts_carry_the_same_joint_commands() {
         let mut cmds = Vec::new();
         bag.read(&Filter::topics(["/DynamixelController/command"]), |m| {
             p.extract(m.data, &mut out).map_err(|e| m.error(e))?;
-            let names: Vec<String> =
-                out.texts(0, m.data).map(|b| String::from_utf8_lossy(b).into_owned()).collect();
+            let names: Vec<String> = out
+                .texts(0, m.data)
+                .map(|b| String::from_utf8_lossy(b).into_owned())
+                .collect();
             cmds.push((m.publish_time, names, out.floats(1).to_vec()));
             Ok::<_, BagError>(Flow::Continue)
         })

@@ -52,7 +52,12 @@ fn counts_match_metadata_of_every_directory() {
             let count = topic.map_or(0, |t| t.count);
             assert_eq!(count, t.message_count, "{}: {name}", dir.display());
             if topic.is_some_and(|t| t.decoder.is_ok()) {
-                assert_eq!(read.get(name).copied().unwrap_or(0), t.message_count, "{}: read {name}", dir.display());
+                assert_eq!(
+                    read.get(name).copied().unwrap_or(0),
+                    t.message_count,
+                    "{}: read {name}",
+                    dir.display()
+                );
             }
             total += count;
         }
@@ -80,14 +85,29 @@ fn cdr_test_decodes_every_primitive_and_array() {
         bag.read(&Filter::default(), |m| {
             let (v, used) = m.plan().decode_counted(m.data).map_err(|e| m.error(e))?;
             // The value must account for the payload up to the final alignment padding.
-            assert!(m.data.len() - used < 8, "{f}: {} of {} bytes used", used, m.data.len());
+            assert!(
+                m.data.len() - used < 8,
+                "{f}: {} of {} bytes used",
+                used,
+                m.data.len()
+            );
             let j = v.to_json(soccerdata::bag::BytesAs::Digest);
             *seen.entry(m.topic.type_name.clone()).or_insert(0) += 1;
             if m.topic.type_name.ends_with("BasicTypes") {
                 let o = j.as_object().unwrap();
                 for k in [
-                    "bool_value", "byte_value", "char_value", "float32_value", "float64_value", "int8_value",
-                    "uint8_value", "int16_value", "uint16_value", "int32_value", "uint32_value", "int64_value",
+                    "bool_value",
+                    "byte_value",
+                    "char_value",
+                    "float32_value",
+                    "float64_value",
+                    "int8_value",
+                    "uint8_value",
+                    "int16_value",
+                    "uint16_value",
+                    "int32_value",
+                    "uint32_value",
+                    "int64_value",
                     "uint64_value",
                 ] {
                     assert!(o.contains_key(k), "{f}: no {k}");
@@ -109,7 +129,10 @@ fn warned(bag: &Bag, topic: &str) -> bool {
 
 #[test]
 fn wrong_encoding_is_skipped_with_a_warning_naming_the_topic() {
-    let bag = Bag::open(shared("rosbag2/rosbag2_tests/resources/mcap/wrong_rmw_test/wrong_rmw_test_0.mcap")).unwrap();
+    let bag = Bag::open(shared(
+        "rosbag2/rosbag2_tests/resources/mcap/wrong_rmw_test/wrong_rmw_test_0.mcap",
+    ))
+    .unwrap();
     for t in ["/test_topic", "/array_topic"] {
         assert!(warned(&bag, t));
         let topic = bag.topic(t).unwrap();
@@ -120,9 +143,15 @@ fn wrong_encoding_is_skipped_with_a_warning_naming_the_topic() {
 
 #[test]
 fn empty_schema_is_skipped_and_the_rest_read() {
-    let bag = Bag::open(shared("rosbag2/rosbag2_py/test/resources/mcap/convert_a/rewriter_a_0.mcap")).unwrap();
+    let bag = Bag::open(shared(
+        "rosbag2/rosbag2_py/test/resources/mcap/convert_a/rewriter_a_0.mcap",
+    ))
+    .unwrap();
     assert!(warned(&bag, "a_empty"));
-    assert_eq!(read_counts(&bag), BTreeMap::from([("b_basictypes".to_string(), 50)]));
+    assert_eq!(
+        read_counts(&bag),
+        BTreeMap::from([("b_basictypes".to_string(), 50)])
+    );
 }
 
 #[test]
@@ -136,13 +165,19 @@ fn service_schemas_are_skipped_and_the_rest_read() {
     let counts = read_counts(&bag);
     assert_eq!(counts.get("/test_topic1"), Some(&1));
     assert_eq!(counts.get("/test_topic2"), Some(&1));
-    let only = Bag::open(shared("rosbag2/rosbag2_cpp/test/rosbag2_cpp/bags/only_services.mcap")).unwrap();
+    let only = Bag::open(shared(
+        "rosbag2/rosbag2_cpp/test/rosbag2_cpp/bags/only_services.mcap",
+    ))
+    .unwrap();
     assert!(warned(&only, "/add_two_ints/_service_event"));
 }
 
 #[test]
 fn duplicate_msg_sections_and_empty_channels() {
-    let bag = Bag::open(shared("rosbag2/rosbag2_py/test/resources/mcap/talker/talker.mcap")).unwrap();
+    let bag = Bag::open(shared(
+        "rosbag2/rosbag2_py/test/resources/mcap/talker/talker.mcap",
+    ))
+    .unwrap();
     assert!(bag.warnings().is_empty(), "{:?}", bag.warnings());
     let counts = read_counts(&bag);
     assert_eq!(counts.get("/topic"), Some(&10));
@@ -152,19 +187,31 @@ fn duplicate_msg_sections_and_empty_channels() {
 
 #[test]
 fn type_name_without_msg_part() {
-    let bag = Bag::open(shared("rosbag2/rosbag2_transport/test/resources/mcap/test_bag_for_seek/test_bag_for_seek_0.mcap")).unwrap();
-    assert_eq!(bag.topic("topic1").unwrap().type_name, "test_msgs/BasicTypes");
+    let bag = Bag::open(shared(
+        "rosbag2/rosbag2_transport/test/resources/mcap/test_bag_for_seek/test_bag_for_seek_0.mcap",
+    ))
+    .unwrap();
+    assert_eq!(
+        bag.topic("topic1").unwrap().type_name,
+        "test_msgs/BasicTypes"
+    );
     assert_eq!(read_counts(&bag).get("topic1"), Some(&5));
 }
 
 /// Decoded messages keyed so that file order does not matter: (topic, time, json).
 fn decoded(bag: &Bag, topics: &[String]) -> Vec<(String, u64, String)> {
     let mut out = Vec::new();
-    bag.read(&Filter { topics: Some(topics.to_vec()), ..Filter::default() }, |m| {
-        let j = m.decode()?.to_json(soccerdata::bag::BytesAs::Digest);
-        out.push((m.topic.name.clone(), m.log_time, j.to_string()));
-        Ok::<_, BagError>(Flow::Continue)
-    })
+    bag.read(
+        &Filter {
+            topics: Some(topics.to_vec()),
+            ..Filter::default()
+        },
+        |m| {
+            let j = m.decode()?.to_json(soccerdata::bag::BytesAs::Digest);
+            out.push((m.topic.name.clone(), m.log_time, j.to_string()));
+            Ok::<_, BagError>(Flow::Continue)
+        },
+    )
     .unwrap();
     out.sort();
     out
@@ -190,7 +237,10 @@ fn cleanly_decodable(bag: &Bag) -> Vec<String> {
 #[test]
 fn a_definition_that_does_not_fit_the_payload_is_an_error() {
     // talker.db3 carries placeholder definitions (`uint8 level` for rcl_interfaces/msg/Log).
-    let bag = Bag::open(shared("rosbag2/rosbag2_py/test/resources/sqlite3/talker/talker.db3")).unwrap();
+    let bag = Bag::open(shared(
+        "rosbag2/rosbag2_py/test/resources/sqlite3/talker/talker.db3",
+    ))
+    .unwrap();
     let mut errors = Vec::new();
     bag.read(&Filter::topics(["/rosout"]), |m| {
         errors.push(m.decode().unwrap_err().to_string());
@@ -198,7 +248,11 @@ fn a_definition_that_does_not_fit_the_payload_is_an_error() {
     })
     .unwrap();
     assert_eq!(errors.len(), 10);
-    assert!(errors[0].contains("/rosout") && errors[0].contains("does not match"), "{}", errors[0]);
+    assert!(
+        errors[0].contains("/rosout") && errors[0].contains("does not match"),
+        "{}",
+        errors[0]
+    );
 }
 
 #[test]
@@ -215,7 +269,10 @@ fn every_db3_twin_decodes_like_its_mcap() {
             if p.extension().is_none_or(|e| e != "db3") {
                 continue;
             }
-            let s = p.to_string_lossy().replace("/sqlite3/", "/mcap/").replace(".db3", ".mcap");
+            let s = p
+                .to_string_lossy()
+                .replace("/sqlite3/", "/mcap/")
+                .replace(".db3", ".mcap");
             let twin = Path::new(&s);
             if !twin.exists() {
                 continue;

@@ -212,7 +212,10 @@ impl DecodePlan {
         let mut steps = Vec::with_capacity(parts.len());
         let mut s = 0;
         for (i, part) in parts.iter().enumerate() {
-            let fi = self.structs[s].fields.iter().position(|f| f.name == *part)?;
+            let fi = self.structs[s]
+                .fields
+                .iter()
+                .position(|f| f.name == *part)?;
             steps.push((s, fi));
             match (self.structs[s].fields[fi].kind, i + 1 == parts.len()) {
                 (Kind::Struct(next), false) => s = next,
@@ -265,7 +268,10 @@ impl DecodePlan {
                         }
                         Some(Value::Array(a)) => a.iter().cloned().map(Some).collect(),
                         Some(other) => {
-                            return Err(err(out, format!("`{}` needs an array, got {other:?}", f.name)))
+                            return Err(err(
+                                out,
+                                format!("`{}` needs an array, got {other:?}", f.name),
+                            ))
                         }
                     };
                     let n = match arity {
@@ -327,9 +333,15 @@ impl DecodePlan {
             Primitive::Byte | Primitive::Char | Primitive::UInt8 | Primitive::Int8 => {
                 out.push(as_i128(value) as u8)
             }
-            Primitive::Int16 | Primitive::UInt16 => out.extend((as_i128(value) as u16).to_le_bytes()),
-            Primitive::Int32 | Primitive::UInt32 => out.extend((as_i128(value) as u32).to_le_bytes()),
-            Primitive::Int64 | Primitive::UInt64 => out.extend((as_i128(value) as u64).to_le_bytes()),
+            Primitive::Int16 | Primitive::UInt16 => {
+                out.extend((as_i128(value) as u16).to_le_bytes())
+            }
+            Primitive::Int32 | Primitive::UInt32 => {
+                out.extend((as_i128(value) as u32).to_le_bytes())
+            }
+            Primitive::Int64 | Primitive::UInt64 => {
+                out.extend((as_i128(value) as u64).to_le_bytes())
+            }
             Primitive::Float32 => out.extend((as_f64(value) as f32).to_le_bytes()),
             Primitive::Float64 => out.extend(as_f64(value).to_le_bytes()),
             Primitive::String | Primitive::WString => {
@@ -441,7 +453,10 @@ macro_rules! read_num {
         fn $name(&mut self) -> Result<$t, CdrError> {
             const N: usize = std::mem::size_of::<$t>();
             self.align(N);
-            let bytes: [u8; N] = self.take(N)?.try_into().map_err(|_| self.err("short read"))?;
+            let bytes: [u8; N] = self
+                .take(N)?
+                .try_into()
+                .map_err(|_| self.err("short read"))?;
             Ok(if self.big_endian {
                 <$t>::from_be_bytes(bytes)
             } else {
@@ -769,8 +784,8 @@ impl Projection {
                 }
             }
         }
-        for s in 0..n {
-            let Some(p) = program_of[s] else { continue };
+        for (s, prog) in program_of.iter().enumerate() {
+            let Some(p) = *prog else { continue };
             let steps = plan.structs[s]
                 .fields
                 .iter()
@@ -1030,7 +1045,8 @@ mod tests {
     fn projection_matches_tree() {
         let plan = DecodePlan::compile(&registry(), "t/M").unwrap();
         let data = sample();
-        let p = Projection::new(&plan, &["header.stamp.sec", "names", "xs", "blob", "pair"]).unwrap();
+        let p =
+            Projection::new(&plan, &["header.stamp.sec", "names", "xs", "blob", "pair"]).unwrap();
         let mut out = p.output();
         p.extract(&data, &mut out).unwrap();
         assert_eq!(out.ints(0), &[7]);
@@ -1054,7 +1070,8 @@ mod tests {
     #[test]
     fn big_endian() {
         let mut r = Registry::default();
-        r.add_msg_text("t/B", "uint8 a\nfloat64 b\nstring c\n").unwrap();
+        r.add_msg_text("t/B", "uint8 a\nfloat64 b\nstring c\n")
+            .unwrap();
         let plan = DecodePlan::compile(&r, "t/B").unwrap();
         let mut d = vec![0, 0, 0, 0, 9, 0, 0, 0, 0, 0, 0, 0];
         d.extend(2.5f64.to_be_bytes());

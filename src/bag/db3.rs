@@ -117,7 +117,13 @@ impl Db3File {
                 .prepare("SELECT topic_type, encoding, encoded_message_definition FROM message_definitions")
                 .map_err(sql)?;
             let rows = st
-                .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?)))
+                .query_map([], |r| {
+                    Ok((
+                        r.get::<_, String>(0)?,
+                        r.get::<_, String>(1)?,
+                        r.get::<_, String>(2)?,
+                    ))
+                })
                 .map_err(sql)?;
             for row in rows {
                 let (ty, enc, text) = row.map_err(sql)?;
@@ -197,11 +203,15 @@ impl Db3File {
             if !ids.contains(&topic) || !filter.contains_time(t) {
                 continue;
             }
-            let data = row.get_ref(3).map_err(sql)?.as_blob().map_err(|e| BagError::Corrupt {
-                path: self.path.clone(),
-                offset: id as u64,
-                reason: format!("message row {id}: {e}"),
-            })?;
+            let data = row
+                .get_ref(3)
+                .map_err(sql)?
+                .as_blob()
+                .map_err(|e| BagError::Corrupt {
+                    path: self.path.clone(),
+                    offset: id as u64,
+                    reason: format!("message row {id}: {e}"),
+                })?;
             let flow = visit(RawMessage {
                 channel: topic,
                 log_time: t,

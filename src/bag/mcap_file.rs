@@ -96,7 +96,10 @@ impl McapFile {
             }
             Ok(_) => file.discover()?,
             Err(e) => {
-                tracing::debug!("{}: summary unreadable ({e}), reading linearly", path.display());
+                tracing::debug!(
+                    "{}: summary unreadable ({e}), reading linearly",
+                    path.display()
+                );
                 file.discover()?;
             }
         }
@@ -137,9 +140,11 @@ impl McapFile {
         let end = walk(&self.path, &self.map, &mut |_, rec| {
             match rec {
                 Record::Schema { header, data } => {
-                    schemas
-                        .entry(header.id)
-                        .or_insert((header.name, header.encoding, data.into_owned()));
+                    schemas.entry(header.id).or_insert((
+                        header.name,
+                        header.encoding,
+                        data.into_owned(),
+                    ));
                 }
                 Record::Channel(ch) => {
                     channels.entry(ch.id).or_insert(ch);
@@ -347,6 +352,14 @@ fn walk(
                     left - RECORD_PREFIX
                 )
             };
+            // A recorder killed mid-chunk leaves the chunk's first records intact: keep them.
+            if buf[pos] == records::op::CHUNK && left > RECORD_PREFIX {
+                if let Flow::Stop =
+                    walk_unfinished_chunk(&buf[pos + RECORD_PREFIX..], pos as u64, visit)?
+                {
+                    return Ok(WalkEnd::Complete);
+                }
+            }
             return Ok(WalkEnd::Truncated {
                 offset: pos as u64,
                 reason,
@@ -387,6 +400,58 @@ fn walk(
             }
         }
     }
+}
+
+/// The complete records at the start of a chunk cut short by the end of the file.
+fn walk_unfinished_chunk(
+    partial: &[u8],
+    offset: u64,
+    visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
+) -> Result<Flow, BagError> {
+    let Some((compression, data)) = unfinished_chunk_parts(partial) else {
+        return Ok(Flow::Continue);
+    };
+    let plain: Cow<'_, [u8]> = match compression {
+        "" => Cow::Borrowed(data),
+        "zstd" | "lz4" => {
+            let mut buf = Vec::new();
+            // Whatever decompresses before the cut is kept; the error at the cut is expected.
+            let _ = if compression == "zstd" {
+                zstd::stream::read::Decoder::with_buffer(data)
+                    .and_then(|mut d| d.read_to_end(&mut buf))
+            } else {
+                lz4::Decoder::new(data).and_then(|mut d| d.read_to_end(&mut buf))
+            };
+            Cow::Owned(buf)
+        }
+        _ => return Ok(Flow::Continue),
+    };
+    let mut pos = 0;
+    while let Some((op, body)) = record_at(&plain, pos) {
+        pos += RECORD_PREFIX + body.len();
+        let Ok(rec) = mcap::read::parse_record(op, body) else {
+            break;
+        };
+        if let Flow::Stop = visit(offset, rec)? {
+            return Ok(Flow::Stop);
+        }
+    }
+    Ok(Flow::Continue)
+}
+
+/// Compression and the records bytes present of a chunk body cut short.
+fn unfinished_chunk_parts(body: &[u8]) -> Option<(&str, &[u8])> {
+    // start time, end time, uncompressed size (u64 each), uncompressed crc (u32)
+    let mut at = 8 * 3 + 4;
+    let name_len = u32::from_le_bytes(body.get(at..at + 4)?.try_into().ok()?) as usize;
+    at += 4;
+    let name = std::str::from_utf8(body.get(at..at.checked_add(name_len)?)?).ok()?;
+    at += name_len;
+    let size = u64::from_le_bytes(body.get(at..at + 8)?.try_into().ok()?);
+    at += 8;
+    let rest = body.get(at..)?;
+    let end = rest.len().min(usize::try_from(size).unwrap_or(usize::MAX));
+    Some((name, &rest[..end]))
 }
 
 /// Walks the records inside one decompressed chunk; `offset` is the chunk's in the file.
@@ -435,7 +500,9 @@ fn decompress_chunk<'a>(
         c @ ("zstd" | "lz4") => {
             let mut buf = Vec::new();
             // Reserve what the input could plausibly expand to, not what a header claims.
-            let plausible = (data.len() as u64).saturating_mul(32).saturating_add(1 << 16);
+            let plausible = (data.len() as u64)
+                .saturating_mul(32)
+                .saturating_add(1 << 16);
             buf.reserve(size.min(plausible) as usize);
             let limit = size.saturating_add(1);
             let read = if c == "zstd" {

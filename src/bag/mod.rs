@@ -20,7 +20,9 @@ use std::sync::Arc;
 pub use cdr::{BytesAs, CdrError, DecodePlan, Extracted, Projection, Slot, Value};
 pub use error::BagError;
 pub use mcap_file::{Flow, McapFile, WalkEnd};
-pub use msgdef::{normalize_type_name, parse_msg, Arity, Field, FieldType, MsgDef, Primitive, Registry};
+pub use msgdef::{
+    normalize_type_name, parse_msg, Arity, Field, FieldType, MsgDef, Primitive, Registry,
+};
 pub use msglib::MsgLibrary;
 pub use rosbag2::Metadata;
 
@@ -51,7 +53,10 @@ impl ChannelSpec {
         }
     }
 
-    fn from_records(ch: &mcap::records::Channel, schema: Option<&(String, String, Vec<u8>)>) -> Self {
+    fn from_records(
+        ch: &mcap::records::Channel,
+        schema: Option<&(String, String, Vec<u8>)>,
+    ) -> Self {
         let (type_name, schema_encoding, data) = match schema {
             Some((n, e, d)) => (n.clone(), e.clone(), Arc::from(&d[..])),
             None => (String::new(), String::new(), Arc::from(&[][..])),
@@ -160,7 +165,10 @@ impl<'a> Message<'a> {
     /// A payload with bytes left over after the last field (beyond alignment padding) is an
     /// error too: the definition does not describe it, and its reading would be wrong.
     pub fn decode(&self) -> Result<Value<'a>, BagError> {
-        let (value, used) = self.plan().decode_counted(self.data).map_err(|e| self.error(e))?;
+        let (value, used) = self
+            .plan()
+            .decode_counted(self.data)
+            .map_err(|e| self.error(e))?;
         let left = self.data.len() - used;
         if left >= 8 {
             return Err(self.error(CdrError {
@@ -187,8 +195,8 @@ impl<'a> Message<'a> {
 
 /// The storage of one file of a bag.
 enum Storage {
-    Mcap(McapFile),
-    Db3(db3::Db3File),
+    Mcap(Box<McapFile>),
+    Db3(Box<db3::Db3File>),
 }
 
 struct BagFile {
@@ -238,8 +246,7 @@ impl Bag {
         for file in files {
             let storage = open_storage(&file)?;
             let mut topic_of = BTreeMap::new();
-            let (channels, counts): (Vec<(u16, ChannelSpec)>, BTreeMap<u16, u64>) = match &storage
-            {
+            let (channels, counts): (Vec<(u16, ChannelSpec)>, BTreeMap<u16, u64>) = match &storage {
                 Storage::Mcap(m) => {
                     if let Some(r) = &m.recovery {
                         bag.warn(format!(
@@ -381,7 +388,11 @@ impl Bag {
             match &f.storage {
                 Storage::Mcap(m) => {
                     for c in &m.stats.compressions {
-                        out.insert(if c.is_empty() { "none".to_string() } else { c.clone() });
+                        out.insert(if c.is_empty() {
+                            "none".to_string()
+                        } else {
+                            c.clone()
+                        });
                     }
                     if m.stats.compressions.is_empty() {
                         out.insert("unchunked".to_string());
@@ -464,7 +475,7 @@ impl Bag {
 fn open_storage(file: &Path) -> Result<Storage, BagError> {
     let ext = file.extension().and_then(|e| e.to_str()).unwrap_or("");
     if ext == "db3" {
-        return Ok(Storage::Db3(db3::Db3File::open(file)?));
+        return Ok(Storage::Db3(Box::new(db3::Db3File::open(file)?)));
     }
     let mut head = [0u8; 16];
     let n = {
@@ -479,9 +490,9 @@ fn open_storage(file: &Path) -> Result<Storage, BagError> {
         })?
     };
     if head[..n].starts_with(b"SQLite format 3\0") {
-        return Ok(Storage::Db3(db3::Db3File::open(file)?));
+        return Ok(Storage::Db3(Box::new(db3::Db3File::open(file)?)));
     }
-    Ok(Storage::Mcap(McapFile::open(file)?))
+    Ok(Storage::Mcap(Box::new(McapFile::open(file)?)))
 }
 
 /// The decode plan for an MCAP channel from the schema stored with it.
@@ -504,7 +515,8 @@ fn plan_from_schema(spec: &ChannelSpec) -> Result<Arc<DecodePlan>, String> {
             spec.schema_encoding
         ));
     }
-    let text = std::str::from_utf8(&spec.schema).map_err(|_| "the schema is not UTF-8".to_string())?;
+    let text =
+        std::str::from_utf8(&spec.schema).map_err(|_| "the schema is not UTF-8".to_string())?;
     if text.lines().any(|l| l.trim() == "---") {
         return Err("the schema is .srv text (request --- response), not a message".into());
     }

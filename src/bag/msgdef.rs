@@ -176,7 +176,9 @@ impl Registry {
                 }
                 return Err(BagError::Schema {
                     type_name: root.to_string(),
-                    reason: format!("expected `MSG: pkg/Type` after a separator, found `{trimmed}`"),
+                    reason: format!(
+                        "expected `MSG: pkg/Type` after a separator, found `{trimmed}`"
+                    ),
                 });
             }
             body.push_str(line);
@@ -237,7 +239,10 @@ pub fn parse_msg(name: &str, text: &str) -> Result<MsgDef, BagError> {
             continue;
         }
         if name_token.starts_with('#') {
-            return Err(err(i + 1, format!("field of type `{type_token}` has no name")));
+            return Err(err(
+                i + 1,
+                format!("field of type `{type_token}` has no name"),
+            ));
         }
         if !name_token
             .chars()
@@ -321,11 +326,7 @@ mod tests {
         assert_eq!(
             summary,
             vec![
-                (
-                    "a",
-                    FieldType::Primitive(Primitive::Int32),
-                    Arity::Fixed(3)
-                ),
+                ("a", FieldType::Primitive(Primitive::Int32), Arity::Fixed(3)),
                 (
                     "names",
                     FieldType::Primitive(Primitive::String),

@@ -113,9 +113,15 @@ fn scan(dir: &Path, out: &mut Vec<(String, PathBuf)>) {
         if path.extension().is_none_or(|e| e != "msg") {
             continue;
         }
-        let ty = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+        let ty = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or_default();
         let mut parent = path.parent();
-        if parent.and_then(|p| p.file_name()).is_some_and(|n| n == "msg") {
+        if parent
+            .and_then(|p| p.file_name())
+            .is_some_and(|n| n == "msg")
+        {
             parent = parent.and_then(|p| p.parent());
         }
         if let Some(pkg) = parent.and_then(|p| p.file_name()).and_then(|s| s.to_str()) {

@@ -89,6 +89,9 @@ impl Metadata {
 
     /// The storage files, in order.
     pub fn files(&self, dir: &Path) -> Vec<PathBuf> {
-        self.relative_file_paths.iter().map(|f| dir.join(f)).collect()
+        self.relative_file_paths
+            .iter()
+            .map(|f| dir.join(f))
+            .collect()
     }
 }

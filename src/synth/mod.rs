@@ -102,6 +102,9 @@ pub struct FixtureArgs {
     pub truncate: Option<u64>,
     #[arg(long, value_enum, default_value_t = ChunkCompression::None)]
     pub compression: ChunkCompression,
+    /// Write messages outside chunks (no chunk indexes, no compression).
+    #[arg(long)]
+    pub no_chunks: bool,
     /// Uncompressed chunk size in bytes (rosbag2's default is 768 KiB).
     #[arg(long, default_value_t = 786_432)]
     pub chunk_size: u64,
@@ -201,9 +204,15 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
     let mut command_lib = lib.clone();
     let variant = match args.command_layout {
         CommandLayout::Y2024 => None,
-        CommandLayout::Y2025 => Some(include_str!("../../schemas/variants/bitbots_msgs/JointCommand.2025-01.msg")),
-        CommandLayout::Y2026 => Some(include_str!("../../schemas/variants/bitbots_msgs/JointCommand.2026-04.msg")),
-        CommandLayout::Head => Some(include_str!("../../schemas/variants/bitbots_msgs/JointCommand.head.msg")),
+        CommandLayout::Y2025 => Some(include_str!(
+            "../../schemas/variants/bitbots_msgs/JointCommand.2025-01.msg"
+        )),
+        CommandLayout::Y2026 => Some(include_str!(
+            "../../schemas/variants/bitbots_msgs/JointCommand.2026-04.msg"
+        )),
+        CommandLayout::Head => Some(include_str!(
+            "../../schemas/variants/bitbots_msgs/JointCommand.head.msg"
+        )),
     };
     if let Some(text) = variant {
         command_lib = MsgLibrary::with_paths(&[]);
@@ -221,6 +230,7 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
             ChunkCompression::Lz4 => Some(mcap::Compression::Lz4),
         })
         .chunk_size(Some(args.chunk_size))
+        .use_chunks(!args.no_chunks)
         .create(BufWriter::new(file))?;
 
     let camera_topic = match args.images {
@@ -232,27 +242,52 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         _ => "sensor_msgs/msg/Image",
     };
     let streams: Vec<(Stream, &str, &str, &MsgLibrary)> = vec![
-        (Stream::TfStatic, "/tf_static", "tf2_msgs/msg/TFMessage", &lib),
-        (Stream::JointStates, "/joint_states", "sensor_msgs/msg/JointState", &lib),
+        (
+            Stream::TfStatic,
+            "/tf_static",
+            "tf2_msgs/msg/TFMessage",
+            &lib,
+        ),
+        (
+            Stream::JointStates,
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            &lib,
+        ),
         (Stream::Imu, "/imu/data", "sensor_msgs/msg/Imu", &lib),
-        (Stream::BodyCommand, &args.command_topic, command_type, &command_lib),
+        (
+            Stream::BodyCommand,
+            &args.command_topic,
+            command_type,
+            &command_lib,
+        ),
         (Stream::Tf, "/tf", "tf2_msgs/msg/TFMessage", &lib),
         (Stream::Camera, camera_topic, camera_type, &lib),
-        (Stream::GameState, "/gamestate", "game_controller_hl_interfaces/msg/GameState", &lib),
+        (
+            Stream::GameState,
+            "/gamestate",
+            "game_controller_hl_interfaces/msg/GameState",
+            &lib,
+        ),
     ];
     let mut channels = BTreeMap::new();
     let mut plans = BTreeMap::new();
     let mut counts = BTreeMap::new();
     for (stream, topic, ty, l) in &streams {
         let used = events.iter().any(|e| {
-            e.stream == *stream || (*stream == Stream::BodyCommand && e.stream == Stream::HeadCommand)
+            e.stream == *stream
+                || (*stream == Stream::BodyCommand && e.stream == Stream::HeadCommand)
         });
         if !used {
             continue;
         }
         let text = l.schema_text(ty)?;
         let schema = writer.add_schema(ty, "ros2msg", text.as_bytes())?;
-        let durability = if matches!(stream, Stream::TfStatic | Stream::GameState) { 1 } else { 2 };
+        let durability = if matches!(stream, Stream::TfStatic | Stream::GameState) {
+            1
+        } else {
+            2
+        };
         let qos = format!(
             "- history: 3\n  depth: 0\n  reliability: 1\n  durability: {durability}\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
         );
@@ -336,7 +371,7 @@ fn schedule(args: &FixtureArgs) -> Vec<Event> {
         log_ns: start + 66_000,
     });
     for (stream, rate) in rates {
-        if !(rate > 0.0) {
+        if rate.is_nan() || rate <= 0.0 {
             continue;
         }
         let n = (args.duration * rate).floor() as u64;
@@ -421,7 +456,11 @@ fn transform<'a>(stamp: u64, parent: &'a str, child: &'a str, z: f64, q: [f64; 4
             Value::Struct(vec![
                 (
                     "translation",
-                    Value::Struct(vec![("x", Value::Float(0.0)), ("y", Value::Float(0.0)), ("z", Value::Float(z))]),
+                    Value::Struct(vec![
+                        ("x", Value::Float(0.0)),
+                        ("y", Value::Float(0.0)),
+                        ("z", Value::Float(z)),
+                    ]),
                 ),
                 ("rotation", quaternion(q)),
             ]),
@@ -443,8 +482,20 @@ fn encode_event(
         Stream::TfStatic => Value::Struct(vec![(
             "transforms",
             Value::Array(vec![
-                transform(e.stamp_ns, "base_link", "imu_frame", 0.05, [0.0, 0.0, 0.0, 1.0]),
-                transform(e.stamp_ns, "head", "camera", 0.04, [0.0, 0.05, 0.0, 0.99875]),
+                transform(
+                    e.stamp_ns,
+                    "base_link",
+                    "imu_frame",
+                    0.05,
+                    [0.0, 0.0, 0.0, 1.0],
+                ),
+                transform(
+                    e.stamp_ns,
+                    "head",
+                    "camera",
+                    0.04,
+                    [0.0, 0.05, 0.0, 0.99875],
+                ),
             ]),
         )]),
         Stream::JointStates => {
@@ -461,7 +512,10 @@ fn encode_event(
             let (roll, pitch) = motion.roll_pitch(t);
             Value::Struct(vec![
                 ("header", header(e.stamp_ns, "imu_frame")),
-                ("orientation", quaternion(quaternion_from_roll_pitch(roll, pitch))),
+                (
+                    "orientation",
+                    quaternion(quaternion_from_roll_pitch(roll, pitch)),
+                ),
                 (
                     "linear_acceleration",
                     Value::Struct(vec![("z", Value::Float(9.81))]),
@@ -481,7 +535,10 @@ fn encode_event(
                 ("header", header(e.stamp_ns, "")),
                 ("from_hcm", Value::Bool(false)),
                 ("joint_names", names(&joints)),
-                ("positions", floats(joints.iter().map(|&j| motion.command(j, t)))),
+                (
+                    "positions",
+                    floats(joints.iter().map(|&j| motion.command(j, t))),
+                ),
                 ("velocities", minus_one()),
                 ("accelerations", minus_one()),
                 ("max_currents", minus_one()),
@@ -498,7 +555,13 @@ fn encode_event(
             Value::Struct(vec![(
                 "transforms",
                 Value::Array(vec![
-                    transform(e.stamp_ns, "odom", "base_footprint", 0.0, [0.0, 0.0, 0.0, 1.0]),
+                    transform(
+                        e.stamp_ns,
+                        "odom",
+                        "base_footprint",
+                        0.0,
+                        [0.0, 0.0, 0.0, 1.0],
+                    ),
                     transform(e.stamp_ns, "base_link", "base_footprint", -0.42, inv),
                     transform(e.stamp_ns, "neck", "head", 0.05, [0.0, 0.2955, 0.0, 0.9553]),
                 ]),
@@ -508,7 +571,10 @@ fn encode_event(
             paint_frame(e.k, frame);
             if args.images == ImageKind::Jpeg {
                 jpeg.clear();
-                let rgb: Vec<u8> = frame.chunks_exact(3).flat_map(|p| [p[2], p[1], p[0]]).collect();
+                let rgb: Vec<u8> = frame
+                    .chunks_exact(3)
+                    .flat_map(|p| [p[2], p[1], p[0]])
+                    .collect();
                 image::codecs::jpeg::JpegEncoder::new_with_quality(&mut *jpeg, 85).encode(
                     &rgb,
                     RAW_WIDTH,
@@ -517,7 +583,10 @@ fn encode_event(
                 )?;
                 Value::Struct(vec![
                     ("header", header(e.stamp_ns, "camera_optical_frame")),
-                    ("format", Value::String(Cow::Borrowed("bgr8; jpeg compressed bgr8"))),
+                    (
+                        "format",
+                        Value::String(Cow::Borrowed("bgr8; jpeg compressed bgr8")),
+                    ),
                     ("data", Value::Bytes(jpeg)),
                 ])
             } else {

@@ -26,7 +26,9 @@ pub fn json_diff(path: &str, a: &J, b: &J) -> Option<String> {
     match (a, b) {
         (J::Number(x), J::Number(y)) => {
             let same = if x.is_f64() || y.is_f64() {
-                x.is_f64() && y.is_f64() && x.as_f64().map(f64::to_bits) == y.as_f64().map(f64::to_bits)
+                x.is_f64()
+                    && y.is_f64()
+                    && x.as_f64().map(f64::to_bits) == y.as_f64().map(f64::to_bits)
             } else {
                 x == y
             };
