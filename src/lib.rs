@@ -17,5 +17,9 @@
 
 pub mod bag;
 pub mod bench;
+pub mod import;
 pub mod joints;
+pub mod recording;
+pub mod resample;
+pub mod store;
 pub mod synth;

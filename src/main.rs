@@ -46,6 +46,8 @@ enum Command {
         #[arg(long = "msg-path")]
         msg_path: Vec<PathBuf>,
     },
+    /// Imports bags into a dataset: causally resampled, Parquet shards or SQLite.
+    Import(ImportArgs),
     /// Writes a deterministic Bit-Bots-shaped bag (for tests, benchmarks and the sample).
     Fixture(soccerdata::synth::FixtureArgs),
     /// Benchmarks (figures on stdout, never asserted).
@@ -53,6 +55,55 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+}
+
+#[derive(clap::Args)]
+struct ImportArgs {
+    /// Bags: .mcap files, .db3 files or rosbag2 directories.
+    #[arg(required = true)]
+    bags: Vec<PathBuf>,
+    /// A shipped profile (bit-bots, generic-ros2) or a profile .toml file.
+    #[arg(long)]
+    profile: String,
+    /// The dataset: a directory (parquet) or a file (sqlite).
+    #[arg(short, long)]
+    output: PathBuf,
+    #[arg(long, value_enum, default_value_t = soccerdata::store::Format::Parquet)]
+    format: soccerdata::store::Format,
+    /// Re-import bags already in the dataset.
+    #[arg(long)]
+    force: bool,
+    /// Import only part K of N of the bag list (1-based), for independent parallel jobs.
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+    #[arg(long, default_value_t = 90)]
+    jpeg_quality: u8,
+    /// Leave camera frames out.
+    #[arg(long)]
+    no_images: bool,
+    /// Event or location recorded with each recording (e.g. RoboCup2024).
+    #[arg(long)]
+    location: Option<String>,
+    /// Messages older than the newest by more than this are dropped (milliseconds).
+    #[arg(long, default_value_t = 500)]
+    reorder_window_ms: u64,
+    /// A backwards clock jump larger than this splits the recording (milliseconds).
+    #[arg(long, default_value_t = 1000)]
+    split_jump_ms: u64,
+    #[arg(long = "msg-path")]
+    msg_path: Vec<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 2/8")?;
+    let k: usize = k.parse().map_err(|_| "K is not a number")?;
+    let n: usize = n.parse().map_err(|_| "N is not a number")?;
+    if n == 0 || k == 0 || k > n {
+        return Err(format!("shard {k}/{n}: need 1 <= K <= N"));
+    }
+    Ok((k, n))
 }
 
 #[derive(Subcommand)]
@@ -107,6 +158,7 @@ fn run(cli: Cli) -> Result<i32> {
             bytes,
             msg_path,
         } => cat(bag, topic, limit, bytes, msg_path),
+        Command::Import(args) => import(args),
         Command::Fixture(args) => {
             let report = soccerdata::synth::write_fixture(&args)
                 .with_context(|| format!("writing {}", args.output.display()))?;
@@ -251,4 +303,72 @@ fn cat(
     })?;
     out.flush()?;
     Ok(0)
+}
+
+fn import(args: ImportArgs) -> Result<i32> {
+    use soccerdata::import::{batch, ImportOptions, ImportProfile};
+    let profile = ImportProfile::load(&args.profile)?;
+    let options = ImportOptions {
+        images: !args.no_images,
+        reorder_window_ns: args.reorder_window_ms as i64 * 1_000_000,
+        split_jump_ns: args.split_jump_ms as i64 * 1_000_000,
+        jpeg_quality: args.jpeg_quality,
+        msg_paths: args.msg_path.clone(),
+        location: args.location.clone(),
+    };
+    let bags = match args.shard {
+        Some((k, n)) => batch::shard(&args.bags, k, n),
+        None => args.bags.clone(),
+    };
+    let store = soccerdata::store::create(&args.output, args.format, args.jpeg_quality)
+        .with_context(|| format!("opening dataset {}", args.output.display()))?;
+    let progress = indicatif::MultiProgress::new();
+    let outcomes = batch::import_all(
+        &bags,
+        &profile,
+        &options,
+        store.as_ref(),
+        args.force,
+        &progress,
+    );
+    let failed = outcomes.iter().filter(|o| o.status == "failed").count();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&outcomes)?);
+    } else {
+        for o in &outcomes {
+            match o.status {
+                "imported" => {
+                    for r in &o.recordings {
+                        let rep = &r.report;
+                        println!(
+                            "imported {} -> {}: {:.1} s, {} ticks, {} frames, IMU from {}, {} reordered, {} late dropped, {} clock jumps",
+                            o.bag.display(), r.name, rep.duration_s, r.ticks, r.frames, rep.imu_source,
+                            rep.anomalies.reordered, rep.anomalies.late_dropped, rep.anomalies.clock_jumps
+                        );
+                        for w in &rep.warnings {
+                            println!("  warning: {w}");
+                        }
+                    }
+                }
+                "skipped" => println!(
+                    "skipped {}: {}",
+                    o.bag.display(),
+                    o.reason.as_deref().unwrap_or("")
+                ),
+                _ => println!(
+                    "FAILED {}: {}",
+                    o.bag.display(),
+                    o.reason.as_deref().unwrap_or("")
+                ),
+            }
+        }
+        println!(
+            "{} imported, {} skipped, {} failed -> {}",
+            outcomes.iter().filter(|o| o.status == "imported").count(),
+            outcomes.iter().filter(|o| o.status == "skipped").count(),
+            failed,
+            args.output.display()
+        );
+    }
+    Ok(if failed > 0 { 2 } else { 0 })
 }

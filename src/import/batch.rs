@@ -1,0 +1,209 @@
+//! Importing many bags into one dataset: in parallel, each bag atomic, failures named and
+//! the rest imported; with progress bars on stderr.
+
+use std::path::{Path, PathBuf};
+
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use super::{content_hash, frames, resample, ImportError, ImportOptions, ImportProfile};
+use crate::bag::{Bag, OpenOptions};
+use crate::recording::ImportReport;
+use crate::store::{DatasetWriter, RecordingWriter};
+
+/// What happened to one bag.
+#[derive(Debug, Clone, Serialize)]
+pub struct BagOutcome {
+    pub bag: PathBuf,
+    /// `imported`, `skipped` (already in the dataset) or `failed`.
+    pub status: &'static str,
+    pub recordings: Vec<RecordingOutcome>,
+    /// Why it failed, or which recording already holds it.
+    pub reason: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingOutcome {
+    pub name: String,
+    pub ticks: usize,
+    pub frames: usize,
+    pub report: ImportReport,
+}
+
+/// Splits a list of bags across `n` independent jobs: job `k` (1-based) takes every n-th.
+pub fn shard(bags: &[PathBuf], k: usize, n: usize) -> Vec<PathBuf> {
+    let mut sorted = bags.to_vec();
+    sorted.sort();
+    sorted
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % n == k - 1)
+        .map(|(_, b)| b)
+        .collect()
+}
+
+fn style(template: &str) -> ProgressStyle {
+    ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar())
+}
+
+/// Imports every bag into `store`; never stops at a failed bag.
+pub fn import_all(
+    bags: &[PathBuf],
+    profile: &ImportProfile,
+    options: &ImportOptions,
+    store: &dyn DatasetWriter,
+    force: bool,
+    progress: &MultiProgress,
+) -> Vec<BagOutcome> {
+    let total_bytes: u64 = bags.iter().map(|b| dir_size(b)).sum();
+    let overall = progress.add(ProgressBar::new(total_bytes));
+    overall.set_style(style(
+        "{prefix:>8} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec} {msg}",
+    ));
+    overall.set_prefix("import");
+    // Bags run on plain threads (not rayon's): a bag waiting for the SQLite writer's lock
+    // must never sit on a rayon worker that another bag's frame conversion needs.
+    let jobs = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(bags.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(bag) = bags.get(i) else { break };
+                let bar = progress.add(ProgressBar::new(0));
+                bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} frames"));
+                bar.set_prefix("bag");
+                bar.set_message(bag.display().to_string());
+                let outcome = import_one(bag, profile, options, store, force, &bar);
+                bar.finish_and_clear();
+                overall.inc(dir_size(bag));
+                results
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push((i, outcome));
+            });
+        }
+    });
+    overall.finish_and_clear();
+    let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, o)| o).collect()
+}
+
+fn dir_size(p: &Path) -> u64 {
+    if p.is_dir() {
+        std::fs::read_dir(p)
+            .map(|d| {
+                d.flatten()
+                    .filter_map(|e| e.metadata().ok())
+                    .map(|m| m.len())
+                    .sum()
+            })
+            .unwrap_or(0)
+    } else {
+        std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)
+    }
+}
+
+fn import_one(
+    path: &Path,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+    store: &dyn DatasetWriter,
+    force: bool,
+    bar: &ProgressBar,
+) -> BagOutcome {
+    let fail = |e: ImportError| BagOutcome {
+        bag: path.to_path_buf(),
+        status: "failed",
+        recordings: Vec::new(),
+        reason: Some(e.to_string()),
+    };
+    let bag = match Bag::open_with(
+        path,
+        &OpenOptions {
+            msg_paths: options.msg_paths.clone(),
+        },
+    ) {
+        Ok(b) => b,
+        Err(e) => return fail(e.into()),
+    };
+    let (hash, bytes) = match content_hash(&bag.files()) {
+        Ok(h) => h,
+        Err(e) => return fail(e.into()),
+    };
+    if !force {
+        if let Some(name) = store.imported(&hash) {
+            return BagOutcome {
+                bag: path.to_path_buf(),
+                status: "skipped",
+                recordings: Vec::new(),
+                reason: Some(format!(
+                    "already imported as {name} (same content; --force re-imports)"
+                )),
+            };
+        }
+    }
+    match write_bag(bag, &hash, bytes, profile, options, store, force, bar) {
+        Ok(recordings) => BagOutcome {
+            bag: path.to_path_buf(),
+            status: "imported",
+            recordings,
+            reason: None,
+        },
+        Err(e) => fail(e),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_bag(
+    bag: Bag,
+    hash: &str,
+    bytes: u64,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+    store: &dyn DatasetWriter,
+    force: bool,
+    bar: &ProgressBar,
+) -> Result<Vec<RecordingOutcome>, ImportError> {
+    let mut import = resample(bag, hash, bytes, profile, options)?;
+    for e in &import.failed_segments {
+        for r in &mut import.recordings {
+            r.meta
+                .report
+                .warnings
+                .push(format!("another segment was not imported: {e}"));
+        }
+    }
+    bar.set_length(
+        import
+            .recordings
+            .iter()
+            .map(|r| r.frame_ordinals.len() as u64)
+            .sum(),
+    );
+    let encoding = store.frame_encoding();
+    let mut out = Vec::new();
+    // One recording at a time: a store may allow one open recording (SQLite's transaction).
+    for r in 0..import.recordings.len() {
+        // Only the first segment may replace an earlier import of this bag.
+        let mut writer: Box<dyn RecordingWriter + '_> =
+            store.begin(&import.recordings[r], force && r == 0)?;
+        frames(&mut import, r, encoding, |f, bytes| {
+            bar.inc(1);
+            writer.write_frame(f, bytes).map_err(ImportError::from)
+        })?;
+        let rec = &import.recordings[r];
+        writer.commit(rec)?;
+        out.push(RecordingOutcome {
+            name: rec.meta.name.clone(),
+            ticks: rec.ticks.len(),
+            frames: rec.frame_times_ns.len(),
+            report: rec.meta.report.clone(),
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,308 @@
+//! Camera frames: any recorded encoding to RGB, area-resized to the stored size, encoded.
+
+use super::ImportError;
+
+/// The stored frame size (SoccerDiffusion's): square, 480 x 480.
+pub const STORED_SIZE: u32 = 480;
+
+/// An RGB image, 3 bytes a pixel, rows packed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rgb {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+/// A recorded frame, as the message carried it.
+#[derive(Debug, Clone)]
+pub enum RecordedFrame {
+    Raw {
+        encoding: String,
+        width: u32,
+        height: u32,
+        step: u32,
+        data: Vec<u8>,
+    },
+    /// `CompressedImage`: JPEG or PNG bytes.
+    Compressed { format: String, data: Vec<u8> },
+}
+
+fn bad(reason: String) -> ImportError {
+    ImportError::Frame { reason }
+}
+
+impl RecordedFrame {
+    /// Decodes to RGB whatever the encoding.
+    pub fn to_rgb(&self) -> Result<Rgb, ImportError> {
+        match self {
+            RecordedFrame::Compressed { format, data } => {
+                let img = image::load_from_memory(data)
+                    .map_err(|e| bad(format!("CompressedImage ({format}) does not decode: {e}")))?;
+                let rgb = img.to_rgb8();
+                Ok(Rgb {
+                    width: rgb.width(),
+                    height: rgb.height(),
+                    data: rgb.into_raw(),
+                })
+            }
+            RecordedFrame::Raw {
+                encoding,
+                width,
+                height,
+                step,
+                data,
+            } => raw_to_rgb(encoding, *width, *height, *step, data),
+        }
+    }
+}
+
+/// Converts a raw `sensor_msgs/Image` payload to packed RGB.
+pub fn raw_to_rgb(
+    encoding: &str,
+    width: u32,
+    height: u32,
+    step: u32,
+    data: &[u8],
+) -> Result<Rgb, ImportError> {
+    let (w, h, step) = (width as usize, height as usize, step as usize);
+    let bpp = match encoding {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" | "8UC1" => 1,
+        "yuv422" | "uyvy" | "yuv422_yuy2" | "yuyv" => 2,
+        other => return Err(bad(format!("image encoding `{other}` is not supported"))),
+    };
+    if w == 0 || h == 0 {
+        return Err(bad(format!("empty {width}x{height} image")));
+    }
+    if step < w * bpp || data.len() < step * (h - 1) + w * bpp {
+        return Err(bad(format!(
+            "{width}x{height} {encoding} image needs step >= {} and {} bytes, has step {step} and {}",
+            w * bpp,
+            step * (h - 1) + w * bpp,
+            data.len()
+        )));
+    }
+    let mut out = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        let row = &data[y * step..y * step + w * bpp];
+        match encoding {
+            "rgb8" => out.extend_from_slice(row),
+            "bgr8" => row
+                .chunks_exact(3)
+                .for_each(|p| out.extend([p[2], p[1], p[0]])),
+            "rgba8" => row
+                .chunks_exact(4)
+                .for_each(|p| out.extend([p[0], p[1], p[2]])),
+            "bgra8" => row
+                .chunks_exact(4)
+                .for_each(|p| out.extend([p[2], p[1], p[0]])),
+            "mono8" | "8UC1" => row.iter().for_each(|&v| out.extend([v, v, v])),
+            _ => {
+                // Two pixels in four bytes: UYVY (ROS "yuv422", "uyvy") or YUYV.
+                let uyvy = matches!(encoding, "yuv422" | "uyvy");
+                for (i, q) in row.chunks_exact(4).enumerate() {
+                    let (u, y0, v, y1) = if uyvy {
+                        (q[0], q[1], q[2], q[3])
+                    } else {
+                        (q[1], q[0], q[3], q[2])
+                    };
+                    out.extend(yuv_to_rgb(y0, u, v));
+                    if 2 * i + 1 < w {
+                        out.extend(yuv_to_rgb(y1, u, v));
+                    }
+                }
+                if w % 2 == 1 && out.len() % (w * 3) != 0 {
+                    out.truncate(out.len() - out.len() % (w * 3));
+                }
+            }
+        }
+    }
+    Ok(Rgb {
+        width,
+        height,
+        data: out,
+    })
+}
+
+fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
+    let (y, u, v) = (y as f32, u as f32 - 128.0, v as f32 - 128.0);
+    let c = |x: f32| x.round().clamp(0.0, 255.0) as u8;
+    [
+        c(y + 1.402 * v),
+        c(y - 0.344_136 * u - 0.714_136 * v),
+        c(y + 1.772 * u),
+    ]
+}
+
+/// Per output index along one axis: the first source index and the weights from there.
+fn axis_weights(src: usize, dst: usize) -> Vec<(usize, Vec<f32>)> {
+    let scale = src as f64 / dst as f64;
+    (0..dst)
+        .map(|i| {
+            if scale >= 1.0 {
+                // Shrinking: average the source pixels the output pixel covers, by overlap.
+                let (a, b) = (i as f64 * scale, (i + 1) as f64 * scale);
+                let first = a.floor() as usize;
+                let last = (b.ceil() as usize).min(src);
+                let w: Vec<f32> = (first..last)
+                    .map(|s| ((b.min(s as f64 + 1.0) - a.max(s as f64)) / scale) as f32)
+                    .collect();
+                (first, w)
+            } else {
+                // Enlarging: linear interpolation between pixel centres.
+                let x = ((i as f64 + 0.5) * scale - 0.5).clamp(0.0, (src - 1) as f64);
+                let first = x.floor() as usize;
+                let f = (x - first as f64) as f32;
+                if first + 1 < src {
+                    (first, vec![1.0 - f, f])
+                } else {
+                    (first, vec![1.0])
+                }
+            }
+        })
+        .collect()
+}
+
+/// Resizes with area averaging on an axis that shrinks (linear where one grows).
+pub fn resize(img: &Rgb, width: u32, height: u32) -> Rgb {
+    if img.width == width && img.height == height {
+        return img.clone();
+    }
+    let (sw, sh, dw, dh) = (
+        img.width as usize,
+        img.height as usize,
+        width as usize,
+        height as usize,
+    );
+    let wx = axis_weights(sw, dw);
+    let wy = axis_weights(sh, dh);
+    // Horizontal pass into f32 rows, then vertical.
+    let mut tmp = vec![0f32; sh * dw * 3];
+    for y in 0..sh {
+        let src = &img.data[y * sw * 3..(y + 1) * sw * 3];
+        let dst = &mut tmp[y * dw * 3..(y + 1) * dw * 3];
+        for (x, (first, w)) in wx.iter().enumerate() {
+            let mut acc = [0f32; 3];
+            for (k, &wk) in w.iter().enumerate() {
+                let p = &src[(first + k) * 3..(first + k) * 3 + 3];
+                acc[0] += wk * p[0] as f32;
+                acc[1] += wk * p[1] as f32;
+                acc[2] += wk * p[2] as f32;
+            }
+            dst[x * 3..x * 3 + 3].copy_from_slice(&acc);
+        }
+    }
+    let mut out = vec![0u8; dh * dw * 3];
+    for (y, (first, w)) in wy.iter().enumerate() {
+        let dst = &mut out[y * dw * 3..(y + 1) * dw * 3];
+        for (i, d) in dst.iter_mut().enumerate() {
+            let mut acc = 0f32;
+            for (k, &wk) in w.iter().enumerate() {
+                acc += wk * tmp[(first + k) * dw * 3 + i];
+            }
+            *d = acc.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    Rgb {
+        width,
+        height,
+        data: out,
+    }
+}
+
+/// JPEG bytes of an RGB image.
+pub fn encode_jpeg(img: &Rgb, quality: u8) -> Result<Vec<u8>, ImportError> {
+    let mut out = Vec::with_capacity(img.data.len() / 8);
+    let enc = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
+    enc.encode(
+        &img.data,
+        img.width as u16,
+        img.height as u16,
+        jpeg_encoder::ColorType::Rgb,
+    )
+    .map_err(|e| bad(format!("JPEG encoding failed: {e}")))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn encodings_agree_on_a_pixel() {
+        let rgb = raw_to_rgb("rgb8", 1, 1, 3, &[10, 20, 30]).unwrap();
+        assert_eq!(rgb.data, vec![10, 20, 30]);
+        assert_eq!(
+            raw_to_rgb("bgr8", 1, 1, 3, &[30, 20, 10]).unwrap().data,
+            vec![10, 20, 30]
+        );
+        assert_eq!(
+            raw_to_rgb("bgra8", 1, 1, 4, &[30, 20, 10, 0]).unwrap().data,
+            vec![10, 20, 30]
+        );
+        assert_eq!(
+            raw_to_rgb("mono8", 2, 1, 2, &[7, 9]).unwrap().data,
+            vec![7, 7, 7, 9, 9, 9]
+        );
+        let grey = raw_to_rgb("uyvy", 2, 1, 4, &[128, 100, 128, 200]).unwrap();
+        assert_eq!(grey.data, vec![100, 100, 100, 200, 200, 200]);
+        assert!(raw_to_rgb("bayer_rggb8", 1, 1, 1, &[0]).is_err());
+        assert!(raw_to_rgb("rgb8", 4, 4, 12, &[0; 10]).is_err());
+    }
+
+    #[test]
+    fn area_average_when_shrinking() {
+        // 4x1 -> 2x1 averages pairs; a constant image stays constant under any resize.
+        let img = Rgb {
+            width: 4,
+            height: 1,
+            data: vec![0, 0, 0, 100, 100, 100, 50, 50, 50, 50, 50, 50],
+        };
+        assert_eq!(resize(&img, 2, 1).data, vec![50, 50, 50, 50, 50, 50]);
+        let flat = Rgb {
+            width: 512,
+            height: 384,
+            data: vec![77; 512 * 384 * 3],
+        };
+        let r = resize(&flat, 480, 480);
+        assert!(r.data.iter().all(|&v| v == 77));
+        // Shrinking 3 -> 2: output 0 covers source [0, 1.5).
+        let img = Rgb {
+            width: 3,
+            height: 1,
+            data: vec![0, 0, 0, 90, 90, 90, 180, 180, 180],
+        };
+        assert_eq!(resize(&img, 2, 1).data, vec![30, 30, 30, 150, 150, 150]);
+    }
+
+    #[test]
+    fn jpeg_round_trip_is_close() {
+        let mut data = Vec::new();
+        for y in 0..64u32 {
+            for x in 0..64u32 {
+                data.extend([(x * 4) as u8, (y * 4) as u8, 128]);
+            }
+        }
+        let img = Rgb {
+            width: 64,
+            height: 64,
+            data,
+        };
+        let jpeg = encode_jpeg(&img, 90).unwrap();
+        let back = RecordedFrame::Compressed {
+            format: "jpeg".into(),
+            data: jpeg,
+        }
+        .to_rgb()
+        .unwrap();
+        let err: f64 = img
+            .data
+            .iter()
+            .zip(&back.data)
+            .map(|(a, b)| (*a as f64 - *b as f64).abs())
+            .sum::<f64>()
+            / img.data.len() as f64;
+        assert!(err < 3.0, "mean abs error {err}");
+    }
+}

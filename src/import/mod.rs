@@ -1,0 +1,371 @@
+//! Import: bags to causally resampled recordings, written to a dataset.
+//!
+//! Pass one ([`extract`]) reads every synchronized sample through projections; [`build`]
+//! resamples each segment of the bag onto the 50 Hz and 10 Hz grids; pass two
+//! ([`frames`]) reads only the camera frames the image grid keeps and converts them in
+//! parallel, streaming them to the store.
+
+pub mod batch;
+pub mod build;
+pub mod extract;
+pub mod frame;
+pub mod imu;
+pub mod profile;
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+pub use profile::ImportProfile;
+
+use crate::bag::{Bag, BagError, Filter, Flow, OpenOptions, Projection};
+use crate::recording::Recording;
+use frame::{RecordedFrame, Rgb, STORED_SIZE};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    #[error("profile {profile}: {reason}")]
+    Profile { profile: String, reason: String },
+    #[error("{path}: no {what} topic (the profile looks for {candidates:?})")]
+    MissingTopic {
+        path: PathBuf,
+        what: String,
+        candidates: Vec<String>,
+    },
+    #[error("topic {topic}: {reason}")]
+    Schema { topic: String, reason: String },
+    #[error("recording {recording}: {reason}")]
+    NoSync { recording: String, reason: String },
+    #[error("frame: {reason}")]
+    Frame { reason: String },
+    #[error("{0}")]
+    Store(#[from] crate::store::StoreError),
+}
+
+/// Knobs of an import that are not the profile's.
+#[derive(Debug, Clone)]
+pub struct ImportOptions {
+    /// Read camera frames at all.
+    pub images: bool,
+    /// Messages up to this much older than the newest are sorted in; older ones dropped.
+    pub reorder_window_ns: i64,
+    /// A backwards jump larger than this starts a new recording.
+    pub split_jump_ns: i64,
+    pub jpeg_quality: u8,
+    pub msg_paths: Vec<PathBuf>,
+    pub location: Option<String>,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        ImportOptions {
+            images: true,
+            reorder_window_ns: 500_000_000,
+            split_jump_ns: 1_000_000_000,
+            jpeg_quality: 90,
+            msg_paths: Vec::new(),
+            location: None,
+        }
+    }
+}
+
+/// A bag opened for import: its recordings resampled, frames not yet read.
+pub struct BagImport {
+    pub bag: Bag,
+    pub recordings: Vec<Recording>,
+    /// Segments that could not become recordings, with why.
+    pub failed_segments: Vec<ImportError>,
+}
+
+/// xxh3-128 of the bag's bytes, file after file: the identity used for idempotent imports.
+pub fn content_hash(files: &[&Path]) -> Result<(String, u64), BagError> {
+    let mut h = xxhash_rust::xxh3::Xxh3::new();
+    let mut total = 0;
+    for f in files {
+        let io = |source| BagError::Io {
+            path: f.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::open(f).map_err(io)?;
+        // SAFETY: read-only map of a file we only read; see McapFile::open.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        h.update(&map);
+        total += map.len() as u64;
+    }
+    Ok((format!("{:032x}", h.digest128()), total))
+}
+
+/// The recording name for a bag path: the file stem, or the directory name.
+pub fn recording_name(path: &Path) -> String {
+    let base = if path.is_dir() {
+        path.file_name()
+    } else {
+        path.file_stem()
+    };
+    base.map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording".into())
+}
+
+/// Pass one and resampling for one opened bag whose content hash is known.
+pub fn resample(
+    bag: Bag,
+    hash: &str,
+    bytes: u64,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+) -> Result<BagImport, ImportError> {
+    let collected = extract::collect(&bag, profile, options)?;
+    let files: Vec<String> = bag
+        .files()
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect();
+    let mut recordings = Vec::new();
+    let mut failed_segments = Vec::new();
+    for r in build::build(&collected, &recording_name(bag.path())) {
+        match r {
+            Ok(mut rec) => {
+                rec.meta.source_files = files.clone();
+                rec.meta.source_hash = hash.to_string();
+                rec.meta.source_bytes = bytes;
+                rec.meta.profile = profile.name.clone();
+                rec.meta.team = profile.team.clone();
+                rec.meta.robot = profile.robot.clone();
+                rec.meta.location = options.location.clone();
+                rec.meta.team_color = collected
+                    .team_color
+                    .and_then(team_color_name)
+                    .map(str::to_string);
+                rec.meta
+                    .report
+                    .warnings
+                    .extend(bag.warnings().iter().cloned());
+                recordings.push(rec);
+            }
+            Err(e) => failed_segments.push(e),
+        }
+    }
+    if recordings.is_empty() {
+        return Err(failed_segments
+            .into_iter()
+            .next()
+            .unwrap_or(ImportError::NoSync {
+                recording: recording_name(bag.path()),
+                reason: "no segment".into(),
+            }));
+    }
+    Ok(BagImport {
+        bag,
+        recordings,
+        failed_segments,
+    })
+}
+
+/// Opens, hashes and resamples one bag (frames not yet read).
+pub fn resample_bag(
+    path: &Path,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+) -> Result<BagImport, ImportError> {
+    let bag = Bag::open_with(
+        path,
+        &OpenOptions {
+            msg_paths: options.msg_paths.clone(),
+        },
+    )?;
+    let (hash, bytes) = content_hash(&bag.files())?;
+    resample(bag, &hash, bytes, profile, options)
+}
+
+/// game_controller_hl's team colours (BLUE 0, RED 1, ...), as SoccerDiffusion names them.
+fn team_color_name(c: i64) -> Option<&'static str> {
+    [
+        "BLUE", "RED", "YELLOW", "BLACK", "WHITE", "GREEN", "ORANGE", "PURPLE", "BROWN", "GRAY",
+    ]
+    .get(usize::try_from(c).ok()?)
+    .copied()
+}
+
+/// How the store wants its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameEncoding {
+    Jpeg(u8),
+    /// 480 x 480 x 3 bytes, row-major RGB.
+    RawRgb,
+}
+
+/// Decodes one recorded frame to the stored size and encoding.
+pub fn convert_frame(
+    frame: &RecordedFrame,
+    encoding: FrameEncoding,
+) -> Result<(Vec<u8>, (u32, u32)), ImportError> {
+    let rgb = frame.to_rgb()?;
+    let size = (rgb.width, rgb.height);
+    let stored: Rgb = frame::resize(&rgb, STORED_SIZE, STORED_SIZE);
+    let bytes = match encoding {
+        FrameEncoding::Jpeg(q) => frame::encode_jpeg(&stored, q)?,
+        FrameEncoding::RawRgb => stored.data,
+    };
+    Ok((bytes, size))
+}
+
+/// A stored frame's bytes and the camera size it came from.
+type ConvertedFrame = Result<(Vec<u8>, (u32, u32)), ImportError>;
+
+/// Frames converted in parallel, this many at a time (bounds memory: raw 512x384 frames).
+const FRAME_BATCH: usize = 16;
+
+/// Pass two for recording `which` of the bag: reads the frames it keeps, converts them in
+/// parallel and hands each to `sink(frame index, bytes)` in frame order.
+pub fn frames(
+    import: &mut BagImport,
+    which: usize,
+    encoding: FrameEncoding,
+    mut sink: impl FnMut(u32, &[u8]) -> Result<(), ImportError>,
+) -> Result<(), ImportError> {
+    let Some(topic) = import
+        .recordings
+        .get(which)
+        .and_then(|r| r.meta.topics.get("images"))
+        .cloned()
+    else {
+        return Ok(());
+    };
+    // (ordinal, recording, frame), by ordinal
+    let mut wanted: Vec<(u64, usize, u32)> = import.recordings[which]
+        .frame_ordinals
+        .iter()
+        .enumerate()
+        .map(|(f, &o)| (o, which, f as u32))
+        .collect();
+    if wanted.is_empty() {
+        return Ok(());
+    }
+    wanted.sort();
+    let t = import
+        .bag
+        .topic(&topic)
+        .ok_or_else(|| ImportError::Schema {
+            topic: topic.clone(),
+            reason: "vanished".into(),
+        })?;
+    let plan = t.decoder.as_ref().map_err(|e| ImportError::Schema {
+        topic: topic.clone(),
+        reason: e.clone(),
+    })?;
+    let compressed = t.type_name.ends_with("CompressedImage");
+    let fields: &[&str] = if compressed {
+        &["format", "data"]
+    } else {
+        &["encoding", "width", "height", "step", "data"]
+    };
+    let projection = Projection::new(plan, fields).map_err(|e| ImportError::Schema {
+        topic: topic.clone(),
+        reason: e.to_string(),
+    })?;
+    let mut out = projection.output();
+    let mut ordinal = 0u64;
+    let mut next = 0usize;
+    let mut batch: Vec<(usize, u32, RecordedFrame)> = Vec::with_capacity(FRAME_BATCH);
+    // Per recording: converted frames waiting for their predecessors (reordered frames).
+    let mut pending: Vec<std::collections::BTreeMap<u32, Vec<u8>>> =
+        vec![Default::default(); import.recordings.len()];
+    let mut expected: Vec<u32> = vec![0; import.recordings.len()];
+    let mut camera_size = None;
+    let mut flush = |batch: &mut Vec<(usize, u32, RecordedFrame)>,
+                     pending: &mut Vec<std::collections::BTreeMap<u32, Vec<u8>>>,
+                     expected: &mut Vec<u32>,
+                     camera_size: &mut Option<(u32, u32)>|
+     -> Result<(), ImportError> {
+        let converted: Vec<ConvertedFrame> = batch
+            .par_iter()
+            .map(|(_, _, f)| convert_frame(f, encoding))
+            .collect();
+        for ((r, f, _), c) in batch.drain(..).zip(converted) {
+            let (bytes, size) = c?;
+            camera_size.get_or_insert(size);
+            pending[r].insert(f, bytes);
+            while let Some(bytes) = pending[r].remove(&expected[r]) {
+                sink(expected[r], &bytes)?;
+                expected[r] += 1;
+            }
+        }
+        Ok(())
+    };
+    let mut failure = None;
+    import.bag.read(
+        &Filter::topics([topic.clone()]),
+        |m| -> Result<Flow, BagError> {
+            let this = ordinal;
+            ordinal += 1;
+            while next < wanted.len() && wanted[next].0 == this {
+                let (_, r, f) = wanted[next];
+                next += 1;
+                if let Err(e) = projection.extract(m.data, &mut out) {
+                    failure = Some(ImportError::Bag(m.error(e)));
+                    return Ok(Flow::Stop);
+                }
+                let text = |i: usize| {
+                    out.texts(i, m.data)
+                        .next()
+                        .map(|b| String::from_utf8_lossy(b).into_owned())
+                        .unwrap_or_default()
+                };
+                let frame = if compressed {
+                    RecordedFrame::Compressed {
+                        format: text(0),
+                        data: out.blobs(1, m.data).next().unwrap_or(&[]).to_vec(),
+                    }
+                } else {
+                    let int = |i: usize| out.ints(i).first().copied().unwrap_or(0) as u32;
+                    RecordedFrame::Raw {
+                        encoding: text(0),
+                        width: int(1),
+                        height: int(2),
+                        step: int(3),
+                        data: out.blobs(4, m.data).next().unwrap_or(&[]).to_vec(),
+                    }
+                };
+                batch.push((r, f, frame));
+            }
+            if batch.len() >= FRAME_BATCH {
+                if let Err(e) = flush(&mut batch, &mut pending, &mut expected, &mut camera_size) {
+                    failure = Some(e);
+                    return Ok(Flow::Stop);
+                }
+            }
+            Ok(if next >= wanted.len() {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            })
+        },
+    )?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    flush(&mut batch, &mut pending, &mut expected, &mut camera_size)?;
+    for (r, rec) in import
+        .recordings
+        .iter_mut()
+        .enumerate()
+        .filter(|(r, _)| *r == which)
+    {
+        if expected[r] as usize != rec.frame_ordinals.len() {
+            return Err(ImportError::Frame {
+                reason: format!(
+                    "{}: {} of {} frames found in the second pass",
+                    rec.meta.name,
+                    expected[r],
+                    rec.frame_ordinals.len()
+                ),
+            });
+        }
+        if rec.meta.camera_size.is_none() {
+            rec.meta.camera_size = camera_size;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,167 @@
+//! Datasets on disk: Parquet shards with a manifest (the default), or SQLite in the exact
+//! SoccerDiffusion schema. Both write one recording atomically: an interrupted import
+//! leaves every earlier recording intact and no partial one visible.
+
+pub mod manifest;
+pub mod parquet;
+pub mod sqlite;
+
+use std::path::{Path, PathBuf};
+
+use crate::recording::Recording;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: parquet: {source}")]
+    Parquet {
+        path: PathBuf,
+        #[source]
+        source: ::parquet::errors::ParquetError,
+    },
+    #[error("{path}: arrow: {source}")]
+    Arrow {
+        path: PathBuf,
+        #[source]
+        source: arrow::error::ArrowError,
+    },
+    #[error("{path}: sqlite: {source}")]
+    Sqlite {
+        path: PathBuf,
+        #[source]
+        source: rusqlite::Error,
+    },
+    #[error("{path}: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+impl StoreError {
+    pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
+        move |source| StoreError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// Which backend a dataset uses.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    Parquet,
+    Sqlite,
+}
+
+impl Format {
+    /// The backend of an existing dataset: a directory with a manifest, or an SQLite file.
+    pub fn detect(path: &Path) -> Option<Format> {
+        if path.join(manifest::MANIFEST).is_file() {
+            return Some(Format::Parquet);
+        }
+        let mut head = [0u8; 16];
+        let n = std::fs::File::open(path)
+            .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+            .ok()?;
+        head[..n]
+            .starts_with(b"SQLite format 3\0")
+            .then_some(Format::Sqlite)
+    }
+}
+
+/// A recording being written: frames stream in, then the rest commits it.
+pub trait RecordingWriter {
+    /// Appends frame `index` (frames arrive in index order).
+    fn write_frame(&mut self, index: u32, bytes: &[u8]) -> Result<(), StoreError>;
+    /// Writes the ticks and makes the recording visible, atomically.
+    fn commit(self: Box<Self>, recording: &Recording) -> Result<(), StoreError>;
+}
+
+/// A dataset open for appending recordings.
+pub trait DatasetWriter: Send + Sync {
+    /// The name of a recording already imported from a bag with this content hash.
+    fn imported(&self, source_hash: &str) -> Option<String>;
+    /// Starts writing `recording` (its metadata final, frames to follow); `force` replaces
+    /// a recording of the same source.
+    fn begin(
+        &self,
+        recording: &Recording,
+        force: bool,
+    ) -> Result<Box<dyn RecordingWriter + '_>, StoreError>;
+    /// How frames must be encoded for this store.
+    fn frame_encoding(&self) -> crate::import::FrameEncoding;
+}
+
+/// Opens (creating if needed) a dataset for writing.
+pub fn create(
+    path: &Path,
+    format: Format,
+    jpeg_quality: u8,
+) -> Result<Box<dyn DatasetWriter>, StoreError> {
+    Ok(match format {
+        Format::Parquet => Box::new(parquet::ParquetWriter::open(path, jpeg_quality)?),
+        Format::Sqlite => Box::new(sqlite::SqliteWriter::open(path)?),
+    })
+}
+
+/// Joint angles in SoccerDiffusion's storage convention: `(a + 3pi) mod 2pi`, in [0, 2pi).
+pub fn shift_angle(a: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let s = (a + 3.0 * std::f64::consts::PI).rem_euclid(tau);
+    if s >= tau {
+        0.0
+    } else {
+        s
+    }
+}
+
+/// The inverse of [`shift_angle`], into (-pi, pi].
+pub fn unshift_angle(s: f64) -> f64 {
+    let a = s - std::f64::consts::PI;
+    if a <= -std::f64::consts::PI {
+        a + std::f64::consts::TAU
+    } else {
+        a
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file, fsynced and renamed.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let tmp = path.with_extension("tmp");
+    {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&tmp).map_err(StoreError::io(&tmp))?;
+        f.write_all(bytes).map_err(StoreError::io(&tmp))?;
+        f.sync_all().map_err(StoreError::io(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(StoreError::io(path))?;
+    sync_dir(path.parent().unwrap_or(Path::new(".")))
+}
+
+/// Makes a rename durable.
+pub fn sync_dir(dir: &Path) -> Result<(), StoreError> {
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(StoreError::io(dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn angle_shift_round_trips() {
+        for a in [-3.1, -1.0, 0.0, 0.5, 3.0, std::f64::consts::PI] {
+            let s = shift_angle(a);
+            assert!((0.0..std::f64::consts::TAU).contains(&s));
+            assert!((unshift_angle(s) - a).abs() < 1e-12, "{a}");
+        }
+        assert_eq!(shift_angle(0.0), std::f64::consts::PI);
+    }
+}

@@ -1,0 +1,458 @@
+//! Parquet shards: per recording `ticks.parquet` (50 Hz), `images.parquet` (10 Hz) and
+//! `frames.parquet` (unique JPEG frames), zstd, in `recordings/<name>/`, indexed by
+//! `manifest.json`. Readable by pyarrow, DuckDB and Polars with no soccerdata code.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use arrow::array::{
+    Array, ArrayRef, BinaryArray, Float64Array, Int32Array, Int64Array, StringArray,
+};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use arrow::record_batch::RecordBatch;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::WriterProperties;
+
+use super::manifest::{Entry, Manifest, Rows, Stats};
+use super::{sync_dir, DatasetWriter, RecordingWriter, StoreError};
+use crate::import::FrameEncoding;
+use crate::joints::{CANONICAL_JOINTS, JOINTS};
+use crate::recording::{GameState, ImageTicks, Recording, Ticks};
+
+pub const TICKS: &str = "ticks.parquet";
+pub const IMAGES: &str = "images.parquet";
+pub const FRAMES: &str = "frames.parquet";
+/// One minute of ticks per row group: a 2 s window touches at most two.
+const TICK_ROW_GROUP: usize = 3000;
+/// Frames per row group (about 2 MB of JPEG): a 1 s window of images reads one or two.
+const FRAME_ROW_GROUP: usize = 32;
+
+pub fn ticks_schema() -> SchemaRef {
+    let mut fields = vec![Field::new("time_ns", DataType::Int64, false)];
+    for j in CANONICAL_JOINTS {
+        fields.push(Field::new(format!("state_{j}"), DataType::Float64, false));
+    }
+    for j in CANONICAL_JOINTS {
+        fields.push(Field::new(format!("command_{j}"), DataType::Float64, false));
+    }
+    for c in ["qx", "qy", "qz", "qw", "roll", "pitch"] {
+        fields.push(Field::new(c, DataType::Float64, false));
+    }
+    fields.push(Field::new("game_state", DataType::Utf8, false));
+    Arc::new(Schema::new(fields))
+}
+
+pub fn images_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        Field::new("time_ns", DataType::Int64, false),
+        Field::new("source_time_ns", DataType::Int64, true),
+        Field::new("frame", DataType::Int32, true),
+    ]))
+}
+
+pub fn frames_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        Field::new("frame", DataType::Int32, false),
+        Field::new("time_ns", DataType::Int64, false),
+        Field::new("jpeg", DataType::Binary, false),
+    ]))
+}
+
+fn props(row_group: usize) -> WriterProperties {
+    WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).unwrap_or_default()))
+        .set_max_row_group_row_count(Some(row_group))
+        .build()
+}
+
+fn perr(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> StoreError + '_ {
+    move |source| StoreError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn aerr(path: &Path) -> impl FnOnce(arrow::error::ArrowError) -> StoreError + '_ {
+    move |source| StoreError::Arrow {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn write_file(
+    path: &Path,
+    schema: SchemaRef,
+    columns: Vec<ArrayRef>,
+    row_group: usize,
+) -> Result<(), StoreError> {
+    let file = File::create(path).map_err(StoreError::io(path))?;
+    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(aerr(path))?;
+    let mut w = ArrowWriter::try_new(file, schema, Some(props(row_group))).map_err(perr(path))?;
+    w.write(&batch).map_err(perr(path))?;
+    let file = w.into_inner().map_err(perr(path))?;
+    file.sync_all().map_err(StoreError::io(path))
+}
+
+fn ticks_columns(t: &Ticks) -> Vec<ArrayRef> {
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from(t.time_ns.clone()))];
+    for j in 0..JOINTS {
+        cols.push(Arc::new(Float64Array::from_iter_values(
+            t.joint_state.iter().map(|r| r[j]),
+        )));
+    }
+    for j in 0..JOINTS {
+        cols.push(Arc::new(Float64Array::from_iter_values(
+            t.joint_command.iter().map(|r| r[j]),
+        )));
+    }
+    for c in 0..4 {
+        cols.push(Arc::new(Float64Array::from_iter_values(
+            t.orientation.iter().map(|q| q[c]),
+        )));
+    }
+    cols.push(Arc::new(Float64Array::from(t.roll.clone())));
+    cols.push(Arc::new(Float64Array::from(t.pitch.clone())));
+    cols.push(Arc::new(StringArray::from_iter_values(
+        t.game_state.iter().map(|g| g.as_str()),
+    )));
+    cols
+}
+
+/// Summary statistics for the manifest.
+pub fn stats(rec: &Recording) -> Stats {
+    let n = rec.ticks.len().max(1) as f64;
+    let mean = |rows: &[[f64; JOINTS]]| {
+        (0..JOINTS)
+            .map(|j| rows.iter().map(|r| r[j]).sum::<f64>() / n)
+            .collect()
+    };
+    let mut game_state_ticks = std::collections::BTreeMap::new();
+    for g in &rec.ticks.game_state {
+        *game_state_ticks.entry(g.as_str().to_string()).or_insert(0) += 1;
+    }
+    Stats {
+        first_tick_ns: rec.ticks.time_ns.first().copied().unwrap_or(0),
+        last_tick_ns: rec.ticks.time_ns.last().copied().unwrap_or(0),
+        joint_state_mean: mean(&rec.ticks.joint_state),
+        joint_command_mean: mean(&rec.ticks.joint_command),
+        game_state_ticks,
+    }
+}
+
+/// A Parquet dataset open for appending.
+pub struct ParquetWriter {
+    dir: PathBuf,
+    manifest: Mutex<Manifest>,
+}
+
+impl ParquetWriter {
+    pub fn open(dir: &Path, jpeg_quality: u8) -> Result<Self, StoreError> {
+        let recordings = dir.join("recordings");
+        std::fs::create_dir_all(&recordings).map_err(StoreError::io(&recordings))?;
+        let manifest = if dir.join(super::manifest::MANIFEST).is_file() {
+            Manifest::load(dir)?
+        } else {
+            let m = Manifest::new(jpeg_quality);
+            m.save(dir)?;
+            m
+        };
+        // Leftovers of an interrupted import: never listed, safe to remove.
+        for e in std::fs::read_dir(&recordings)
+            .map_err(StoreError::io(&recordings))?
+            .flatten()
+        {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.ends_with(".partial") || name.ends_with(".old") {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+        Ok(ParquetWriter {
+            dir: dir.to_path_buf(),
+            manifest: Mutex::new(manifest),
+        })
+    }
+
+    fn manifest(&self) -> std::sync::MutexGuard<'_, Manifest> {
+        self.manifest.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+impl DatasetWriter for ParquetWriter {
+    fn imported(&self, source_hash: &str) -> Option<String> {
+        self.manifest()
+            .recordings
+            .iter()
+            .find(|e| e.meta.source_hash == source_hash)
+            .map(|e| e.meta.name.clone())
+    }
+
+    fn begin(
+        &self,
+        rec: &Recording,
+        force: bool,
+    ) -> Result<Box<dyn RecordingWriter + '_>, StoreError> {
+        let name = {
+            let m = self.manifest();
+            let taken = |n: &str| {
+                m.recordings.iter().any(|e| {
+                    e.meta.name == n && !(force && e.meta.source_hash == rec.meta.source_hash)
+                })
+            };
+            let mut name = rec.meta.name.clone();
+            let mut k = 2;
+            while taken(&name) {
+                name = format!("{}-{k}", rec.meta.name);
+                k += 1;
+            }
+            name
+        };
+        let partial = self
+            .dir
+            .join("recordings")
+            .join(format!(".{name}.{}.partial", std::process::id()));
+        let _ = std::fs::remove_dir_all(&partial);
+        std::fs::create_dir_all(&partial).map_err(StoreError::io(&partial))?;
+        let path = partial.join(FRAMES);
+        let file = File::create(&path).map_err(StoreError::io(&path))?;
+        let frames = ArrowWriter::try_new(file, frames_schema(), Some(props(FRAME_ROW_GROUP)))
+            .map_err(perr(&path))?;
+        Ok(Box::new(ParquetRecording {
+            dataset: self,
+            name,
+            partial,
+            frames: Some(frames),
+            frame_times: rec.frame_times_ns.clone(),
+            buffered: (Vec::new(), Vec::new()),
+            written: 0,
+        }))
+    }
+
+    fn frame_encoding(&self) -> FrameEncoding {
+        FrameEncoding::Jpeg(self.manifest().frames.jpeg_quality)
+    }
+}
+
+struct ParquetRecording<'a> {
+    dataset: &'a ParquetWriter,
+    name: String,
+    partial: PathBuf,
+    frames: Option<ArrowWriter<File>>,
+    frame_times: Vec<i64>,
+    /// Frames waiting for a full row group: indexes and bytes.
+    buffered: (Vec<i32>, Vec<Vec<u8>>),
+    written: u64,
+}
+
+impl ParquetRecording<'_> {
+    fn flush_frames(&mut self) -> Result<(), StoreError> {
+        if self.buffered.0.is_empty() {
+            return Ok(());
+        }
+        let path = self.partial.join(FRAMES);
+        let (idx, bytes) = std::mem::take(&mut self.buffered);
+        let times: Vec<i64> = idx
+            .iter()
+            .map(|&i| self.frame_times.get(i as usize).copied().unwrap_or(0))
+            .collect();
+        let batch = RecordBatch::try_new(
+            frames_schema(),
+            vec![
+                Arc::new(Int32Array::from(idx)),
+                Arc::new(Int64Array::from(times)),
+                Arc::new(BinaryArray::from_iter_values(bytes.iter())),
+            ],
+        )
+        .map_err(aerr(&path))?;
+        if let Some(w) = self.frames.as_mut() {
+            w.write(&batch).map_err(perr(&path))?;
+            w.flush().map_err(perr(&path))?;
+        }
+        Ok(())
+    }
+}
+
+impl RecordingWriter for ParquetRecording<'_> {
+    fn write_frame(&mut self, index: u32, bytes: &[u8]) -> Result<(), StoreError> {
+        self.buffered.0.push(index as i32);
+        self.buffered.1.push(bytes.to_vec());
+        self.written += 1;
+        if self.buffered.0.len() >= FRAME_ROW_GROUP {
+            self.flush_frames()?;
+        }
+        Ok(())
+    }
+
+    fn commit(mut self: Box<Self>, rec: &Recording) -> Result<(), StoreError> {
+        self.flush_frames()?;
+        let frames_path = self.partial.join(FRAMES);
+        if let Some(w) = self.frames.take() {
+            let f = w.into_inner().map_err(perr(&frames_path))?;
+            f.sync_all().map_err(StoreError::io(&frames_path))?;
+        }
+        write_file(
+            &self.partial.join(TICKS),
+            ticks_schema(),
+            ticks_columns(&rec.ticks),
+            TICK_ROW_GROUP,
+        )?;
+        let im = &rec.images;
+        write_file(
+            &self.partial.join(IMAGES),
+            images_schema(),
+            vec![
+                Arc::new(Int64Array::from(im.time_ns.clone())),
+                Arc::new(Int64Array::from(im.source_time_ns.clone())),
+                Arc::new(Int32Array::from(
+                    im.frame
+                        .iter()
+                        .map(|f| f.map(|x| x as i32))
+                        .collect::<Vec<_>>(),
+                )),
+            ],
+            1 << 20,
+        )?;
+        sync_dir(&self.partial)?;
+        let recordings = self.dataset.dir.join("recordings");
+        let final_dir = recordings.join(&self.name);
+        let mut m = self.dataset.manifest();
+        if final_dir.exists() {
+            let old = recordings.join(format!(".{}.old", self.name));
+            let _ = std::fs::remove_dir_all(&old);
+            std::fs::rename(&final_dir, &old).map_err(StoreError::io(&final_dir))?;
+        }
+        std::fs::rename(&self.partial, &final_dir).map_err(StoreError::io(&final_dir))?;
+        sync_dir(&recordings)?;
+        let mut meta = rec.meta.clone();
+        meta.name = self.name.clone();
+        let entry = Entry {
+            path: format!("recordings/{}", self.name),
+            rows: Rows {
+                ticks: rec.ticks.len() as u64,
+                images: im.time_ns.len() as u64,
+                frames: self.written,
+            },
+            stats: stats(rec),
+            meta,
+        };
+        m.recordings
+            .retain(|e| e.meta.name != self.name && e.meta.source_hash != rec.meta.source_hash);
+        m.recordings.push(entry);
+        m.save(&self.dataset.dir)?;
+        let _ = std::fs::remove_dir_all(recordings.join(format!(".{}.old", self.name)));
+        Ok(())
+    }
+}
+
+fn batches(path: &Path) -> Result<Vec<RecordBatch>, StoreError> {
+    let file = File::open(path).map_err(StoreError::io(path))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(perr(path))?
+        .build()
+        .map_err(perr(path))?;
+    reader.map(|b| b.map_err(aerr(path))).collect()
+}
+
+fn column<'b, T: 'static>(
+    batch: &'b RecordBatch,
+    name: &str,
+    path: &Path,
+) -> Result<&'b T, StoreError> {
+    batch
+        .column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<T>())
+        .ok_or_else(|| StoreError::Invalid {
+            path: path.to_path_buf(),
+            reason: format!("column {name} missing or mistyped"),
+        })
+}
+
+/// Reads a recording's ticks and image grid back (frames stay on disk).
+pub fn load(dataset: &Path, entry: &Entry) -> Result<Recording, StoreError> {
+    let dir = dataset.join(&entry.path);
+    let mut ticks = Ticks::default();
+    let path = dir.join(TICKS);
+    for b in batches(&path)? {
+        ticks
+            .time_ns
+            .extend(column::<Int64Array>(&b, "time_ns", &path)?.values());
+        let n = b.num_rows();
+        let mut state = vec![[0.0; JOINTS]; n];
+        let mut command = vec![[0.0; JOINTS]; n];
+        for (j, name) in CANONICAL_JOINTS.iter().enumerate() {
+            let s = column::<Float64Array>(&b, &format!("state_{name}"), &path)?;
+            let c = column::<Float64Array>(&b, &format!("command_{name}"), &path)?;
+            for i in 0..n {
+                state[i][j] = s.value(i);
+                command[i][j] = c.value(i);
+            }
+        }
+        ticks.joint_state.extend(state);
+        ticks.joint_command.extend(command);
+        let q: Vec<&Float64Array> = ["qx", "qy", "qz", "qw"]
+            .iter()
+            .map(|c| column::<Float64Array>(&b, c, &path))
+            .collect::<Result<_, _>>()?;
+        for i in 0..n {
+            ticks
+                .orientation
+                .push([q[0].value(i), q[1].value(i), q[2].value(i), q[3].value(i)]);
+        }
+        ticks
+            .roll
+            .extend(column::<Float64Array>(&b, "roll", &path)?.values());
+        ticks
+            .pitch
+            .extend(column::<Float64Array>(&b, "pitch", &path)?.values());
+        let g = column::<StringArray>(&b, "game_state", &path)?;
+        for i in 0..n {
+            ticks
+                .game_state
+                .push(GameState::parse(g.value(i)).unwrap_or(GameState::Unknown));
+        }
+    }
+    let mut images = ImageTicks::default();
+    let path = dir.join(IMAGES);
+    for b in batches(&path)? {
+        images
+            .time_ns
+            .extend(column::<Int64Array>(&b, "time_ns", &path)?.values());
+        let s = column::<Int64Array>(&b, "source_time_ns", &path)?;
+        let f = column::<Int32Array>(&b, "frame", &path)?;
+        for i in 0..b.num_rows() {
+            images
+                .source_time_ns
+                .push(s.is_valid(i).then(|| s.value(i)));
+            images.frame.push(f.is_valid(i).then(|| f.value(i) as u32));
+        }
+    }
+    let mut frame_times_ns = Vec::new();
+    let path = dir.join(FRAMES);
+    let file = File::open(&path).map_err(StoreError::io(&path))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(perr(&path))?;
+    let mask = parquet::arrow::ProjectionMask::columns(builder.parquet_schema(), ["time_ns"]);
+    for b in builder.with_projection(mask).build().map_err(perr(&path))? {
+        let b = b.map_err(aerr(&path))?;
+        frame_times_ns.extend(column::<Int64Array>(&b, "time_ns", &path)?.values());
+    }
+    Ok(Recording {
+        meta: entry.meta.clone(),
+        ticks,
+        images,
+        frame_times_ns,
+        frame_ordinals: Vec::new(),
+    })
+}
+
+/// Reads every frame's JPEG bytes, in frame order.
+pub fn load_frames(dataset: &Path, entry: &Entry) -> Result<Vec<Vec<u8>>, StoreError> {
+    let path = dataset.join(&entry.path).join(FRAMES);
+    let mut out = Vec::new();
+    for b in batches(&path)? {
+        let j = column::<BinaryArray>(&b, "jpeg", &path)?;
+        out.extend((0..b.num_rows()).map(|i| j.value(i).to_vec()));
+    }
+    Ok(out)
+}
