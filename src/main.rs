@@ -133,7 +133,15 @@ fn main() {
         )
         .with_target(false)
         .init();
-    let cli = Cli::parse();
+    // Usage errors exit 1 (clap's own default is 2, which our contract gives to partial imports).
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { 1 } else { 0 };
+            let _ = e.print();
+            std::process::exit(code);
+        }
+    };
     match run(cli) {
         Ok(code) => std::process::exit(code),
         Err(e) => {

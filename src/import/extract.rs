@@ -209,11 +209,13 @@ pub fn collect(
     };
     let tf_topic = match imu_topic {
         Some(_) => None,
-        None => Some(require(
-            bag,
-            "IMU or tf",
-            &[profile.topics.imu.clone(), profile.topics.tf.clone()].concat(),
-        )?),
+        None => Some(
+            pick(bag, &profile.topics.tf).ok_or_else(|| ImportError::MissingTopic {
+                path: bag.path().to_path_buf(),
+                what: "IMU or tf".into(),
+                candidates: [profile.topics.imu.clone(), profile.topics.tf.clone()].concat(),
+            })?,
+        ),
     };
     let image_topic = if options.images {
         pick(bag, &profile.topics.images)

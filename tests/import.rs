@@ -1,0 +1,486 @@
+//! Import: causality against a brute-force reference, writer independence, command layouts,
+//! IMU from tf, and both stores.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use common::{scratch, shared};
+use soccerdata::bag::{Bag, BagError, Filter, Flow, McapFile, Value};
+use soccerdata::import::{resample_bag, ImportOptions, ImportProfile};
+use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
+use soccerdata::recording::Recording;
+use soccerdata::synth::{self, FixtureArgs, ImageKind};
+
+fn bitbots() -> ImportProfile {
+    ImportProfile::load("bit-bots").unwrap()
+}
+
+fn no_images() -> ImportOptions {
+    ImportOptions {
+        images: false,
+        ..ImportOptions::default()
+    }
+}
+
+fn floats(v: &Value<'_>) -> Vec<f64> {
+    match v {
+        Value::Array(a) => a
+            .iter()
+            .map(|x| {
+                if let Value::Float(f) = x {
+                    *f
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+fn strings(v: &Value<'_>) -> Vec<String> {
+    match v {
+        Value::Array(a) => a
+            .iter()
+            .map(|x| {
+                if let Value::String(s) = x {
+                    s.to_string()
+                } else {
+                    String::new()
+                }
+            })
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// The samples of a bag as (time, joint, value), decoded with the value tree (not the
+/// projections import uses), in file order.
+struct Reference {
+    states: Vec<(i64, usize, f64)>,
+    commands: Vec<(i64, usize, f64)>,
+    /// (time, roll, pitch) by an independent rotation-matrix formula.
+    orientation: Vec<(i64, f64, f64)>,
+}
+
+fn roll_pitch_by_matrix(x: f64, y: f64, z: f64, w: f64) -> (f64, f64) {
+    let n = (x * x + y * y + z * z + w * w).sqrt();
+    let (x, y, z, w) = (x / n, y / n, z / n, w / n);
+    let r31 = 2.0 * (x * z - w * y);
+    let r32 = 2.0 * (y * z + w * x);
+    let r33 = 1.0 - 2.0 * (x * x + y * y);
+    (r32.atan2(r33), -r31.asin())
+}
+
+fn reference(path: &Path, tf: bool) -> Reference {
+    let bag = Bag::open(path).unwrap();
+    let mut r = Reference {
+        states: Vec::new(),
+        commands: Vec::new(),
+        orientation: Vec::new(),
+    };
+    let index = |name: &str| CANONICAL_JOINTS.iter().position(|c| *c == name).unwrap();
+    bag.read(&Filter::default(), |m| {
+        let v = m.decode()?;
+        let t = m.publish_time as i64;
+        match m.topic.name.as_str() {
+            "/joint_states" => {
+                for (n, p) in strings(v.get("name").unwrap())
+                    .iter()
+                    .zip(floats(v.get("position").unwrap()))
+                {
+                    r.states.push((t, index(n), p));
+                }
+            }
+            "/DynamixelController/command" => {
+                for (n, p) in strings(v.get("joint_names").unwrap())
+                    .iter()
+                    .zip(floats(v.get("positions").unwrap()))
+                {
+                    r.commands.push((t, index(n), p));
+                }
+            }
+            "/imu/data" if !tf => {
+                let q = v.get("orientation").unwrap();
+                let f = |k: &str| {
+                    if let Some(Value::Float(x)) = q.get(k) {
+                        *x
+                    } else {
+                        f64::NAN
+                    }
+                };
+                let (roll, pitch) = roll_pitch_by_matrix(f("x"), f("y"), f("z"), f("w"));
+                r.orientation.push((t, roll, pitch));
+            }
+            "/tf" if tf => {
+                let Some(Value::Array(ts)) = v.get("transforms") else {
+                    panic!()
+                };
+                for tr in ts {
+                    let frame = tr.get("header").and_then(|h| h.get("frame_id"));
+                    let child = tr.get("child_frame_id");
+                    if frame == Some(&Value::String("base_link".into()))
+                        && child == Some(&Value::String("base_footprint".into()))
+                    {
+                        let q = tr.get("transform").and_then(|t| t.get("rotation")).unwrap();
+                        let f = |k: &str| {
+                            if let Some(Value::Float(x)) = q.get(k) {
+                                *x
+                            } else {
+                                f64::NAN
+                            }
+                        };
+                        // The torso is the inverse of base_link -> base_footprint.
+                        let (roll, pitch) = roll_pitch_by_matrix(-f("x"), -f("y"), -f("z"), f("w"));
+                        r.orientation.push((t, roll, pitch));
+                    }
+                }
+            }
+            _ => {}
+        }
+        Ok::<_, BagError>(Flow::Continue)
+    })
+    .unwrap();
+    r
+}
+
+/// The last value at or before `tick` by brute force (ties: the later in file order).
+fn last_at(samples: &[(i64, usize, f64)], joint: usize, tick: i64) -> Option<f64> {
+    let mut best: Option<(i64, f64)> = None;
+    for &(t, j, v) in samples {
+        if j == joint && t <= tick && best.is_none_or(|(bt, _)| t >= bt) {
+            best = Some((t, v));
+        }
+    }
+    best.map(|b| b.1)
+}
+
+fn check_causal(path: &Path, rec: &Recording, tf: bool) {
+    let r = reference(path, tf);
+    let first = |s: &[(i64, usize, f64)], j: usize| {
+        s.iter().filter(|x| x.1 == j).map(|x| x.0).min().unwrap()
+    };
+    let t0 = (0..JOINTS)
+        .map(|j| first(&r.commands, j))
+        .max()
+        .unwrap()
+        .max(r.states.iter().map(|x| x.0).min().unwrap())
+        .max(r.orientation.iter().map(|x| x.0).min().unwrap());
+    assert_eq!(rec.meta.t0_ns, t0, "origin");
+    let ticks = &rec.ticks;
+    for (k, &tick) in ticks.time_ns.iter().enumerate() {
+        assert_eq!(tick, t0 + (k as f64 * 1e9 / 50.0).round() as i64);
+        for j in 0..JOINTS {
+            assert_eq!(
+                Some(ticks.joint_state[k][j]),
+                last_at(&r.states, j, tick).or(Some(0.0)),
+                "state {j} tick {k}"
+            );
+            assert_eq!(
+                Some(ticks.joint_command[k][j]),
+                last_at(&r.commands, j, tick),
+                "command {j} tick {k}"
+            );
+        }
+        let (_, roll, pitch) = *r
+            .orientation
+            .iter()
+            .filter(|o| o.0 <= tick)
+            .max_by_key(|o| o.0)
+            .unwrap();
+        assert!(
+            (ticks.roll[k] - roll).abs() < 1e-9 && (ticks.pitch[k] - pitch).abs() < 1e-9,
+            "orientation tick {k}"
+        );
+    }
+}
+
+fn generate(dir: &Path, name: &str, edit: impl FnOnce(&mut FixtureArgs)) -> PathBuf {
+    let mut a = FixtureArgs::new(dir.join(name));
+    a.duration = 3.0;
+    a.images = ImageKind::None;
+    edit(&mut a);
+    synth::write_fixture(&a).unwrap();
+    a.output
+}
+
+#[test]
+fn every_stored_value_is_the_last_sample_at_or_before_its_tick() {
+    let dir = scratch("import_causal");
+    for (name, jitter, ooo) in [
+        ("plain.mcap", 0, 0.0),
+        ("jitter.mcap", 9000, 0.0),
+        ("reordered.mcap", 5000, 0.3),
+    ] {
+        let path = generate(&dir, name, |a| {
+            a.jitter_us = jitter;
+            a.out_of_order = ooo;
+        });
+        let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+        assert_eq!(import.recordings.len(), 1);
+        check_causal(&path, &import.recordings[0], false);
+    }
+}
+
+#[test]
+fn tf_only_orientation_matches_an_independent_reconstruction() {
+    let dir = scratch("import_tf");
+    let path = generate(&dir, "tf.mcap", |a| a.no_imu = true);
+    let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+    let rec = &import.recordings[0];
+    assert!(
+        rec.meta.report.imu_source.starts_with("tf"),
+        "{}",
+        rec.meta.report.imu_source
+    );
+    check_causal(&path, rec, true);
+    // And against the synthetic robot's own torso angles at the tf stamps.
+    let motion = synth::Motion::new(1);
+    let (roll, pitch) = motion.roll_pitch(1.0);
+    let k = rec
+        .ticks
+        .time_ns
+        .iter()
+        .position(|&t| t >= rec.meta.t0_ns + 1_100_000_000)
+        .unwrap();
+    assert!((rec.ticks.roll[k] - roll).abs() < 0.05 && (rec.ticks.pitch[k] - pitch).abs() < 0.05);
+}
+
+/// Rewrites a bag, adding `delta` to every joint position of messages published after `after`.
+fn perturb_after(src: &Path, dst: &Path, after: u64, delta: f64) {
+    let bag = Bag::open(src).unwrap();
+    let file = McapFile::open(src).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(std::io::BufWriter::new(std::fs::File::create(dst).unwrap()))
+        .unwrap();
+    let mut schemas = BTreeMap::new();
+    let mut channels = BTreeMap::new();
+    let mut topic_of = BTreeMap::new();
+    file.walk(&mut |_, rec| {
+        use mcap::records::Record;
+        match rec {
+            Record::Schema { header, data } => {
+                schemas.insert(
+                    header.id,
+                    w.add_schema(&header.name, &header.encoding, &data).unwrap(),
+                );
+            }
+            Record::Channel(c) => {
+                channels.insert(
+                    c.id,
+                    w.add_channel(
+                        schemas[&c.schema_id],
+                        &c.topic,
+                        &c.message_encoding,
+                        &c.metadata,
+                    )
+                    .unwrap(),
+                );
+                topic_of.insert(c.id, c.topic.clone());
+            }
+            Record::Message { header, data } => {
+                let topic = bag.topic(&topic_of[&header.channel_id]).unwrap();
+                let mut payload = data.to_vec();
+                if header.publish_time > after
+                    && (topic.name == "/joint_states" || topic.name.ends_with("command"))
+                {
+                    let plan = topic.decoder.as_ref().unwrap();
+                    let v = plan.decode(&data).unwrap();
+                    let Value::Struct(fields) = v else { panic!() };
+                    let fields = fields
+                        .into_iter()
+                        .map(|(k, v)| match (k, v) {
+                            ("position" | "positions", Value::Array(a)) => (
+                                k,
+                                Value::Array(
+                                    a.into_iter()
+                                        .map(|x| {
+                                            if let Value::Float(f) = x {
+                                                Value::Float(f + delta)
+                                            } else {
+                                                x
+                                            }
+                                        })
+                                        .collect(),
+                                ),
+                            ),
+                            (k, v) => (k, v),
+                        })
+                        .collect();
+                    payload = plan.encode(&Value::Struct(fields)).unwrap();
+                }
+                let header = mcap::records::MessageHeader {
+                    channel_id: channels[&header.channel_id],
+                    ..header
+                };
+                w.write_to_known_channel(&header, &payload).unwrap();
+            }
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    })
+    .unwrap();
+    w.finish().unwrap();
+}
+
+#[test]
+fn changing_a_sample_after_a_tick_never_changes_that_tick() {
+    let dir = scratch("import_future");
+    let path = generate(&dir, "base.mcap", |a| a.jitter_us = 5000);
+    let base = resample_bag(&path, &bitbots(), &no_images())
+        .unwrap()
+        .recordings
+        .remove(0);
+    for cut_s in [0.5, 1.37, 2.2] {
+        let after = base.meta.t0_ns as u64 + (cut_s * 1e9) as u64;
+        let changed_path = dir.join(format!("changed-{cut_s}.mcap"));
+        perturb_after(&path, &changed_path, after, 0.25);
+        let changed = resample_bag(&changed_path, &bitbots(), &no_images())
+            .unwrap()
+            .recordings
+            .remove(0);
+        assert_eq!(base.ticks.time_ns, changed.ticks.time_ns);
+        let mut differs_later = false;
+        for k in 0..base.ticks.len() {
+            let same = base.ticks.joint_state[k] == changed.ticks.joint_state[k]
+                && base.ticks.joint_command[k] == changed.ticks.joint_command[k];
+            if (base.ticks.time_ns[k] as u64) <= after {
+                assert!(
+                    same,
+                    "tick {k} at or before the change moved (cut {cut_s} s)"
+                );
+            } else if !same {
+                differs_later = true;
+            }
+        }
+        assert!(
+            differs_later,
+            "the change after {cut_s} s shows nowhere: the test could not fail"
+        );
+    }
+}
+
+fn header_stamp_profile() -> ImportProfile {
+    let text = include_str!("../importers/bit-bots.toml").replace(
+        "time_source = \"publish_time\"",
+        "time_source = \"header.stamp\"",
+    );
+    ImportProfile::parse("bit-bots/header.stamp", &text).unwrap()
+}
+
+/// A recording with its frames, for whole-dataset comparisons.
+fn import_with_frames(path: &Path, profile: &ImportProfile) -> Vec<(Recording, Vec<Vec<u8>>)> {
+    let mut import = resample_bag(path, profile, &ImportOptions::default()).unwrap();
+    let mut out = Vec::new();
+    for r in 0..import.recordings.len() {
+        let mut frames = Vec::new();
+        soccerdata::import::frames(
+            &mut import,
+            r,
+            soccerdata::import::FrameEncoding::Jpeg(90),
+            |_, b| {
+                frames.push(b.to_vec());
+                Ok(())
+            },
+        )
+        .unwrap();
+        out.push(frames);
+    }
+    import.recordings.into_iter().zip(out).collect()
+}
+
+#[test]
+fn both_writers_give_identical_datasets() {
+    // The rosbags writer sets publish_time = log_time, so compare on header stamps: the one
+    // clock both files carry identically (their CDR payloads are byte-identical).
+    let p = header_stamp_profile();
+    let a = import_with_frames(&shared("robot/mcap_ros2_tiny_0.5s.mcap"), &p);
+    let b = import_with_frames(&shared("robot/rosbags_tiny_0.5s"), &p);
+    assert_eq!(a.len(), 1);
+    assert_eq!(a.len(), b.len());
+    let ((ra, fa), (rb, fb)) = (&a[0], &b[0]);
+    assert!(!ra.ticks.is_empty());
+    assert_eq!(ra.ticks, rb.ticks);
+    assert_eq!(ra.images, rb.images);
+    assert_eq!(ra.frame_times_ns, rb.frame_times_ns);
+    assert_eq!(fa, fb);
+    assert!(!fa.is_empty());
+}
+
+#[test]
+fn four_command_layouts_give_the_same_joint_commands() {
+    let runs: Vec<Recording> = ["", "_jc2025", "_jc2026-04", "_jchead"]
+        .iter()
+        .map(|s| {
+            resample_bag(
+                &shared(&format!("robot/mcap_ros2_tiny_0.5s{s}.mcap")),
+                &bitbots(),
+                &no_images(),
+            )
+            .unwrap()
+            .recordings
+            .remove(0)
+        })
+        .collect();
+    for r in &runs[1..] {
+        assert_eq!(r.ticks.joint_command, runs[0].ticks.joint_command);
+        assert_eq!(r.ticks.time_ns, runs[0].ticks.time_ns);
+    }
+    assert!(runs[0].ticks.len() > 10);
+}
+
+#[test]
+fn robot_fixture_is_causal_too() {
+    let path = shared("robot/mcap_ros2_tiny_0.5s.mcap");
+    let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+    check_causal(&path, &import.recordings[0], false);
+    // Its tf carries the inverse of its IMU: both sources agree on roll and pitch.
+    let tf_profile = ImportProfile::parse(
+        "tf",
+        &include_str!("../importers/bit-bots.toml").replace("source = \"auto\"", "source = \"tf\""),
+    )
+    .unwrap();
+    let tf = resample_bag(&path, &tf_profile, &no_images()).unwrap();
+    check_causal(&path, &tf.recordings[0], true);
+}
+
+#[test]
+fn a_backwards_clock_jump_splits_the_recording() {
+    let dir = scratch("import_jump");
+    let path = generate(&dir, "jump.mcap", |a| {
+        a.duration = 6.0;
+        a.clock_jump_at = Some(3.0);
+        a.clock_jump_by = 10.0;
+    });
+    let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+    assert_eq!(import.recordings.len(), 2, "{:?}", import.failed_segments);
+    assert_eq!(import.recordings[1].meta.name, "jump-seg1");
+    for r in &import.recordings {
+        assert_eq!(r.meta.report.anomalies.clock_jumps, 1);
+        assert!(
+            r.meta.report.duration_s > 2.5 && r.meta.report.duration_s < 3.1,
+            "{}",
+            r.meta.report.duration_s
+        );
+        assert!(r.ticks.time_ns.windows(2).all(|w| w[1] > w[0]));
+    }
+}
+
+#[test]
+fn a_bag_without_a_required_topic_fails_naming_it() {
+    let err = resample_bag(
+        &shared("rosbag2/rosbag2_py/test/resources/mcap/talker/talker.mcap"),
+        &bitbots(),
+        &no_images(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        err.contains("joint states") && err.contains("/joint_states"),
+        "{err}"
+    );
+}

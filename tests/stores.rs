@@ -1,0 +1,244 @@
+//! Both stores: the SQLite schema is SoccerDiffusion's to the byte, Python reads it, Parquet
+//! reads back what was written; the CLI imports batches, skips, forces and shards.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::{scratch, shared};
+use soccerdata::import::{resample_bag, ImportOptions, ImportProfile};
+use soccerdata::store::manifest::Manifest;
+use soccerdata::store::{parquet, shift_angle};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+}
+
+fn sample() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample.mcap")
+}
+
+fn import(args: &[&str]) -> (i32, String) {
+    let out = bin().arg("import").args(args).output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.code().unwrap_or(-1), text)
+}
+
+fn schema(db: &Path) -> Vec<(String, String, Option<String>)> {
+    let conn =
+        rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .unwrap();
+    let mut st = conn
+        .prepare("SELECT type, name, sql FROM sqlite_master WHERE name NOT LIKE 'soccerdata%' AND name NOT LIKE '%soccerdata%' ORDER BY name")
+        .unwrap();
+    st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+        .unwrap()
+        .map(Result::unwrap)
+        .collect()
+}
+
+#[test]
+fn sqlite_has_soccerdiffusions_exact_schema_and_python_reads_it() {
+    let dir = scratch("stores_sqlite");
+    let db = dir.join("d.sqlite");
+    let (code, text) = import(&[
+        sample().to_str().unwrap(),
+        "--profile",
+        "bit-bots",
+        "-o",
+        db.to_str().unwrap(),
+        "--format",
+        "sqlite",
+    ]);
+    assert_eq!(code, 0, "{text}");
+    assert_eq!(
+        schema(&db),
+        schema(&shared("soccerdiffusion/bitbots_raw_2s.sqlite3"))
+    );
+
+    let rec = resample_bag(
+        &sample(),
+        &ImportProfile::load("bit-bots").unwrap(),
+        &ImportOptions::default(),
+    )
+    .unwrap()
+    .recordings
+    .remove(0);
+    let n = rec.ticks.len();
+    let changes = 1 + rec
+        .ticks
+        .game_state
+        .windows(2)
+        .filter(|w| w[0] != w[1])
+        .count();
+    let expected = serde_json::json!({
+        "counts": {"Recording": 1, "JointStates": n, "JointCommands": n, "Rotation": n,
+                   "GameState": changes, "Image": rec.frame_times_ns.len()},
+        "first_state_shifted": [shift_angle(rec.ticks.joint_state[0][0]), shift_angle(rec.ticks.joint_state[0][17]), std::f64::consts::PI],
+        "recording": ["Bit-Bots", "Wolfgang-OP", 480, 480],
+    });
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_sqlite.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(&db)
+        .arg(expected.to_string())
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn parquet_reads_back_what_import_resampled() {
+    let dir = scratch("stores_parquet");
+    let ds = dir.join("ds");
+    let (code, text) = import(&[
+        sample().to_str().unwrap(),
+        "--profile",
+        "bit-bots",
+        "-o",
+        ds.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let m = Manifest::load(&ds).unwrap();
+    assert_eq!(m.recordings.len(), 1);
+    let e = &m.recordings[0];
+    let stored = parquet::load(&ds, e).unwrap();
+    let rec = resample_bag(
+        &sample(),
+        &ImportProfile::load("bit-bots").unwrap(),
+        &ImportOptions::default(),
+    )
+    .unwrap()
+    .recordings
+    .remove(0);
+    assert_eq!(stored.ticks, rec.ticks);
+    assert_eq!(stored.images, rec.images);
+    assert_eq!(stored.frame_times_ns, rec.frame_times_ns);
+    assert_eq!(e.rows.ticks as usize, rec.ticks.len());
+    assert_eq!(e.rows.frames as usize, rec.frame_times_ns.len());
+    let frames = parquet::load_frames(&ds, e).unwrap();
+    assert_eq!(frames.len(), rec.frame_times_ns.len());
+    let img = image::load_from_memory(&frames[0]).unwrap();
+    assert_eq!((img.width(), img.height()), (480, 480));
+}
+
+#[test]
+fn a_batch_names_each_failure_imports_the_rest_and_exits_2() {
+    let dir = scratch("stores_batch");
+    let garbage = dir.join("garbage.mcap");
+    std::fs::write(&garbage, b"this is not a bag at all").unwrap();
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let talker = shared("rosbag2/rosbag2_py/test/resources/mcap/talker/talker.mcap");
+    let ds = dir.join("ds");
+    let bags = [sample(), garbage.clone(), empty.clone(), talker.clone()];
+    let mut args: Vec<&str> = bags.iter().map(|b| b.to_str().unwrap()).collect();
+    args.extend(["--profile", "bit-bots", "-o", ds.to_str().unwrap()]);
+    let (code, text) = import(&args);
+    assert_eq!(code, 2, "{text}");
+    for b in [&garbage, &empty, &talker] {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("FAILED") && l.contains(b.to_str().unwrap()))
+            .unwrap_or_else(|| panic!("{text}"));
+        assert!(
+            line.len() > b.to_str().unwrap().len() + 10,
+            "no reason given: {line}"
+        );
+    }
+    assert_eq!(Manifest::load(&ds).unwrap().recordings.len(), 1);
+    // Again: the imported bag is skipped by content, not re-imported.
+    let (code, text) = import(&[
+        sample().to_str().unwrap(),
+        "--profile",
+        "bit-bots",
+        "-o",
+        ds.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0);
+    assert!(text.contains("skipped"), "{text}");
+    let (code, text) = import(&[
+        sample().to_str().unwrap(),
+        "--profile",
+        "bit-bots",
+        "-o",
+        ds.to_str().unwrap(),
+        "--force",
+    ]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("imported"), "{text}");
+    let m = Manifest::load(&ds).unwrap();
+    assert_eq!(m.recordings.len(), 1);
+    assert!(ds
+        .join(&m.recordings[0].path)
+        .join("ticks.parquet")
+        .is_file());
+}
+
+#[test]
+fn shards_split_a_bag_list_without_overlap() {
+    let dir = scratch("stores_shard");
+    let mut bags = Vec::new();
+    for i in 0..3 {
+        let mut a = soccerdata::synth::FixtureArgs::new(dir.join(format!("b{i}.mcap")));
+        a.duration = 1.5;
+        a.images = soccerdata::synth::ImageKind::None;
+        a.seed = i + 10;
+        soccerdata::synth::write_fixture(&a).unwrap();
+        bags.push(a.output);
+    }
+    let mut names = Vec::new();
+    for k in 1..=2 {
+        let ds = dir.join(format!("ds{k}"));
+        let mut args: Vec<String> = bags.iter().map(|b| b.display().to_string()).collect();
+        args.extend([
+            "--profile".into(),
+            "bit-bots".into(),
+            "-o".into(),
+            ds.display().to_string(),
+            "--shard".into(),
+            format!("{k}/2"),
+        ]);
+        let (code, text) = import(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(code, 0, "{text}");
+        names.extend(
+            Manifest::load(&ds)
+                .unwrap()
+                .recordings
+                .into_iter()
+                .map(|e| e.meta.name),
+        );
+    }
+    names.sort();
+    assert_eq!(names, vec!["b0", "b1", "b2"]);
+}
+
+#[test]
+fn unknown_profile_and_bad_shard_are_usage_errors() {
+    let (code, text) = import(&[
+        sample().to_str().unwrap(),
+        "--profile",
+        "nope",
+        "-o",
+        "/tmp/x",
+    ]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("nope"));
+    let (code, _) = import(&[
+        sample().to_str().unwrap(),
+        "--profile",
+        "bit-bots",
+        "-o",
+        "/tmp/x",
+        "--shard",
+        "3/2",
+    ]);
+    assert_eq!(code, 1, "a bad argument is a usage error");
+}
