@@ -215,3 +215,147 @@ pub fn read(path: &Path, repeat: u32) -> Result<ReadFigures, BagError> {
         passes,
     })
 }
+
+/// One import run, in a child process so its peak memory is its own.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ImportRun {
+    pub format: String,
+    pub seconds: f64,
+    pub mb_per_s: f64,
+    pub seconds_per_recorded_minute: f64,
+    pub peak_rss_mb: f64,
+    pub output_mb: f64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ImportFigures {
+    pub bag: String,
+    pub bag_mb: f64,
+    pub recorded_s: f64,
+    pub bare_scan_s: f64,
+    pub runs: Vec<ImportRun>,
+}
+
+impl fmt::Display for ImportFigures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} ({:.1} MB, {:.1} s recorded); bare scan {:.3} s ({:.0} MB/s)",
+            self.bag,
+            self.bag_mb,
+            self.recorded_s,
+            self.bare_scan_s,
+            self.bag_mb / self.bare_scan_s
+        )?;
+        for r in &self.runs {
+            writeln!(
+                f,
+                "  import to {:<8} {:>7.3} s  {:>8.1} MB/s  {:>6.3} s per recorded minute  peak RSS {:>7.1} MB  output {:>8.1} MB",
+                r.format, r.seconds, r.mb_per_s, r.seconds_per_recorded_minute, r.peak_rss_mb, r.output_mb
+            )?;
+        }
+        Ok(())
+    }
+}
+
+fn tree_size(p: &Path) -> u64 {
+    if p.is_dir() {
+        std::fs::read_dir(p)
+            .map(|d| d.flatten().map(|e| tree_size(&e.path())).sum())
+            .unwrap_or(0)
+    } else {
+        std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)
+    }
+}
+
+/// Runs `soccerdata import` on `bag` per format in a child process (best of `repeat`), next
+/// to a bare scan of the same file.
+pub fn import(
+    exe: &Path,
+    bag_path: &Path,
+    profile: &str,
+    repeat: u32,
+    scratch: &Path,
+) -> Result<ImportFigures, BagError> {
+    let bag = Bag::open(bag_path)?;
+    let (start, end) = bag.time_range().unwrap_or((0, 0));
+    let recorded_s = (end - start) as f64 / 1e9;
+    let bag_mb = bag.size() as f64 / 1e6;
+    let files: Vec<_> = bag.files().into_iter().map(Path::to_path_buf).collect();
+    let scan = best(repeat, bag.size(), "scan", || {
+        let mut n = 0;
+        for f in &files {
+            McapFile::open(f)?.walk(&mut |_, rec| {
+                if let mcap::records::Record::Message { .. } = rec {
+                    n += 1;
+                }
+                Ok(Flow::Continue)
+            })?;
+        }
+        Ok(n)
+    })?;
+    let mut runs = Vec::new();
+    for format in ["parquet", "sqlite"] {
+        let mut best_run: Option<ImportRun> = None;
+        for _ in 0..repeat.max(1) {
+            let out = scratch.join(format!("bench-{format}"));
+            let _ = std::fs::remove_dir_all(&out);
+            let _ = std::fs::remove_file(&out);
+            let t = Instant::now();
+            let child = std::process::Command::new(exe)
+                .args(["import", "--profile", profile, "--format", format, "-o"])
+                .arg(&out)
+                .arg(bag_path)
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .map_err(|source| BagError::Io {
+                    path: exe.to_path_buf(),
+                    source,
+                })?;
+            let (status, rss_kb) = wait_with_rusage(child.id() as i32);
+            let seconds = t.elapsed().as_secs_f64();
+            if status != 0 {
+                return Err(BagError::Metadata {
+                    path: bag_path.to_path_buf(),
+                    reason: format!("import to {format} exited {status}"),
+                });
+            }
+            let run = ImportRun {
+                format: format.to_string(),
+                seconds,
+                mb_per_s: bag_mb / seconds,
+                seconds_per_recorded_minute: seconds / (recorded_s / 60.0),
+                peak_rss_mb: rss_kb as f64 / 1024.0,
+                output_mb: tree_size(&out) as f64 / 1e6,
+            };
+            if best_run.as_ref().is_none_or(|b| run.seconds < b.seconds) {
+                best_run = Some(run);
+            }
+        }
+        runs.extend(best_run);
+    }
+    Ok(ImportFigures {
+        bag: bag_path.display().to_string(),
+        bag_mb,
+        recorded_s,
+        bare_scan_s: scan.seconds,
+        runs,
+    })
+}
+
+/// Waits for a child and returns its exit status and peak resident set (KiB).
+fn wait_with_rusage(pid: i32) -> (i32, i64) {
+    let mut status = 0;
+    // SAFETY: plain libc call on a child we spawned; the struct is fully written by wait4.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    if r < 0 {
+        return (-1, 0);
+    }
+    let code = if libc::WIFEXITED(status) {
+        libc::WEXITSTATUS(status)
+    } else {
+        -1
+    };
+    (code, usage.ru_maxrss)
+}

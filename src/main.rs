@@ -116,6 +116,19 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Import throughput, seconds per recorded minute, peak RSS and output size per format.
+    Import {
+        bag: PathBuf,
+        #[arg(long, default_value = "bit-bots")]
+        profile: String,
+        #[arg(long, default_value_t = 3)]
+        repeat: u32,
+        /// Where the benchmark datasets are written.
+        #[arg(long, default_value = "target/bench")]
+        scratch: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -177,6 +190,24 @@ fn run(cli: Cli) -> Result<i32> {
             BenchCommand::Read { bag, repeat, json } => {
                 let figures = soccerdata::bench::read(&bag, repeat)
                     .with_context(|| format!("benchmarking {}", bag.display()))?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&figures)?);
+                } else {
+                    println!("{figures}");
+                }
+                Ok(0)
+            }
+            BenchCommand::Import {
+                bag,
+                profile,
+                repeat,
+                scratch,
+                json,
+            } => {
+                std::fs::create_dir_all(&scratch)?;
+                let exe = std::env::current_exe()?;
+                let figures = soccerdata::bench::import(&exe, &bag, &profile, repeat, &scratch)
+                    .with_context(|| format!("benchmarking import of {}", bag.display()))?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&figures)?);
                 } else {

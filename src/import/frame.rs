@@ -177,31 +177,38 @@ pub fn resize(img: &Rgb, width: u32, height: u32) -> Rgb {
     );
     let wx = axis_weights(sw, dw);
     let wy = axis_weights(sh, dh);
-    // Horizontal pass into f32 rows, then vertical.
+    // Horizontal pass into f32 rows.
     let mut tmp = vec![0f32; sh * dw * 3];
     for y in 0..sh {
         let src = &img.data[y * sw * 3..(y + 1) * sw * 3];
         let dst = &mut tmp[y * dw * 3..(y + 1) * dw * 3];
-        for (x, (first, w)) in wx.iter().enumerate() {
-            let mut acc = [0f32; 3];
-            for (k, &wk) in w.iter().enumerate() {
-                let p = &src[(first + k) * 3..(first + k) * 3 + 3];
-                acc[0] += wk * p[0] as f32;
-                acc[1] += wk * p[1] as f32;
-                acc[2] += wk * p[2] as f32;
+        for ((first, w), d) in wx.iter().zip(dst.chunks_exact_mut(3)) {
+            let (mut r, mut g, mut b) = (0f32, 0f32, 0f32);
+            for (p, &wk) in src[first * 3..].chunks_exact(3).zip(w) {
+                r += wk * p[0] as f32;
+                g += wk * p[1] as f32;
+                b += wk * p[2] as f32;
             }
-            dst[x * 3..x * 3 + 3].copy_from_slice(&acc);
+            d[0] = r;
+            d[1] = g;
+            d[2] = b;
         }
     }
-    let mut out = vec![0u8; dh * dw * 3];
-    for (y, (first, w)) in wy.iter().enumerate() {
-        let dst = &mut out[y * dw * 3..(y + 1) * dw * 3];
-        for (i, d) in dst.iter_mut().enumerate() {
-            let mut acc = 0f32;
-            for (k, &wk) in w.iter().enumerate() {
-                acc += wk * tmp[(first + k) * dw * 3 + i];
+    // Vertical pass: whole rows at a time, so the inner loops run over contiguous memory.
+    let row = dw * 3;
+    let mut acc = vec![0f32; row];
+    let mut out = vec![0u8; dh * row];
+    for ((first, w), dst) in wy.iter().zip(out.chunks_exact_mut(row)) {
+        acc.iter_mut().for_each(|a| *a = 0.0);
+        for (k, &wk) in w.iter().enumerate() {
+            let src = &tmp[(first + k) * row..(first + k + 1) * row];
+            for (a, s) in acc.iter_mut().zip(src) {
+                *a += wk * s;
             }
-            *d = acc.round().clamp(0.0, 255.0) as u8;
+        }
+        // `as u8` saturates, so no clamp is needed; +0.5 rounds the non-negative sums.
+        for (d, a) in dst.iter_mut().zip(&acc) {
+            *d = (a + 0.5) as u8;
         }
     }
     Rgb {
@@ -214,7 +221,9 @@ pub fn resize(img: &Rgb, width: u32, height: u32) -> Rgb {
 /// JPEG bytes of an RGB image.
 pub fn encode_jpeg(img: &Rgb, quality: u8) -> Result<Vec<u8>, ImportError> {
     let mut out = Vec::with_capacity(img.data.len() / 8);
-    let enc = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
+    let mut enc = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
+    // 4:2:0 chroma at every quality, as libjpeg, OpenCV and Pillow write by default.
+    enc.set_sampling_factor(jpeg_encoder::SamplingFactor::F_2_2);
     enc.encode(
         &img.data,
         img.width as u16,

@@ -215,7 +215,7 @@ pub fn convert_frame(
 type ConvertedFrame = Result<(Vec<u8>, (u32, u32)), ImportError>;
 
 /// Frames converted in parallel, this many at a time (bounds memory: raw 512x384 frames).
-const FRAME_BATCH: usize = 16;
+const FRAME_BATCH: usize = 32;
 
 /// Pass two for recording `which` of the bag: reads the frames it keeps, converts them in
 /// parallel and hands each to `sink(frame index, bytes)` in frame order.

@@ -64,6 +64,12 @@ pub fn frames_schema() -> SchemaRef {
 fn props(row_group: usize) -> WriterProperties {
     WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).unwrap_or_default()))
+        // JPEG bytes do not compress: spend no time trying.
+        .set_column_compression(
+            parquet::schema::types::ColumnPath::from("jpeg"),
+            Compression::UNCOMPRESSED,
+        )
+        .set_column_dictionary_enabled(parquet::schema::types::ColumnPath::from("jpeg"), false)
         .set_max_row_group_row_count(Some(row_group))
         .build()
 }

@@ -94,7 +94,14 @@ impl SqliteWriter {
     pub fn open(path: &Path) -> Result<Self, StoreError> {
         let fresh = !path.exists();
         let conn = connect(path, rusqlite::OpenFlags::default())?;
-        conn.pragma_update(None, "journal_mode", "WAL")
+        if fresh {
+            // Large pages: a 691 KB frame blob spans 11 pages instead of 169.
+            conn.pragma_update(None, "page_size", 65536)
+                .map_err(serr(path))?;
+        }
+        // A rollback journal: appended pages (frames) are written once, not again at a WAL
+        // checkpoint, and a killed import still rolls back to the last committed recording.
+        conn.pragma_update(None, "journal_mode", "DELETE")
             .map_err(serr(path))?;
         conn.pragma_update(None, "foreign_keys", "ON")
             .map_err(serr(path))?;
