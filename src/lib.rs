@@ -23,3 +23,5 @@ pub mod recording;
 pub mod resample;
 pub mod store;
 pub mod synth;
+pub mod tools;
+pub mod window;

@@ -48,6 +48,56 @@ enum Command {
     },
     /// Imports bags into a dataset: causally resampled, Parquet shards or SQLite.
     Import(ImportArgs),
+    /// One training window as JSON (and optionally as a picture).
+    Window {
+        dataset: PathBuf,
+        /// Recording name (or its position in the dataset).
+        #[arg(long)]
+        recording: String,
+        /// Window index (the tick of "now" is index x stride).
+        #[arg(long)]
+        index: usize,
+        #[arg(long)]
+        json: bool,
+        /// Also write a picture of the window.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        #[arg(long, default_value_t = 100)]
+        history: usize,
+        #[arg(long, default_value_t = 10)]
+        target: usize,
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+        #[arg(long, value_enum, default_value_t = soccerdata::window::Padding::Zeros)]
+        padding: soccerdata::window::Padding,
+        #[arg(long, value_enum, default_value_t = soccerdata::window::OrientationRep::Quaternion)]
+        orientation: soccerdata::window::OrientationRep,
+    },
+    /// Copies a dataset into the other backend.
+    Convert {
+        dataset: PathBuf,
+        #[arg(long, value_enum)]
+        to: soccerdata::store::Format,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Merges datasets (e.g. the shards of `import --shard`) into one.
+    Merge {
+        #[arg(required = true)]
+        datasets: Vec<PathBuf>,
+        #[arg(short, long)]
+        output: PathBuf,
+        #[arg(long, value_enum, default_value_t = soccerdata::store::Format::Parquet)]
+        format: soccerdata::store::Format,
+    },
+    /// Writes one recording back to a ROS 2 MCAP.
+    Export {
+        dataset: PathBuf,
+        #[arg(long)]
+        recording: String,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Writes a deterministic Bit-Bots-shaped bag (for tests, benchmarks and the sample).
     Fixture(soccerdata::synth::FixtureArgs),
     /// Benchmarks (figures on stdout, never asserted).
@@ -138,6 +188,11 @@ enum BytesArg {
 }
 
 fn main() {
+    // Die quietly on a closed pipe (`soccerdata cat ... | head`), like other Unix tools.
+    // SAFETY: restoring the default disposition of one signal before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_env_filter(
@@ -180,6 +235,68 @@ fn run(cli: Cli) -> Result<i32> {
             msg_path,
         } => cat(bag, topic, limit, bytes, msg_path),
         Command::Import(args) => import(args),
+        Command::Window {
+            dataset,
+            recording,
+            index,
+            json: _,
+            png,
+            history,
+            target,
+            stride,
+            padding,
+            orientation,
+        } => {
+            let spec = soccerdata::window::WindowSpec {
+                history,
+                target,
+                stride,
+                padding,
+                orientation,
+                images: png.is_some(),
+                ..Default::default()
+            };
+            window(dataset, &recording, index, spec, png)
+        }
+        Command::Convert {
+            dataset,
+            to,
+            output,
+        } => {
+            let src = open_dataset(&dataset)?;
+            let dst = soccerdata::store::create(&output, to, 90)
+                .with_context(|| format!("creating {}", output.display()))?;
+            let copied = soccerdata::tools::convert::copy_into(&src, dst.as_ref(), false)?;
+            println!("{}", serde_json::to_string(&copied)?);
+            Ok(0)
+        }
+        Command::Merge {
+            datasets,
+            output,
+            format,
+        } => {
+            let dst = soccerdata::store::create(&output, format, 90)
+                .with_context(|| format!("creating {}", output.display()))?;
+            for d in &datasets {
+                let src = open_dataset(d)?;
+                for c in soccerdata::tools::convert::copy_into(&src, dst.as_ref(), false)? {
+                    println!("{} {} from {}", c.status, c.name, d.display());
+                }
+            }
+            Ok(0)
+        }
+        Command::Export {
+            dataset,
+            recording,
+            output,
+        } => {
+            let ds = open_dataset(&dataset)?;
+            let r = find_recording(&ds, &recording)?;
+            let n = soccerdata::tools::export::export(&ds, r, &output)
+                .with_context(|| format!("exporting to {}", output.display()))?;
+            println!("wrote {n} messages to {}", output.display());
+            Ok(0)
+        }
         Command::Fixture(args) => {
             let report = soccerdata::synth::write_fixture(&args)
                 .with_context(|| format!("writing {}", args.output.display()))?;
@@ -410,4 +527,69 @@ fn import(args: ImportArgs) -> Result<i32> {
         );
     }
     Ok(if failed > 0 { 2 } else { 0 })
+}
+
+fn open_dataset(path: &std::path::Path) -> Result<soccerdata::store::dataset::Dataset> {
+    soccerdata::store::dataset::Dataset::open(path)
+        .with_context(|| format!("opening dataset {}", path.display()))
+}
+
+fn find_recording(ds: &soccerdata::store::dataset::Dataset, name: &str) -> Result<usize> {
+    if let Some(i) = ds.find(name) {
+        return Ok(i);
+    }
+    match name.parse::<usize>() {
+        Ok(i) if i < ds.recordings().len() => Ok(i),
+        _ => {
+            let names: Vec<&str> = ds
+                .recordings()
+                .iter()
+                .map(|r| r.meta.name.as_str())
+                .collect();
+            anyhow::bail!(
+                "{}: no recording {name} (has: {})",
+                ds.path().display(),
+                names.join(", ")
+            )
+        }
+    }
+}
+
+fn window(
+    dataset: PathBuf,
+    recording: &str,
+    index: usize,
+    spec: soccerdata::window::WindowSpec,
+    png: Option<PathBuf>,
+) -> Result<i32> {
+    let ds = std::sync::Arc::new(open_dataset(&dataset)?);
+    let r = find_recording(&ds, recording)?;
+    let windows = soccerdata::window::Windows::new(ds.clone(), spec.clone())?;
+    let tick = index * spec.stride;
+    let w = windows.window(r, tick)?;
+    let rows = |v: &[f32], width: usize| -> Vec<Vec<f32>> {
+        v.chunks(width).map(|c| c.to_vec()).collect()
+    };
+    let dims = spec.orientation.dims();
+    let out = serde_json::json!({
+        "recording": ds.recordings()[r].meta.name,
+        "index": index,
+        "tick": tick,
+        "tick_time_ns": w.tick_time_ns,
+        "joint_names": soccerdata::joints::CANONICAL_JOINTS,
+        "joint_state": rows(&w.joint_state, soccerdata::joints::JOINTS),
+        "joint_command_history": rows(&w.joint_command_history, soccerdata::joints::JOINTS),
+        "rotation": rows(&w.rotation, dims),
+        "game_state": w.game_state.as_str(),
+        "image_times_ns": w.image_times_ns,
+        "target": rows(&w.target, soccerdata::joints::JOINTS),
+        "pad": w.pad,
+    });
+    println!("{}", serde_json::to_string(&out)?);
+    if let Some(png) = png {
+        let img = soccerdata::tools::window_png::render(&w, &spec);
+        img.save(&png)
+            .with_context(|| format!("writing {}", png.display()))?;
+    }
+    Ok(0)
 }

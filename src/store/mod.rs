@@ -2,6 +2,7 @@
 //! SoccerDiffusion schema. Both write one recording atomically: an interrupted import
 //! leaves every earlier recording intact and no partial one visible.
 
+pub mod dataset;
 pub mod manifest;
 pub mod parquet;
 pub mod sqlite;

@@ -462,3 +462,34 @@ pub fn load_frames(dataset: &Path, entry: &Entry) -> Result<Vec<Vec<u8>>, StoreE
     }
     Ok(out)
 }
+
+/// Frames per row group in `frames.parquet` (frame `f` is in row group `f / FRAMES_PER_GROUP`).
+pub const FRAMES_PER_GROUP: usize = FRAME_ROW_GROUP;
+
+/// Reads one row group of `frames.parquet`: frames `[g * 32, g * 32 + 32)`.
+pub fn load_frame_group(
+    dataset: &Path,
+    entry: &Entry,
+    group: usize,
+) -> Result<Vec<Vec<u8>>, StoreError> {
+    let path = dataset.join(&entry.path).join(FRAMES);
+    let file = File::open(&path).map_err(StoreError::io(&path))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(perr(&path))?;
+    if group >= builder.metadata().num_row_groups() {
+        return Err(StoreError::Invalid {
+            path,
+            reason: format!("no row group {group}"),
+        });
+    }
+    let mut out = Vec::new();
+    for b in builder
+        .with_row_groups(vec![group])
+        .build()
+        .map_err(perr(&path))?
+    {
+        let b = b.map_err(aerr(&path))?;
+        let j = column::<BinaryArray>(&b, "jpeg", &path)?;
+        out.extend((0..b.num_rows()).map(|i| j.value(i).to_vec()));
+    }
+    Ok(out)
+}

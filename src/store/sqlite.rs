@@ -394,3 +394,283 @@ impl RecordingWriter for SqliteRecording<'_> {
         Ok(())
     }
 }
+
+/// A recording in an SQLite dataset: ours (with soccerdata's tables) or one written by
+/// SoccerDiffusion's own importer (its tables only).
+#[derive(Debug, Clone)]
+pub struct StoredRecording {
+    pub id: i64,
+    pub meta: crate::recording::RecordingMeta,
+    pub ours: bool,
+}
+
+/// Parses SQLAlchemy's `YYYY-MM-DD HH:MM:SS[.ffffff]` (UTC) to nanoseconds since the epoch.
+pub fn parse_datetime(s: &str) -> Option<i64> {
+    let (date, time) = s.trim().split_once(' ')?;
+    let mut d = date.split('-').map(|x| x.parse::<i64>());
+    let (y, m, day) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
+    let (hms, frac) = time.split_once('.').unwrap_or((time, "0"));
+    let mut t = hms.split(':').map(|x| x.parse::<i64>());
+    let (hh, mm, ss) = (t.next()?.ok()?, t.next()?.ok()?, t.next()?.ok()?);
+    let micros: i64 = format!("{frac:0<6}")[..6].parse().ok()?;
+    // Days from civil (H. Hinnant), inverse of `datetime`.
+    let y2 = if m <= 2 { y - 1 } else { y };
+    let era = y2.div_euclid(400);
+    let yoe = y2 - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some(((days * 86_400 + hh * 3600 + mm * 60 + ss) * 1_000_000 + micros) * 1000)
+}
+
+pub fn list(conn: &Connection, path: &Path) -> Result<Vec<StoredRecording>, StoreError> {
+    let ours: bool = conn
+        .query_row(
+            "SELECT count(*) FROM sqlite_master WHERE name = 'soccerdata_recording'",
+            [],
+            |r| r.get::<_, i64>(0),
+        )
+        .map_err(serr(path))?
+        > 0;
+    let mut out = Vec::new();
+    if ours {
+        let mut st = conn
+            .prepare(
+                "SELECT recording_id, meta_json FROM soccerdata_recording ORDER BY recording_id",
+            )
+            .map_err(serr(path))?;
+        let rows = st
+            .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
+            .map_err(serr(path))?;
+        for row in rows {
+            let (id, json) = row.map_err(serr(path))?;
+            let meta = serde_json::from_str(&json).map_err(|e| StoreError::Invalid {
+                path: path.to_path_buf(),
+                reason: format!("recording {id}: meta_json: {e}"),
+            })?;
+            out.push(StoredRecording {
+                id,
+                meta,
+                ours: true,
+            });
+        }
+    }
+    // Recordings of SoccerDiffusion's importer: in Recording, not in our table.
+    let mut st = conn
+        .prepare("SELECT _id, original_file, team_name, robot_type, start_time, location, team_color FROM \"Recording\" ORDER BY _id")
+        .map_err(serr(path))?;
+    let rows = st
+        .query_map([], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                r.get::<_, String>(3)?,
+                r.get::<_, Option<String>>(4)?,
+                r.get::<_, Option<String>>(5)?,
+                r.get::<_, Option<String>>(6)?,
+            ))
+        })
+        .map_err(serr(path))?;
+    for row in rows {
+        let (id, file, team, robot, start, location, color) = row.map_err(serr(path))?;
+        if out.iter().any(|r| r.id == id) {
+            continue;
+        }
+        let stem = Path::new(&file)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let meta = crate::recording::RecordingMeta {
+            name: format!("{stem}#{id}"),
+            source_files: vec![file],
+            team,
+            robot,
+            location,
+            team_color: color,
+            profile: "soccerdiffusion".into(),
+            t0_ns: start.as_deref().and_then(parse_datetime).unwrap_or(0),
+            ..Default::default()
+        };
+        out.push(StoredRecording {
+            id,
+            meta,
+            ours: false,
+        });
+    }
+    Ok(out)
+}
+
+fn joint_rows(
+    conn: &Connection,
+    table: &str,
+    id: i64,
+) -> rusqlite::Result<Vec<(f64, [f64; crate::joints::JOINTS])>> {
+    let cols: Vec<String> = CANONICAL_JOINTS
+        .iter()
+        .map(|c| format!("\"{c}\""))
+        .collect();
+    let mut st = conn.prepare(&format!(
+        "SELECT stamp, {} FROM \"{table}\" WHERE recording_id = ?1 ORDER BY _id",
+        cols.join(", ")
+    ))?;
+    let rows = st.query_map([id], |r| {
+        let mut v = [0.0; crate::joints::JOINTS];
+        for (j, x) in v.iter_mut().enumerate() {
+            *x = super::unshift_angle(r.get(j + 1)?);
+        }
+        Ok((r.get(0)?, v))
+    })?;
+    rows.collect()
+}
+
+/// Reads a recording back: ticks, image grid and frame times (frames stay in the file).
+pub fn load(
+    conn: &Connection,
+    path: &Path,
+    rec: &StoredRecording,
+) -> Result<(Recording, Vec<i64>), StoreError> {
+    use crate::recording::{GameState, ImageTicks, Ticks};
+    let id = rec.id;
+    let e = serr(path);
+    let result = (|| -> rusqlite::Result<(Recording, Vec<i64>)> {
+        let states = joint_rows(conn, "JointStates", id)?;
+        let commands = joint_rows(conn, "JointCommands", id)?;
+        let mut st = conn.prepare(
+            "SELECT stamp, x, y, z, w FROM \"Rotation\" WHERE recording_id = ?1 ORDER BY _id",
+        )?;
+        let rotation: Vec<(f64, [f64; 4])> = st
+            .query_map([id], |r| {
+                Ok((r.get(0)?, [r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?]))
+            })?
+            .collect::<Result<_, _>>()?;
+        let mut st = conn.prepare(
+            "SELECT stamp, state FROM \"GameState\" WHERE recording_id = ?1 ORDER BY stamp, _id",
+        )?;
+        let game: Vec<(f64, String)> = st
+            .query_map([id], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<Result<_, _>>()?;
+        let mut st =
+            conn.prepare("SELECT _id, stamp FROM \"Image\" WHERE recording_id = ?1 ORDER BY _id")?;
+        let images: Vec<(i64, f64)> = st
+            .query_map([id], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<Result<_, _>>()?;
+        let t0 = rec.meta.t0_ns;
+        let ns = |s: f64| t0 + (s * 1e9).round() as i64;
+        let mut ticks = Ticks::default();
+        if rec.ours {
+            let mut st = conn.prepare("SELECT time_ns, roll, pitch, game_state FROM soccerdata_tick WHERE recording_id = ?1 ORDER BY tick")?;
+            let rows: Vec<(i64, f64, f64, String)> = st
+                .query_map([id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?
+                .collect::<Result<_, _>>()?;
+            for (k, (t, roll, pitch, g)) in rows.into_iter().enumerate() {
+                ticks.time_ns.push(t);
+                ticks.roll.push(roll);
+                ticks.pitch.push(pitch);
+                ticks
+                    .game_state
+                    .push(GameState::parse(&g).unwrap_or(GameState::Unknown));
+                ticks
+                    .joint_state
+                    .push(states.get(k).map_or([0.0; crate::joints::JOINTS], |s| s.1));
+                ticks.joint_command.push(
+                    commands
+                        .get(k)
+                        .map_or([0.0; crate::joints::JOINTS], |s| s.1),
+                );
+                ticks
+                    .orientation
+                    .push(rotation.get(k).map_or([0.0, 0.0, 0.0, 1.0], |r| r.1));
+            }
+        } else {
+            // SoccerDiffusion's rows: its joint-state rows are the ticks; the other tables are
+            // held onto their stamps, causally.
+            let tick_s: Vec<f64> = states.iter().map(|s| s.0).collect();
+            let hold = |stamps: &[f64]| -> Vec<Option<usize>> {
+                let mut next = 0;
+                tick_s
+                    .iter()
+                    .map(|&t| {
+                        while next < stamps.len() && stamps[next] <= t {
+                            next += 1;
+                        }
+                        next.checked_sub(1)
+                    })
+                    .collect()
+            };
+            let cmd_idx = hold(&commands.iter().map(|c| c.0).collect::<Vec<_>>());
+            let rot_idx = hold(&rotation.iter().map(|c| c.0).collect::<Vec<_>>());
+            let game_idx = hold(&game.iter().map(|c| c.0).collect::<Vec<_>>());
+            for (k, (s, v)) in states.iter().enumerate() {
+                ticks.time_ns.push(ns(*s));
+                ticks.joint_state.push(*v);
+                ticks
+                    .joint_command
+                    .push(cmd_idx[k].map_or([0.0; crate::joints::JOINTS], |i| commands[i].1));
+                let q = rot_idx[k].map_or([0.0, 0.0, 0.0, 1.0], |i| rotation[i].1);
+                let (q, roll, pitch) = crate::import::imu::yaw_free(q);
+                ticks.orientation.push(q);
+                ticks.roll.push(roll);
+                ticks.pitch.push(pitch);
+                ticks.game_state.push(
+                    game_idx[k]
+                        .and_then(|i| GameState::parse(&game[i].1))
+                        .unwrap_or(GameState::Unknown),
+                );
+            }
+        }
+        let mut image_ticks = ImageTicks::default();
+        let image_ids: Vec<i64> = images.iter().map(|i| i.0).collect();
+        let mut frame_times: Vec<i64> = images.iter().map(|i| ns(i.1)).collect();
+        if rec.ours {
+            let mut st = conn.prepare("SELECT time_ns, source_time_ns, image_id FROM soccerdata_image_tick WHERE recording_id = ?1 ORDER BY tick")?;
+            let rows: Vec<(i64, Option<i64>, Option<i64>)> = st
+                .query_map([id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
+                .collect::<Result<_, _>>()?;
+            for (t, src, img) in rows {
+                image_ticks.time_ns.push(t);
+                image_ticks.source_time_ns.push(src);
+                let f = img
+                    .and_then(|i| image_ids.iter().position(|&x| x == i))
+                    .map(|f| f as u32);
+                if let (Some(f), Some(src)) = (f, src) {
+                    frame_times[f as usize] = src;
+                }
+                image_ticks.frame.push(f);
+            }
+        } else if let (Some(&first), Some(&last)) = (ticks.time_ns.first(), ticks.time_ns.last()) {
+            let grid = crate::resample::grid(first, last, crate::import::build::IMAGE_HZ);
+            for (t, idx) in grid.iter().zip(crate::resample::hold(&frame_times, &grid)) {
+                image_ticks.time_ns.push(*t);
+                image_ticks.source_time_ns.push(idx.map(|i| frame_times[i]));
+                image_ticks.frame.push(idx.map(|i| i as u32));
+            }
+        }
+        let mut meta = rec.meta.clone();
+        if !rec.ours {
+            meta.t0_ns = ticks.time_ns.first().copied().unwrap_or(t0);
+        }
+        Ok((
+            Recording {
+                meta,
+                ticks,
+                images: image_ticks,
+                frame_times_ns: frame_times,
+                frame_ordinals: Vec::new(),
+            },
+            image_ids,
+        ))
+    })();
+    result.map_err(e)
+}
+
+/// One stored frame (raw 480 x 480 RGB) by its `Image._id`.
+pub fn load_frame(conn: &Connection, path: &Path, image_id: i64) -> Result<Vec<u8>, StoreError> {
+    conn.query_row(
+        "SELECT data FROM \"Image\" WHERE _id = ?1",
+        [image_id],
+        |r| r.get(0),
+    )
+    .map_err(serr(path))
+}

@@ -1,0 +1,525 @@
+//! Training windows over a stored dataset (DESIGN §6): for a window at tick `i`, the history
+//! is ticks `[i-H, i)` (joint states, commands, orientation), image ticks `(j-K, j]` with
+//! `j = floor((i-1)/5)`, the game state at `i-1`, and the target is the commands at
+//! `[i, i+F)`. Joint data are held as contiguous `f32` columns, so a window without images
+//! is a few memory copies.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+
+use crate::import::frame::{resize, Rgb};
+use crate::joints::JOINTS;
+use crate::recording::GameState;
+use crate::store::dataset::Dataset;
+use crate::store::StoreError;
+use crate::synth::SplitMix;
+
+/// What fills the history before a recording's first tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum Padding {
+    /// Zeros for joints, the identity orientation, black frames (SoccerDiffusion's loader).
+    Zeros,
+    /// Repeat the first value.
+    Edge,
+}
+
+/// How orientation is represented in a window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum OrientationRep {
+    /// (x, y, z, w)
+    Quaternion,
+    /// Rotation vector: axis times angle.
+    AxisAngle,
+    RollPitch,
+    /// (axis x, y, z, sin angle, cos angle): continuous, SoccerDiffusion's 5-D form.
+    FiveD,
+}
+
+impl OrientationRep {
+    pub fn dims(self) -> usize {
+        match self {
+            OrientationRep::Quaternion => 4,
+            OrientationRep::AxisAngle => 3,
+            OrientationRep::RollPitch => 2,
+            OrientationRep::FiveD => 5,
+        }
+    }
+
+    /// The representation of a unit quaternion (x, y, z, w).
+    pub fn encode(self, q: [f64; 4], roll: f64, pitch: f64, out: &mut [f32]) {
+        let [x, y, z, w] = if q[3] < 0.0 {
+            [-q[0], -q[1], -q[2], -q[3]]
+        } else {
+            q
+        };
+        let s = (x * x + y * y + z * z).sqrt();
+        let angle = 2.0 * s.atan2(w);
+        let axis = if s > 1e-12 {
+            [x / s, y / s, z / s]
+        } else {
+            [1.0, 0.0, 0.0]
+        };
+        match self {
+            OrientationRep::Quaternion => {
+                out.copy_from_slice(&[x as f32, y as f32, z as f32, w as f32])
+            }
+            OrientationRep::AxisAngle => out.copy_from_slice(&[
+                (axis[0] * angle) as f32,
+                (axis[1] * angle) as f32,
+                (axis[2] * angle) as f32,
+            ]),
+            OrientationRep::RollPitch => out.copy_from_slice(&[roll as f32, pitch as f32]),
+            OrientationRep::FiveD => out.copy_from_slice(&[
+                axis[0] as f32,
+                axis[1] as f32,
+                axis[2] as f32,
+                angle.sin() as f32,
+                angle.cos() as f32,
+            ]),
+        }
+    }
+}
+
+/// Which windows and what they hold.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct WindowSpec {
+    /// History length in ticks (100 = 2 s at 50 Hz).
+    pub history: usize,
+    /// Target length in ticks (10 = 0.2 s).
+    pub target: usize,
+    /// Image history length in image ticks (10 = 1 s at 10 Hz).
+    pub image_history: usize,
+    /// Ticks between consecutive windows.
+    pub stride: usize,
+    pub padding: Padding,
+    /// Side of the square images handed out.
+    pub image_size: u32,
+    pub images: bool,
+    pub orientation: OrientationRep,
+    /// Leave standing-still windows out (needs the dataset's still mask).
+    pub skip_still: bool,
+}
+
+impl Default for WindowSpec {
+    fn default() -> Self {
+        WindowSpec {
+            history: 100,
+            target: 10,
+            image_history: 10,
+            stride: 1,
+            padding: Padding::Zeros,
+            image_size: 224,
+            images: true,
+            orientation: OrientationRep::Quaternion,
+            skip_still: false,
+        }
+    }
+}
+
+/// Ticks per image tick (50 Hz / 10 Hz).
+pub const TICKS_PER_IMAGE: i64 = 5;
+
+/// One window as contiguous arrays (time-major).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Window {
+    pub recording: usize,
+    /// The tick of "now" (the first target tick).
+    pub tick: usize,
+    pub tick_time_ns: i64,
+    /// `history x 20`
+    pub joint_state: Vec<f32>,
+    /// `history x 20`
+    pub joint_command_history: Vec<f32>,
+    /// `history x dims`
+    pub rotation: Vec<f32>,
+    /// Per history step: true where the step lies before the recording (padding).
+    pub pad: Vec<bool>,
+    pub game_state: GameState,
+    /// Per image step: the source time of the frame shown, `None` where padded.
+    pub image_times_ns: Vec<Option<i64>>,
+    /// `image_history x size x size x 3`, RGB (empty when images are off).
+    pub images: Vec<u8>,
+    /// `target x 20`
+    pub target: Vec<f32>,
+}
+
+/// Per recording: columns in `f32`, ready to copy.
+struct Columns {
+    state: Vec<f32>,
+    command: Vec<f32>,
+    rotation: Vec<f32>,
+    ticks: usize,
+}
+
+/// Decoded, resized frames by (recording, frame), bounded in bytes.
+#[derive(Default)]
+struct FrameCache {
+    map: HashMap<(usize, u32), Arc<Vec<u8>>>,
+    order: std::collections::VecDeque<(usize, u32)>,
+    bytes: usize,
+}
+
+/// Decoded frames kept in memory: 1 GiB holds about 7000 frames at 224 x 224.
+const FRAME_CACHE_BYTES: usize = 1 << 30;
+
+/// Serves windows of a dataset under one [`WindowSpec`].
+pub struct Windows {
+    dataset: Arc<Dataset>,
+    spec: WindowSpec,
+    columns: Vec<Columns>,
+    /// Every window: (recording, tick).
+    index: Vec<(usize, usize)>,
+    cache: Mutex<FrameCache>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WindowError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl Windows {
+    pub fn new(dataset: Arc<Dataset>, spec: WindowSpec) -> Result<Self, WindowError> {
+        Self::with_still_masks(dataset, spec, None)
+    }
+
+    /// Like [`new`](Self::new), leaving out windows whose tick `still[recording][tick]` marks
+    /// when `spec.skip_still` is set.
+    pub fn with_still_masks(
+        dataset: Arc<Dataset>,
+        spec: WindowSpec,
+        still: Option<&[Vec<bool>]>,
+    ) -> Result<Self, WindowError> {
+        if spec.stride == 0 || spec.history == 0 {
+            return Err(WindowError::Invalid(
+                "stride and history must be positive".into(),
+            ));
+        }
+        let dims = spec.orientation.dims();
+        let mut columns = Vec::new();
+        let mut index = Vec::new();
+        for (r, rec) in dataset.recordings().iter().enumerate() {
+            let t = &rec.ticks;
+            let mut c = Columns {
+                state: Vec::with_capacity(t.len() * JOINTS),
+                command: Vec::with_capacity(t.len() * JOINTS),
+                rotation: vec![0.0; t.len() * dims],
+                ticks: t.len(),
+            };
+            for k in 0..t.len() {
+                c.state.extend(t.joint_state[k].iter().map(|&v| v as f32));
+                c.command
+                    .extend(t.joint_command[k].iter().map(|&v| v as f32));
+                spec.orientation.encode(
+                    t.orientation[k],
+                    t.roll[k],
+                    t.pitch[k],
+                    &mut c.rotation[k * dims..(k + 1) * dims],
+                );
+            }
+            if t.len() >= spec.target {
+                let mut i = 0;
+                while i + spec.target <= t.len() {
+                    let skip = spec.skip_still
+                        && still
+                            .and_then(|s| s.get(r))
+                            .and_then(|m| m.get(i))
+                            .copied()
+                            .unwrap_or(false);
+                    if !skip {
+                        index.push((r, i));
+                    }
+                    i += spec.stride;
+                }
+            }
+            columns.push(c);
+        }
+        Ok(Windows {
+            dataset,
+            spec,
+            columns,
+            index,
+            cache: Mutex::new(FrameCache::default()),
+        })
+    }
+
+    pub fn spec(&self) -> &WindowSpec {
+        &self.spec
+    }
+
+    pub fn dataset(&self) -> &Dataset {
+        &self.dataset
+    }
+
+    /// Windows in all.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// (recording, tick) of window `k`.
+    pub fn position(&self, k: usize) -> Option<(usize, usize)> {
+        self.index.get(k).copied()
+    }
+
+    /// Indices of the windows of the given recordings.
+    pub fn of_recordings(&self, recordings: &[usize]) -> Vec<usize> {
+        (0..self.index.len())
+            .filter(|&k| recordings.contains(&self.index[k].0))
+            .collect()
+    }
+
+    /// A deterministic split by recording: roughly `validation` of the recordings (at least
+    /// one when there are two or more) are held out, chosen by a hash of their names.
+    pub fn split(&self, validation: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+        let recs = self.dataset.recordings();
+        let mut keyed: Vec<(u64, usize)> = recs
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                (
+                    xxhash_rust::xxh3::xxh3_64_with_seed(r.meta.name.as_bytes(), seed),
+                    i,
+                )
+            })
+            .collect();
+        keyed.sort();
+        let mut n_val = (recs.len() as f64 * validation).round() as usize;
+        if recs.len() >= 2 && validation > 0.0 {
+            n_val = n_val.clamp(1, recs.len() - 1);
+        }
+        let val: Vec<usize> = keyed.iter().take(n_val).map(|k| k.1).collect();
+        let train: Vec<usize> = (0..recs.len()).filter(|i| !val.contains(i)).collect();
+        (train, val)
+    }
+
+    /// Window `k` of the whole index.
+    pub fn get(&self, k: usize) -> Result<Window, WindowError> {
+        let (r, i) = self
+            .position(k)
+            .ok_or_else(|| WindowError::Invalid(format!("no window {k} (of {})", self.len())))?;
+        self.window(r, i)
+    }
+
+    /// The window whose "now" is tick `tick` of recording `recording`.
+    pub fn window(&self, recording: usize, tick: usize) -> Result<Window, WindowError> {
+        let rec = self
+            .dataset
+            .recordings()
+            .get(recording)
+            .ok_or_else(|| WindowError::Invalid(format!("no recording {recording}")))?;
+        let c = &self.columns[recording];
+        let spec = &self.spec;
+        if tick + spec.target > c.ticks {
+            return Err(WindowError::Invalid(format!(
+                "tick {tick} leaves no {}-tick target in {} ({} ticks)",
+                spec.target, rec.meta.name, c.ticks
+            )));
+        }
+        let dims = spec.orientation.dims();
+        let h = spec.history;
+        let mut w = Window {
+            recording,
+            tick,
+            tick_time_ns: rec.ticks.time_ns[tick],
+            joint_state: vec![0.0; h * JOINTS],
+            joint_command_history: vec![0.0; h * JOINTS],
+            rotation: vec![0.0; h * dims],
+            pad: vec![false; h],
+            game_state: if tick == 0 {
+                GameState::Unknown
+            } else {
+                rec.ticks.game_state[tick - 1]
+            },
+            image_times_ns: vec![None; spec.image_history],
+            images: Vec::new(),
+            target: c.command[tick * JOINTS..(tick + spec.target) * JOINTS].to_vec(),
+        };
+        // History rows [tick - h, tick): the real part is one copy per column.
+        let padded = h.saturating_sub(tick);
+        let first = tick + padded - h;
+        w.joint_state[padded * JOINTS..].copy_from_slice(&c.state[first * JOINTS..tick * JOINTS]);
+        w.joint_command_history[padded * JOINTS..]
+            .copy_from_slice(&c.command[first * JOINTS..tick * JOINTS]);
+        w.rotation[padded * dims..].copy_from_slice(&c.rotation[first * dims..tick * dims]);
+        let mut identity = vec![0f32; dims];
+        spec.orientation
+            .encode([0.0, 0.0, 0.0, 1.0], 0.0, 0.0, &mut identity);
+        for p in 0..padded {
+            w.pad[p] = true;
+            match spec.padding {
+                Padding::Zeros => w.rotation[p * dims..(p + 1) * dims].copy_from_slice(&identity),
+                Padding::Edge => {
+                    w.joint_state[p * JOINTS..(p + 1) * JOINTS].copy_from_slice(&c.state[..JOINTS]);
+                    w.joint_command_history[p * JOINTS..(p + 1) * JOINTS]
+                        .copy_from_slice(&c.command[..JOINTS]);
+                    w.rotation[p * dims..(p + 1) * dims].copy_from_slice(&c.rotation[..dims]);
+                }
+            }
+        }
+        // Image ticks (j - K, j] with j = floor((tick - 1) / 5).
+        let j = (tick as i64 - 1).div_euclid(TICKS_PER_IMAGE);
+        let k = spec.image_history as i64;
+        let im = &rec.images;
+        let mut frames: Vec<Option<u32>> = Vec::with_capacity(spec.image_history);
+        let first_frame = im.frame.iter().position(Option::is_some);
+        for (s, m) in (j - k + 1..=j).enumerate() {
+            let at = usize::try_from(m).ok().filter(|&m| m < im.time_ns.len());
+            let mut f = at.and_then(|m| im.frame[m].map(|f| (f, im.source_time_ns[m])));
+            if f.is_none() && spec.padding == Padding::Edge {
+                f = first_frame.and_then(|m| im.frame[m].map(|f| (f, im.source_time_ns[m])));
+            }
+            w.image_times_ns[s] = f.and_then(|(_, t)| t);
+            frames.push(f.map(|(f, _)| f));
+        }
+        if spec.images {
+            let side = spec.image_size as usize;
+            w.images = vec![0u8; spec.image_history * side * side * 3];
+            for (s, f) in frames.iter().enumerate() {
+                if let Some(f) = f {
+                    let px = self.frame(recording, *f)?;
+                    w.images[s * side * side * 3..(s + 1) * side * side * 3].copy_from_slice(&px);
+                }
+            }
+        }
+        Ok(w)
+    }
+
+    /// A frame decoded and resized to the spec's image size, through the cache.
+    fn frame(&self, recording: usize, frame: u32) -> Result<Arc<Vec<u8>>, WindowError> {
+        if let Some(px) = self
+            .cache
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .map
+            .get(&(recording, frame))
+        {
+            return Ok(px.clone());
+        }
+        let rgb: Rgb = self.dataset.frame_rgb(recording, frame)?;
+        let side = self.spec.image_size;
+        let px = Arc::new(resize(&rgb, side, side).data);
+        let mut cache = self.cache.lock().unwrap_or_else(|p| p.into_inner());
+        cache.bytes += px.len();
+        cache.map.insert((recording, frame), px.clone());
+        cache.order.push_back((recording, frame));
+        while cache.bytes > FRAME_CACHE_BYTES {
+            let Some(old) = cache.order.pop_front() else {
+                break;
+            };
+            if let Some(v) = cache.map.remove(&old) {
+                cache.bytes -= v.len();
+            }
+        }
+        Ok(px)
+    }
+
+    /// Windows `ks` stacked into one batch (built in parallel).
+    pub fn batch(&self, ks: &[usize]) -> Result<Batch, WindowError> {
+        let windows: Vec<Window> = ks
+            .par_iter()
+            .map(|&k| self.get(k))
+            .collect::<Result<_, _>>()?;
+        Ok(Batch::stack(&windows, &self.spec))
+    }
+
+    /// Shuffled batches of `indices` (every index once per pass), built ahead of time on a
+    /// background thread while the caller works on the previous one.
+    pub fn batches(
+        self: &Arc<Self>,
+        mut indices: Vec<usize>,
+        batch_size: usize,
+        seed: u64,
+    ) -> BatchIter {
+        let mut rng = SplitMix(seed);
+        for i in (1..indices.len()).rev() {
+            let j = rng.below(i as u64 + 1) as usize;
+            indices.swap(i, j);
+        }
+        let (tx, rx) = std::sync::mpsc::sync_channel(2);
+        let me = self.clone();
+        let handle = std::thread::spawn(move || {
+            for chunk in indices.chunks(batch_size.max(1)) {
+                if tx.send(me.batch(chunk)).is_err() {
+                    break;
+                }
+            }
+        });
+        BatchIter {
+            rx,
+            _handle: handle,
+        }
+    }
+}
+
+/// Prefetched batches; see [`Windows::batches`].
+pub struct BatchIter {
+    rx: std::sync::mpsc::Receiver<Result<Batch, WindowError>>,
+    _handle: std::thread::JoinHandle<()>,
+}
+
+impl Iterator for BatchIter {
+    type Item = Result<Batch, WindowError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        self.rx.recv().ok()
+    }
+}
+
+/// Windows stacked along a leading batch axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    pub size: usize,
+    /// `[size, history, 20]`
+    pub joint_state: Vec<f32>,
+    pub joint_command_history: Vec<f32>,
+    /// `[size, history, dims]`
+    pub rotation: Vec<f32>,
+    /// `[size, history]`
+    pub pad: Vec<bool>,
+    /// `[size]`
+    pub game_state: Vec<GameState>,
+    /// `[size, image_history, side, side, 3]`
+    pub images: Vec<u8>,
+    /// `[size, target, 20]`
+    pub target: Vec<f32>,
+    pub tick_time_ns: Vec<i64>,
+    /// (recording, tick) of each window.
+    pub positions: Vec<(usize, usize)>,
+}
+
+impl Batch {
+    pub fn stack(windows: &[Window], _spec: &WindowSpec) -> Batch {
+        let mut b = Batch {
+            size: windows.len(),
+            joint_state: Vec::new(),
+            joint_command_history: Vec::new(),
+            rotation: Vec::new(),
+            pad: Vec::new(),
+            game_state: Vec::new(),
+            images: Vec::new(),
+            target: Vec::new(),
+            tick_time_ns: Vec::new(),
+            positions: Vec::new(),
+        };
+        for w in windows {
+            b.joint_state.extend_from_slice(&w.joint_state);
+            b.joint_command_history
+                .extend_from_slice(&w.joint_command_history);
+            b.rotation.extend_from_slice(&w.rotation);
+            b.pad.extend_from_slice(&w.pad);
+            b.game_state.push(w.game_state);
+            b.images.extend_from_slice(&w.images);
+            b.target.extend_from_slice(&w.target);
+            b.tick_time_ns.push(w.tick_time_ns);
+            b.positions.push((w.recording, w.tick));
+        }
+        b
+    }
+}

@@ -1,0 +1,283 @@
+//! Windows: equal to a brute-force reference, the same from either backend, exported and
+//! re-imported unchanged, and readable from SoccerDiffusion's own SQLite.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+
+use common::{scratch, shared};
+use soccerdata::joints::JOINTS;
+use soccerdata::recording::Recording;
+use soccerdata::store::dataset::Dataset;
+use soccerdata::window::{OrientationRep, Padding, WindowSpec, Windows};
+
+fn sample() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample.mcap")
+}
+
+fn import(bag: &Path, out: &Path, format: &str) {
+    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .args(["import", "--profile", "bit-bots", "--format", format, "-o"])
+        .arg(out)
+        .arg(bag)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// States, command history, target, pad mask and frames of a window.
+type Expected = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<bool>, Vec<Option<u32>>);
+
+/// The window at tick `i` computed naively from the stored ticks.
+fn reference(rec: &Recording, i: usize, spec: &WindowSpec) -> Expected {
+    let (mut st, mut cmd, mut pad) = (Vec::new(), Vec::new(), Vec::new());
+    for h in 0..spec.history {
+        let t = i as i64 - spec.history as i64 + h as i64;
+        let src = if t >= 0 {
+            Some(t as usize)
+        } else if spec.padding == Padding::Edge {
+            Some(0)
+        } else {
+            None
+        };
+        for j in 0..JOINTS {
+            st.push(src.map_or(0.0, |s| rec.ticks.joint_state[s][j] as f32));
+            cmd.push(src.map_or(0.0, |s| rec.ticks.joint_command[s][j] as f32));
+        }
+        pad.push(t < 0);
+    }
+    let target = (i..i + spec.target)
+        .flat_map(|t| rec.ticks.joint_command[t].iter().map(|&v| v as f32))
+        .collect();
+    let j = (i as i64 - 1).div_euclid(5);
+    let frames = (j - spec.image_history as i64 + 1..=j)
+        .map(|m| {
+            if m >= 0 {
+                rec.images.frame.get(m as usize).copied().flatten()
+            } else {
+                None
+            }
+        })
+        .collect();
+    (st, cmd, target, pad, frames)
+}
+
+fn dataset(name: &str, format: &str) -> Arc<Dataset> {
+    let dir = scratch(name);
+    let out = dir.join(if format == "sqlite" { "d.sqlite" } else { "d" });
+    import(&sample(), &out, format);
+    Arc::new(Dataset::open(&out).unwrap())
+}
+
+#[test]
+fn windows_equal_a_brute_force_reference() {
+    let ds = dataset("windows_ref", "parquet");
+    let rec = &ds.recordings()[0];
+    let n = rec.ticks.len();
+    for padding in [Padding::Zeros, Padding::Edge] {
+        let spec = WindowSpec {
+            padding,
+            images: false,
+            ..WindowSpec::default()
+        };
+        let w = Windows::new(ds.clone(), spec.clone()).unwrap();
+        assert_eq!(w.len(), n - spec.target + 1);
+        let mut rng = soccerdata::synth::SplitMix(7);
+        let mut ticks: Vec<usize> = vec![0, 1, 4, 5, 6, 99, 100, 101, n - spec.target];
+        ticks.extend((0..40).map(|_| rng.below((n - spec.target + 1) as u64) as usize));
+        for i in ticks {
+            let got = w.window(0, i).unwrap();
+            let (st, cmd, target, pad, frames) = reference(rec, i, &spec);
+            assert_eq!(got.joint_state, st, "tick {i}");
+            assert_eq!(got.joint_command_history, cmd, "tick {i}");
+            assert_eq!(got.target, target, "tick {i}");
+            assert_eq!(got.pad, pad, "tick {i}");
+            let times: Vec<Option<i64>> = frames
+                .iter()
+                .map(|f| f.map(|f| rec.frame_times_ns[f as usize]))
+                .collect();
+            if padding == Padding::Zeros {
+                assert_eq!(got.image_times_ns, times, "tick {i}");
+            }
+            assert_eq!(got.tick_time_ns, rec.ticks.time_ns[i]);
+        }
+        assert!(w.window(0, n - spec.target + 1).is_err());
+    }
+}
+
+#[test]
+fn orientation_representations_agree() {
+    let ds = dataset("windows_orient", "parquet");
+    let at = |rep| {
+        Windows::new(
+            ds.clone(),
+            WindowSpec {
+                orientation: rep,
+                images: false,
+                ..WindowSpec::default()
+            },
+        )
+        .unwrap()
+        .window(0, 250)
+        .unwrap()
+    };
+    let q = at(OrientationRep::Quaternion).rotation;
+    let aa = at(OrientationRep::AxisAngle).rotation;
+    let rp = at(OrientationRep::RollPitch).rotation;
+    let five = at(OrientationRep::FiveD).rotation;
+    for h in 0..100 {
+        let (x, y, z, w) = (q[h * 4], q[h * 4 + 1], q[h * 4 + 2], q[h * 4 + 3]);
+        let angle = (aa[h * 3].powi(2) + aa[h * 3 + 1].powi(2) + aa[h * 3 + 2].powi(2)).sqrt();
+        assert!((angle - 2.0 * (x * x + y * y + z * z).sqrt().atan2(w)).abs() < 1e-5);
+        assert!(
+            (five[h * 5 + 3] - angle.sin()).abs() < 1e-5
+                && (five[h * 5 + 4] - angle.cos()).abs() < 1e-5
+        );
+        let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+        assert!((rp[h * 2] - roll).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn parquet_and_sqlite_serve_the_same_windows() {
+    let pq = dataset("windows_pq", "parquet");
+    let sq = dataset("windows_sq", "sqlite");
+    let spec = WindowSpec {
+        image_size: 96,
+        ..WindowSpec::default()
+    };
+    let a = Windows::new(pq, spec.clone()).unwrap();
+    let b = Windows::new(sq, spec).unwrap();
+    assert_eq!(a.len(), b.len());
+    for k in [0, 3, 57, 240, a.len() - 1] {
+        let (x, y) = (a.get(k).unwrap(), b.get(k).unwrap());
+        assert_eq!(x.tick_time_ns, y.tick_time_ns);
+        assert_eq!(x.pad, y.pad);
+        assert_eq!(x.image_times_ns, y.image_times_ns);
+        assert_eq!(x.game_state, y.game_state);
+        // SQLite stores angles shifted to [0, 2pi): equal up to that round trip.
+        for (p, q) in x
+            .joint_state
+            .iter()
+            .chain(&x.target)
+            .zip(y.joint_state.iter().chain(&y.target))
+        {
+            assert!((p - q).abs() < 1e-6, "{p} vs {q}");
+        }
+        for (p, q) in x.rotation.iter().zip(&y.rotation) {
+            assert!((p - q).abs() < 1e-6);
+        }
+        let mad: f64 = x
+            .images
+            .iter()
+            .zip(&y.images)
+            .map(|(p, q)| (*p as f64 - *q as f64).abs())
+            .sum::<f64>()
+            / x.images.len() as f64;
+        assert!(
+            mad < 4.0,
+            "window {k}: images differ by {mad} on average (JPEG q90 vs raw)"
+        );
+    }
+}
+
+#[test]
+fn python_reads_the_parquet_shards() {
+    let dir = scratch("windows_pyarrow");
+    let out = dir.join("d");
+    import(&sample(), &out, "parquet");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_parquet.py");
+    let o = Command::new("python3")
+        .arg(script)
+        .arg(&out)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn export_then_import_gives_the_same_ticks() {
+    let dir = scratch("windows_export");
+    let first = dir.join("first");
+    import(&sample(), &first, "parquet");
+    let ds = Dataset::open(&first).unwrap();
+    let mcap = dir.join("exported.mcap");
+    soccerdata::tools::export::export(&ds, 0, &mcap).unwrap();
+    // Standard decoding of the exported file: every message decodes from its own schema.
+    let bag = soccerdata::bag::Bag::open(&mcap).unwrap();
+    assert!(bag.warnings().is_empty());
+    let second = dir.join("second");
+    import(&mcap, &second, "parquet");
+    let again = Dataset::open(&second).unwrap();
+    let (a, b) = (&ds.recordings()[0], &again.recordings()[0]);
+    assert_eq!(a.ticks.time_ns, b.ticks.time_ns);
+    assert_eq!(a.ticks.joint_state, b.ticks.joint_state);
+    assert_eq!(a.ticks.joint_command, b.ticks.joint_command);
+    assert_eq!(a.ticks.game_state, b.ticks.game_state);
+    for (p, q) in a.ticks.roll.iter().zip(&b.ticks.roll) {
+        assert!((p - q).abs() < 1e-12);
+    }
+    assert_eq!(a.images, b.images);
+}
+
+#[test]
+fn soccerdiffusions_own_sqlite_opens_with_angles_unshifted() {
+    let ds = Arc::new(Dataset::open(shared("soccerdiffusion/bitbots_raw_2s.sqlite3")).unwrap());
+    assert_eq!(ds.recordings().len(), 1);
+    let rec = &ds.recordings()[0];
+    assert_eq!(rec.ticks.len(), 100);
+    assert_eq!(rec.frame_times_ns.len(), 19);
+    for row in rec.ticks.joint_state.iter().chain(&rec.ticks.joint_command) {
+        assert!(row
+            .iter()
+            .all(|a| *a > -std::f64::consts::PI && *a <= std::f64::consts::PI));
+    }
+    // Their first stored HeadPan is 3.14159... (shifted 0): unshifted it is 0.
+    assert!(rec.ticks.joint_state[0][0].abs() < 1e-12);
+    let w = Windows::new(
+        ds.clone(),
+        WindowSpec {
+            target: 10,
+            image_size: 64,
+            ..WindowSpec::default()
+        },
+    )
+    .unwrap();
+    let win = w.window(0, 60).unwrap();
+    assert_eq!(win.images.len(), 10 * 64 * 64 * 3);
+    assert!(win.image_times_ns.iter().filter(|t| t.is_some()).count() >= 5);
+}
+
+#[test]
+fn convert_both_ways_keeps_the_ticks() {
+    let dir = scratch("windows_convert");
+    let pq = dir.join("pq");
+    import(&sample(), &pq, "parquet");
+    let src = Dataset::open(&pq).unwrap();
+    let sq = dir.join("c.sqlite");
+    let w = soccerdata::store::create(&sq, soccerdata::store::Format::Sqlite, 90).unwrap();
+    soccerdata::tools::convert::copy_into(&src, w.as_ref(), false).unwrap();
+    drop(w);
+    let back = dir.join("back");
+    let w = soccerdata::store::create(&back, soccerdata::store::Format::Parquet, 90).unwrap();
+    soccerdata::tools::convert::copy_into(&Dataset::open(&sq).unwrap(), w.as_ref(), false).unwrap();
+    drop(w);
+    let (a, b) = (
+        &src.recordings()[0],
+        &Dataset::open(&back).unwrap().recordings()[0].clone(),
+    );
+    assert_eq!(a.ticks.time_ns, b.ticks.time_ns);
+    assert_eq!(a.images, b.images);
+    for (x, y) in a.ticks.joint_state.iter().zip(&b.ticks.joint_state) {
+        for j in 0..JOINTS {
+            assert!((x[j] - y[j]).abs() < 1e-12);
+        }
+    }
+}
