@@ -359,3 +359,139 @@ fn wait_with_rusage(pid: i32) -> (i32, i64) {
     };
     (code, usage.ru_maxrss)
 }
+
+/// Windows per second for one configuration.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct WindowRun {
+    pub name: String,
+    pub threads: usize,
+    pub windows: usize,
+    pub seconds: f64,
+    pub windows_per_s: f64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct WindowFigures {
+    pub dataset: String,
+    pub recorded_minutes: f64,
+    pub windows_in_dataset: usize,
+    pub runs: Vec<WindowRun>,
+}
+
+impl fmt::Display for WindowFigures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} ({:.1} recorded minutes, {} windows)",
+            self.dataset, self.recorded_minutes, self.windows_in_dataset
+        )?;
+        for r in &self.runs {
+            writeln!(
+                f,
+                "  {:<44} {} thread(s) {:>8} windows {:>8.3} s {:>12.0} windows/s",
+                r.name, r.threads, r.windows, r.seconds, r.windows_per_s
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Random windows served from `path`, without and with images, on one thread and on all.
+pub fn windows(path: &Path, count: usize) -> Result<WindowFigures, crate::window::WindowError> {
+    use crate::window::{WindowSpec, Windows};
+    use rayon::prelude::*;
+    let ds = std::sync::Arc::new(crate::store::dataset::Dataset::open(path)?);
+    let minutes: f64 = ds
+        .recordings()
+        .iter()
+        .map(|r| r.ticks.len() as f64 / 50.0 / 60.0)
+        .sum();
+    let all = rayon::current_num_threads();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| crate::window::WindowError::Invalid(e.to_string()))?;
+    let mut runs = Vec::new();
+    let mut total = 0;
+    for images in [false, true] {
+        let w = Windows::new(
+            ds.clone(),
+            WindowSpec {
+                images,
+                ..WindowSpec::default()
+            },
+        )?;
+        total = w.len();
+        let n = if images {
+            count.min(w.len()).min(4000)
+        } else {
+            count
+        };
+        let mut rng = crate::synth::SplitMix(11);
+        let picks: Vec<usize> = (0..n).map(|_| rng.below(w.len() as u64) as usize).collect();
+        let label = if images {
+            "with 10 images at 224x224"
+        } else {
+            "without images"
+        };
+        let mut time = |name: String,
+                        threads: usize,
+                        pool: Option<&rayon::ThreadPool>|
+         -> Result<(), crate::window::WindowError> {
+            let t = Instant::now();
+            let run = || {
+                picks
+                    .par_iter()
+                    .map(|&k| w.get(k).map(|x| x.joint_state.len()))
+                    .collect::<Result<Vec<_>, _>>()
+            };
+            match pool {
+                Some(p) => p.install(run)?,
+                None => run()?,
+            };
+            let s = t.elapsed().as_secs_f64();
+            runs.push(WindowRun {
+                name,
+                threads,
+                windows: n,
+                seconds: s,
+                windows_per_s: n as f64 / s,
+            });
+            Ok(())
+        };
+        if images {
+            time(format!("{label}, cold (frames decoded)"), all, None)?;
+            time(
+                format!("{label}, warm (decoded-frame cache)"),
+                1,
+                Some(&one),
+            )?;
+            time(format!("{label}, warm (decoded-frame cache)"), all, None)?;
+        } else {
+            time(label.to_string(), 1, Some(&one))?;
+            time(label.to_string(), all, None)?;
+            let t = Instant::now();
+            let mut done = 0;
+            one.install(|| -> Result<(), crate::window::WindowError> {
+                for chunk in picks.chunks(64) {
+                    done += w.batch(chunk)?.size;
+                }
+                Ok(())
+            })?;
+            let s = t.elapsed().as_secs_f64();
+            runs.push(WindowRun {
+                name: format!("{label}, stacked in batches of 64"),
+                threads: 1,
+                windows: done,
+                seconds: s,
+                windows_per_s: done as f64 / s,
+            });
+        }
+    }
+    Ok(WindowFigures {
+        dataset: path.display().to_string(),
+        recorded_minutes: minutes,
+        windows_in_dataset: total,
+        runs,
+    })
+}

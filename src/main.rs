@@ -166,6 +166,14 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Random windows per second, without and with images, one thread and all.
+    Windows {
+        dataset: PathBuf,
+        #[arg(long, default_value_t = 200_000)]
+        count: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Import throughput, seconds per recorded minute, peak RSS and output size per format.
     Import {
         bag: PathBuf,
@@ -307,6 +315,20 @@ fn run(cli: Cli) -> Result<i32> {
             BenchCommand::Read { bag, repeat, json } => {
                 let figures = soccerdata::bench::read(&bag, repeat)
                     .with_context(|| format!("benchmarking {}", bag.display()))?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&figures)?);
+                } else {
+                    println!("{figures}");
+                }
+                Ok(0)
+            }
+            BenchCommand::Windows {
+                dataset,
+                count,
+                json,
+            } => {
+                let figures = soccerdata::bench::windows(&dataset, count)
+                    .with_context(|| format!("benchmarking windows of {}", dataset.display()))?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&figures)?);
                 } else {
