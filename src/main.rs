@@ -73,6 +73,31 @@ enum Command {
         #[arg(long, value_enum, default_value_t = soccerdata::window::OrientationRep::Quaternion)]
         orientation: soccerdata::window::OrientationRep,
     },
+    /// The paper's Table 1 for a dataset, per team and event, per recording; an HTML report.
+    Stats {
+        dataset: PathBuf,
+        #[arg(long)]
+        json: bool,
+        /// Also write a self-contained HTML report with plots.
+        #[arg(long)]
+        html: Option<PathBuf>,
+    },
+    /// Finds standing-still windows, reports them and stores the mask in the dataset.
+    Filter {
+        dataset: PathBuf,
+        /// Peak-to-peak radians every joint command must stay under.
+        #[arg(long, default_value_t = 0.01)]
+        threshold: f64,
+        /// Flag only still stretches lasting at least this many seconds.
+        #[arg(long, default_value_t = 0.0)]
+        min_still: f64,
+        #[arg(long, default_value_t = 100)]
+        history: usize,
+        #[arg(long, default_value_t = 10)]
+        target: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Copies a dataset into the other backend.
     Convert {
         dataset: PathBuf,
@@ -266,6 +291,19 @@ fn run(cli: Cli) -> Result<i32> {
             };
             window(dataset, &recording, index, spec, png)
         }
+        Command::Stats {
+            dataset,
+            json,
+            html,
+        } => stats(dataset, json, html),
+        Command::Filter {
+            dataset,
+            threshold,
+            min_still,
+            history,
+            target,
+            json,
+        } => filter(dataset, threshold, min_still, history, target, json),
         Command::Convert {
             dataset,
             to,
@@ -612,6 +650,106 @@ fn window(
         let img = soccerdata::tools::window_png::render(&w, &spec);
         img.save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
+    }
+    Ok(0)
+}
+
+fn stats(dataset: PathBuf, json: bool, html: Option<PathBuf>) -> Result<i32> {
+    let ds = open_dataset(&dataset)?;
+    let stats = soccerdata::tools::stats::compute(&ds);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+    } else {
+        print!("{}", stats.dataset.text("dataset"));
+        for (k, t) in &stats.by_team {
+            print!("{}", t.text(&format!("team {k}")));
+        }
+        for (k, t) in &stats.by_event {
+            print!("{}", t.text(&format!("event {k}")));
+        }
+        for r in &stats.recordings {
+            println!(
+                "  {}: {:.2} min, {} frames, {:.1}% still",
+                r.name,
+                r.minutes,
+                r.samples.image,
+                100.0 * r.still_share
+            );
+        }
+    }
+    if let Some(path) = html {
+        let page = soccerdata::tools::report::html(&ds, &stats);
+        soccerdata::store::write_atomic(&path, page.as_bytes())?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(0)
+}
+
+fn filter(
+    dataset: PathBuf,
+    threshold: f64,
+    min_still: f64,
+    history: usize,
+    target: usize,
+    json: bool,
+) -> Result<i32> {
+    use soccerdata::tools::still::{still_mask, StillRule};
+    let ds = open_dataset(&dataset)?;
+    let rule = StillRule {
+        threshold,
+        history,
+        target,
+        min_still: (min_still * 50.0).round() as usize,
+    };
+    let mut rows = Vec::new();
+    let mut masks = Vec::new();
+    let mut names = Vec::new();
+    let (mut windows, mut still) = (0usize, 0usize);
+    for r in ds.recordings() {
+        let mask = still_mask(&r.ticks.joint_command, &rule);
+        let n = (r.ticks.len() + 1).saturating_sub(target);
+        let s = mask.iter().filter(|s| **s).count();
+        windows += n;
+        still += s;
+        rows.push(serde_json::json!({
+            "recording": r.meta.name, "windows": n, "still_windows": s,
+            "still_minutes": s as f64 / 50.0 / 60.0,
+            "still_share": if n > 0 { s as f64 / n as f64 } else { 0.0 },
+        }));
+        names.push(r.meta.name.clone());
+        masks.push(mask);
+    }
+    drop(ds);
+    soccerdata::store::still::save(&dataset, &names, &masks, &rule)
+        .with_context(|| format!("storing the mask in {}", dataset.display()))?;
+    let share = if windows > 0 {
+        still as f64 / windows as f64
+    } else {
+        0.0
+    };
+    if json {
+        let out = serde_json::json!({
+            "rule": rule, "recordings": rows, "windows": windows, "still_windows": still,
+            "still_minutes": still as f64 / 50.0 / 60.0, "still_share": share,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        for r in &rows {
+            println!(
+                "{}: {} of {} windows still ({:.2} min, {:.1}%)",
+                r["recording"].as_str().unwrap_or(""),
+                r["still_windows"],
+                r["windows"],
+                r["still_minutes"].as_f64().unwrap_or(0.0),
+                100.0 * r["still_share"].as_f64().unwrap_or(0.0)
+            );
+        }
+        println!(
+            "overall: {still} of {windows} windows still ({:.2} min, {:.1}%); mask stored in {}",
+            still as f64 / 50.0 / 60.0,
+            100.0 * share,
+            dataset.display()
+        );
     }
     Ok(0)
 }

@@ -183,8 +183,27 @@ pub enum WindowError {
 }
 
 impl Windows {
+    /// Serves `dataset` under `spec`; with `skip_still`, the masks stored by
+    /// `soccerdata filter` decide which windows are left out.
     pub fn new(dataset: Arc<Dataset>, spec: WindowSpec) -> Result<Self, WindowError> {
-        Self::with_still_masks(dataset, spec, None)
+        if !spec.skip_still {
+            return Self::with_still_masks(dataset, spec, None);
+        }
+        let names: Vec<String> = dataset
+            .recordings()
+            .iter()
+            .map(|r| r.meta.name.clone())
+            .collect();
+        let stored = crate::store::still::load(dataset.path(), &names)?;
+        let mut masks = Vec::new();
+        for (name, m) in names.iter().zip(stored) {
+            masks.push(m.ok_or_else(|| {
+                WindowError::Invalid(format!(
+                    "{name} has no standing-still mask: run `soccerdata filter` first"
+                ))
+            })?);
+        }
+        Self::with_still_masks(dataset, spec, Some(&masks))
     }
 
     /// Like [`new`](Self::new), leaving out windows whose tick `still[recording][tick]` marks

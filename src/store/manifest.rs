@@ -52,6 +52,9 @@ pub struct Entry {
     pub path: String,
     pub rows: Rows,
     pub stats: Stats,
+    /// The standing-still mask's rule and counts, once `soccerdata filter` has run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub still: Option<super::still::StillInfo>,
     #[serde(flatten)]
     pub meta: RecordingMeta,
 }

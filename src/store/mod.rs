@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod manifest;
 pub mod parquet;
 pub mod sqlite;
+pub mod still;
 
 use std::path::{Path, PathBuf};
 

@@ -341,6 +341,7 @@ impl RecordingWriter for ParquetRecording<'_> {
                 frames: self.written,
             },
             stats: stats(rec),
+            still: None,
             meta,
         };
         m.recordings

@@ -110,6 +110,12 @@ pub struct FixtureArgs {
     pub chunk_size: u64,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seconds of each walking phase of the synthetic robot.
+    #[arg(long, default_value_t = motion::WALK_S)]
+    pub walk_s: f64,
+    /// Seconds of each standing-still phase (commands constant).
+    #[arg(long, default_value_t = motion::STAND_S)]
+    pub stand_s: f64,
     /// Recording start, seconds since the epoch.
     #[arg(long, default_value_t = 1_721_483_360)]
     pub start_sec: u64,
@@ -304,7 +310,7 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         }
     }
 
-    let motion = Motion::new(args.seed);
+    let motion = Motion::with_phases(args.seed, args.walk_s, args.stand_s);
     let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
     let mut frame = Vec::new();
     let mut payload_buf = Vec::new();

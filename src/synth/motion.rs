@@ -3,13 +3,16 @@
 
 use crate::joints::JOINTS;
 
-/// Seconds of walking, then of standing still, repeated.
+/// Default seconds of walking, then of standing still, repeated.
 pub const WALK_S: f64 = 4.0;
-pub const STAND_S: f64 = 2.0;
+pub const STAND_S: f64 = 3.0;
 
 /// A deterministic robot whose signals are functions of time (seconds since start).
 #[derive(Debug, Clone)]
 pub struct Motion {
+    /// Seconds of each walking phase and each standing phase.
+    pub walk_s: f64,
+    pub stand_s: f64,
     base: [f64; JOINTS],
     amplitude: [f64; JOINTS],
     phase: [f64; JOINTS],
@@ -17,8 +20,15 @@ pub struct Motion {
 
 impl Motion {
     pub fn new(seed: u64) -> Self {
+        Self::with_phases(seed, WALK_S, STAND_S)
+    }
+
+    /// A robot that walks `walk_s` seconds, then stands `stand_s` seconds, repeatedly.
+    pub fn with_phases(seed: u64, walk_s: f64, stand_s: f64) -> Self {
         let mut rng = SplitMix(seed);
         let mut m = Motion {
+            walk_s: walk_s.max(0.0),
+            stand_s: stand_s.max(0.0),
             base: [0.0; JOINTS],
             amplitude: [0.0; JOINTS],
             phase: [0.0; JOINTS],
@@ -32,22 +42,25 @@ impl Motion {
     }
 
     /// Time spent walking up to `t`: frozen while standing, so commands hold still.
-    pub fn walked(t: f64) -> f64 {
+    pub fn walked(&self, t: f64) -> f64 {
         let t = t.max(0.0);
-        let cycle = WALK_S + STAND_S;
+        let cycle = self.walk_s + self.stand_s;
+        if cycle <= 0.0 || self.stand_s == 0.0 {
+            return t;
+        }
         let whole = (t / cycle).floor();
-        whole * WALK_S + (t - whole * cycle).min(WALK_S)
+        whole * self.walk_s + (t - whole * cycle).min(self.walk_s)
     }
 
     /// Whether the robot is standing at `t`.
-    pub fn standing(t: f64) -> bool {
-        let cycle = WALK_S + STAND_S;
-        t.max(0.0) % cycle >= WALK_S
+    pub fn standing(&self, t: f64) -> bool {
+        let cycle = self.walk_s + self.stand_s;
+        self.stand_s > 0.0 && t.max(0.0) % cycle >= self.walk_s
     }
 
     /// The commanded angle of joint `j` at `t` (radians).
     pub fn command(&self, j: usize, t: f64) -> f64 {
-        let tau = Self::walked(t);
+        let tau = self.walked(t);
         self.base[j] + self.amplitude[j] * (std::f64::consts::TAU * 1.6 * tau + self.phase[j]).sin()
     }
 
@@ -59,7 +72,7 @@ impl Motion {
 
     /// Torso roll and pitch against gravity (radians).
     pub fn roll_pitch(&self, t: f64) -> (f64, f64) {
-        let tau = Self::walked(t);
+        let tau = self.walked(t);
         let roll = 0.03 * (std::f64::consts::TAU * 1.6 * tau).sin();
         let pitch = 0.05 + 0.02 * (std::f64::consts::TAU * 3.2 * tau).sin();
         (roll, pitch)
@@ -111,8 +124,8 @@ mod tests {
         let a = m.command(5, WALK_S + 0.1);
         let b = m.command(5, WALK_S + STAND_S - 0.1);
         assert_eq!(a, b);
-        assert!(Motion::standing(WALK_S + 0.5));
-        assert!(!Motion::standing(WALK_S + STAND_S + 0.5));
+        assert!(m.standing(WALK_S + 0.5));
+        assert!(!m.standing(WALK_S + STAND_S + 0.5));
         assert_ne!(m.command(5, 1.0), m.command(5, 1.1));
     }
 

@@ -2,4 +2,7 @@
 
 pub mod convert;
 pub mod export;
+pub mod report;
+pub mod stats;
+pub mod still;
 pub mod window_png;

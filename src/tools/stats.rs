@@ -1,0 +1,190 @@
+//! Dataset statistics: the SoccerDiffusion paper's Table 1 (durations and samples per
+//! modality), for the whole dataset, per team and per event, plus per-recording rows.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::still::{still_mask, StillRule};
+use crate::recording::{GameState, Recording};
+use crate::store::dataset::Dataset;
+
+/// Minutes: minimum, mean, standard deviation (sample), maximum, total.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Durations {
+    pub min: f64,
+    pub mean: f64,
+    pub sd: f64,
+    pub max: f64,
+    pub total: f64,
+}
+
+/// Samples per modality: unique frames for images, 50 Hz ticks for the rest.
+#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+pub struct Samples {
+    pub image: u64,
+    pub rotation: u64,
+    pub joint_state: u64,
+    pub joint_command: u64,
+    pub game_state: u64,
+    pub total: u64,
+}
+
+/// One Table 1 block.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Table {
+    pub recordings: usize,
+    pub duration_minutes: Durations,
+    pub samples: Samples,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RecordingRow {
+    pub name: String,
+    pub team: String,
+    pub event: String,
+    pub minutes: f64,
+    pub samples: Samples,
+    /// Ticks per game state.
+    pub game_state_ticks: BTreeMap<String, u64>,
+    /// Share of windows that are standing still (default rule).
+    pub still_share: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Stats {
+    pub dataset: Table,
+    pub by_team: BTreeMap<String, Table>,
+    pub by_event: BTreeMap<String, Table>,
+    pub recordings: Vec<RecordingRow>,
+}
+
+fn minutes(r: &Recording) -> f64 {
+    r.ticks.len() as f64 / 50.0 / 60.0
+}
+
+fn samples(r: &Recording) -> Samples {
+    let n = r.ticks.len() as u64;
+    let image = r.frame_times_ns.len() as u64;
+    Samples {
+        image,
+        rotation: n,
+        joint_state: n,
+        joint_command: n,
+        game_state: n,
+        total: image + 4 * n,
+    }
+}
+
+fn table<'a>(recs: impl Iterator<Item = &'a Recording>) -> Table {
+    let recs: Vec<&Recording> = recs.collect();
+    let mins: Vec<f64> = recs.iter().map(|r| minutes(r)).collect();
+    let n = mins.len();
+    let total: f64 = mins.iter().sum();
+    let mean = if n > 0 { total / n as f64 } else { 0.0 };
+    let sd = if n > 1 {
+        (mins.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+    } else {
+        0.0
+    };
+    let mut s = Samples::default();
+    for r in &recs {
+        let x = samples(r);
+        s.image += x.image;
+        s.rotation += x.rotation;
+        s.joint_state += x.joint_state;
+        s.joint_command += x.joint_command;
+        s.game_state += x.game_state;
+        s.total += x.total;
+    }
+    Table {
+        recordings: n,
+        duration_minutes: Durations {
+            min: mins
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min)
+                .min(if n == 0 { 0.0 } else { f64::INFINITY }),
+            mean,
+            sd,
+            max: mins.iter().copied().fold(0.0, f64::max),
+            total,
+        },
+        samples: s,
+    }
+}
+
+/// The event of a recording: its location, or `unknown`.
+pub fn event(r: &Recording) -> String {
+    r.meta
+        .location
+        .clone()
+        .filter(|l| !l.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+pub fn compute(ds: &Dataset) -> Stats {
+    let recs = ds.recordings();
+    let mut by_team: BTreeMap<String, Vec<&Recording>> = BTreeMap::new();
+    let mut by_event: BTreeMap<String, Vec<&Recording>> = BTreeMap::new();
+    for r in recs {
+        by_team.entry(r.meta.team.clone()).or_default().push(r);
+        by_event.entry(event(r)).or_default().push(r);
+    }
+    let rule = StillRule::default();
+    Stats {
+        dataset: table(recs.iter()),
+        by_team: by_team
+            .into_iter()
+            .map(|(k, v)| (k, table(v.into_iter())))
+            .collect(),
+        by_event: by_event
+            .into_iter()
+            .map(|(k, v)| (k, table(v.into_iter())))
+            .collect(),
+        recordings: recs
+            .iter()
+            .map(|r| {
+                let mut game_state_ticks = BTreeMap::new();
+                for g in [
+                    GameState::Playing,
+                    GameState::Positioning,
+                    GameState::Stopped,
+                    GameState::Unknown,
+                ] {
+                    game_state_ticks.insert(
+                        g.as_str().to_string(),
+                        r.ticks.game_state.iter().filter(|x| **x == g).count() as u64,
+                    );
+                }
+                let mask = still_mask(&r.ticks.joint_command, &rule);
+                let windows = (r.ticks.len() + 1).saturating_sub(rule.target);
+                RecordingRow {
+                    name: r.meta.name.clone(),
+                    team: r.meta.team.clone(),
+                    event: event(r),
+                    minutes: minutes(r),
+                    samples: samples(r),
+                    game_state_ticks,
+                    still_share: if windows > 0 {
+                        mask.iter().filter(|s| **s).count() as f64 / windows as f64
+                    } else {
+                        0.0
+                    },
+                }
+            })
+            .collect(),
+    }
+}
+
+impl Table {
+    /// The paper's Table 1 rows as text.
+    pub fn text(&self, title: &str) -> String {
+        let d = &self.duration_minutes;
+        let s = &self.samples;
+        format!(
+            "{title}: {} recordings\n  duration [min]   min {:.2}  mean {:.2} ± {:.2}  max {:.2}  total {:.2}\n  samples          image {}  rotation {}  joint state {}  joint command {}  game state {}  total {}\n",
+            self.recordings, d.min, d.mean, d.sd, d.max, d.total, s.image, s.rotation, s.joint_state, s.joint_command, s.game_state, s.total
+        )
+    }
+}
