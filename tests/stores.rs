@@ -218,6 +218,29 @@ fn shards_split_a_bag_list_without_overlap() {
     }
     names.sort();
     assert_eq!(names, vec!["b0", "b1", "b2"]);
+    // The shards merge into one dataset; merging again adds nothing.
+    let all = dir.join("all");
+    for _ in 0..2 {
+        let out = bin()
+            .args(["merge", "-o", all.to_str().unwrap()])
+            .arg(dir.join("ds1"))
+            .arg(dir.join("ds2"))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let mut merged: Vec<String> = Manifest::load(&all)
+        .unwrap()
+        .recordings
+        .into_iter()
+        .map(|e| e.meta.name)
+        .collect();
+    merged.sort();
+    assert_eq!(merged, vec!["b0", "b1", "b2"]);
 }
 
 #[test]

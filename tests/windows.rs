@@ -210,9 +210,36 @@ fn export_then_import_gives_the_same_ticks() {
     let ds = Dataset::open(&first).unwrap();
     let mcap = dir.join("exported.mcap");
     soccerdata::tools::export::export(&ds, 0, &mcap).unwrap();
-    // Standard decoding of the exported file: every message decodes from its own schema.
+    // Standard decoding of the exported file: every message decodes from its own schema,
+    // with ours and with the independent Python readers.
     let bag = soccerdata::bag::Bag::open(&mcap).unwrap();
     assert!(bag.warnings().is_empty());
+    let rec = &ds.recordings()[0];
+    let changes = 1 + rec
+        .ticks
+        .game_state
+        .windows(2)
+        .filter(|w| w[0] != w[1])
+        .count();
+    let expected = serde_json::json!({
+        "counts": {"/joint_states": rec.ticks.len(), "/DynamixelController/command": rec.ticks.len(),
+                   "/imu/data": rec.ticks.len(), "/gamestate": changes,
+                   "/camera/image_proc/compressed": rec.frame_times_ns.len()},
+        "first_position": rec.ticks.joint_state[0].to_vec(),
+    });
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_export.py");
+    let o = Command::new("python3")
+        .arg(script)
+        .arg(&mcap)
+        .arg(expected.to_string())
+        .output()
+        .expect("python3 runs");
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     let second = dir.join("second");
     import(&mcap, &second, "parquet");
     let again = Dataset::open(&second).unwrap();
