@@ -17,6 +17,10 @@
 
 pub mod bag;
 pub mod bench;
+#[doc(hidden)]
+pub mod faults;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod import;
 pub mod joints;
 pub mod recording;

@@ -16,6 +16,8 @@ use mcap::records::{self, Record};
 use super::{BagError, ChannelSpec, Filter, RawMessage, Recovery};
 
 const MAGIC: &[u8] = mcap::MAGIC;
+/// Chunks larger than this uncompressed are refused (rosbag2 writes 768 KiB ones).
+const MAX_CHUNK: u64 = 1 << 30;
 /// Opcode (1) + record length (8).
 const RECORD_PREFIX: usize = 9;
 
@@ -34,10 +36,26 @@ pub enum Flow {
     Stop,
 }
 
+/// The bytes of a file: mapped, or owned.
+enum Bytes {
+    Map(memmap2::Mmap),
+    Owned(Vec<u8>),
+}
+
+impl std::ops::Deref for Bytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Bytes::Map(m) => m,
+            Bytes::Owned(v) => v,
+        }
+    }
+}
+
 /// An open MCAP file.
 pub struct McapFile {
     path: PathBuf,
-    map: memmap2::Mmap,
+    map: Bytes,
     /// The summary section, when the file has a readable one.
     summary: Option<mcap::Summary>,
     /// Channels known before reading: from the summary, or from a discovery walk.
@@ -76,6 +94,15 @@ impl McapFile {
         // a decode error, which every read below already handles as data, never as UB in
         // safe code that relies on the contents.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        Self::from_bytes(path, Bytes::Map(map))
+    }
+
+    /// An MCAP held in memory; `label` names it in errors (fuzzing, tests, pipes).
+    pub fn from_vec(label: &Path, data: Vec<u8>) -> Result<Self, BagError> {
+        Self::from_bytes(label, Bytes::Owned(data))
+    }
+
+    fn from_bytes(path: &Path, map: Bytes) -> Result<Self, BagError> {
         if map.len() < MAGIC.len() || &map[..MAGIC.len()] != MAGIC {
             return Err(BagError::NotABag {
                 path: path.to_path_buf(),
@@ -90,7 +117,12 @@ impl McapFile {
             stats: FileStats::default(),
             recovery: None,
         };
-        match mcap::Summary::read(&file.map) {
+        let summary = if summary_is_sane(&file.map) {
+            mcap::Summary::read(&file.map[..])
+        } else {
+            Ok(None)
+        };
+        match summary {
             Ok(Some(summary)) if summary.stats.is_some() || !summary.channels.is_empty() => {
                 file.load_summary(summary);
             }
@@ -137,7 +169,7 @@ impl McapFile {
         let mut stats = FileStats::default();
         let mut channels = BTreeMap::new();
         let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
-        let end = walk(&self.path, &self.map, &mut |_, rec| {
+        let end = walk(&self.path, &self.map[..], &mut |_, rec| {
             match rec {
                 Record::Schema { header, data } => {
                     schemas.entry(header.id).or_insert((
@@ -154,7 +186,7 @@ impl McapFile {
             }
             Ok(Flow::Continue)
         })?;
-        stats.compressions = chunk_compressions(&self.map);
+        stats.compressions = chunk_compressions(&self.map[..]);
         stats.chunks = stats.compressions.len() as u64;
         for (id, ch) in channels {
             let schema = schemas.get(&ch.schema_id);
@@ -205,7 +237,7 @@ impl McapFile {
         &self,
         visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
     ) -> Result<WalkEnd, BagError> {
-        walk(&self.path, &self.map, visit)
+        walk(&self.path, &self.map[..], visit)
     }
 
     /// Messages that pass `filter`, in file order, each with the file offset of its record
@@ -246,7 +278,7 @@ impl McapFile {
             .as_ref()
             .filter(|s| !s.chunk_indexes.is_empty() && (wanted.is_some() || filter.has_time()));
         let Some(summary) = indexed else {
-            walk(&self.path, &self.map, &mut on_message)?;
+            walk(&self.path, &self.map[..], &mut on_message)?;
             return Ok(());
         };
         let mut chunks: Vec<&records::ChunkIndex> = summary
@@ -280,14 +312,14 @@ impl McapFile {
             offset,
             reason,
         };
-        let (op, body) = record_at(&self.map, offset as usize)
+        let (op, body) = record_at(&self.map[..], offset as usize)
             .ok_or_else(|| corrupt("chunk index points past the end of the file".into()))?;
         if op != records::op::CHUNK {
             return Err(corrupt(format!(
                 "chunk index points at a record of opcode {op:#04x}"
             )));
         }
-        match mcap::read::parse_record(op, body) {
+        match parse(op, body) {
             Ok(Record::Chunk { header, data }) => match data {
                 Cow::Borrowed(d) => Ok((header, d)),
                 Cow::Owned(_) => Err(corrupt("unexpected owned chunk".into())),
@@ -296,6 +328,121 @@ impl McapFile {
             Err(e) => Err(corrupt(format!("chunk header: {e}"))),
         }
     }
+}
+
+/// Checks that every length-prefixed string, map and array of a record fits in its body,
+/// before the `mcap` crate parses it: its parser reserves a string's claimed length up
+/// front, so a record of a few bytes claiming 3 GB would otherwise allocate 3 GB.
+fn lengths_fit(op: u8, body: &[u8]) -> bool {
+    struct C<'a>(&'a [u8]);
+    impl C<'_> {
+        fn skip(&mut self, n: usize) -> Option<()> {
+            self.0 = self.0.get(n..)?;
+            Some(())
+        }
+        fn u32(&mut self) -> Option<usize> {
+            let v = u32::from_le_bytes(self.0.get(..4)?.try_into().ok()?);
+            self.skip(4)?;
+            Some(v as usize)
+        }
+        fn u64(&mut self) -> Option<u64> {
+            let v = u64::from_le_bytes(self.0.get(..8)?.try_into().ok()?);
+            self.skip(8)?;
+            Some(v)
+        }
+        /// A u32-length-prefixed string, or a u32 byte-length-prefixed map or array.
+        fn prefixed(&mut self) -> Option<()> {
+            let n = self.u32()?;
+            self.skip(n)
+        }
+        fn map_of_strings(&mut self) -> Option<()> {
+            let n = self.u32()?;
+            let mut inner = C(self.0.get(..n)?);
+            while !inner.0.is_empty() {
+                inner.prefixed()?;
+                inner.prefixed()?;
+            }
+            self.skip(n)
+        }
+    }
+    let mut c = C(body);
+    let ok = match op {
+        records::op::HEADER => c.prefixed().and_then(|_| c.prefixed()),
+        records::op::SCHEMA => c
+            .skip(2)
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.prefixed()),
+        records::op::CHANNEL => c
+            .skip(4)
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.map_of_strings()),
+        records::op::CHUNK => c.skip(28).and_then(|_| c.prefixed()),
+        records::op::MESSAGE_INDEX => c.skip(2).and_then(|_| c.prefixed()),
+        records::op::CHUNK_INDEX => c
+            .skip(32)
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.skip(8))
+            .and_then(|_| c.prefixed()),
+        records::op::ATTACHMENT => c
+            .skip(16)
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.prefixed())
+            .and_then(|_| {
+                let n = c.u64()?;
+                c.skip(usize::try_from(n).ok()?)
+            }),
+        records::op::ATTACHMENT_INDEX => c
+            .skip(40)
+            .and_then(|_| c.prefixed())
+            .and_then(|_| c.prefixed()),
+        records::op::STATISTICS => c.skip(42).and_then(|_| c.prefixed()),
+        records::op::METADATA => c.prefixed().and_then(|_| c.map_of_strings()),
+        records::op::METADATA_INDEX => c.skip(16).and_then(|_| c.prefixed()),
+        _ => Some(()),
+    };
+    ok.is_some()
+}
+
+/// Parses a record whose every length was checked to fit (see [`lengths_fit`]).
+fn parse(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    if !lengths_fit(op, body) {
+        return Err(format!(
+            "record of opcode {op:#04x}: a length field exceeds the record"
+        ));
+    }
+    mcap::read::parse_record(op, body).map_err(|e| format!("record of opcode {op:#04x}: {e}"))
+}
+
+/// Whether every record of the summary section (from the footer's offset to the footer)
+/// passes [`lengths_fit`]: only then is the summary handed to the `mcap` crate.
+fn summary_is_sane(buf: &[u8]) -> bool {
+    let footer_at = buf.len().saturating_sub(MAGIC.len() + RECORD_PREFIX + 20);
+    let Some((op, body)) = record_at(buf, footer_at) else {
+        return false;
+    };
+    if op != records::op::FOOTER || body.len() != 20 {
+        return false;
+    }
+    let start = u64::from_le_bytes(body[..8].try_into().unwrap_or_default()) as usize;
+    if start == 0 {
+        return true;
+    }
+    if start > footer_at {
+        return false;
+    }
+    let mut pos = start;
+    while pos < footer_at {
+        let Some((op, body)) = record_at(buf, pos) else {
+            return false;
+        };
+        if !lengths_fit(op, body) {
+            return false;
+        }
+        pos += RECORD_PREFIX + body.len();
+    }
+    pos == footer_at
 }
 
 /// The record at `pos`: its opcode and body, if it lies wholly inside `buf`.
@@ -314,7 +461,7 @@ fn chunk_compressions(buf: &[u8]) -> BTreeSet<String> {
     let mut pos = MAGIC.len();
     while let Some((op, body)) = record_at(buf, pos) {
         if op == records::op::CHUNK {
-            if let Ok(Record::Chunk { header, .. }) = mcap::read::parse_record(op, body) {
+            if let Ok(Record::Chunk { header, .. }) = parse(op, body) {
                 out.insert(header.compression);
             }
         }
@@ -367,10 +514,10 @@ fn walk(
         };
         let offset = pos as u64;
         pos += RECORD_PREFIX + body.len();
-        let rec = mcap::read::parse_record(op, body).map_err(|e| BagError::Corrupt {
+        let rec = parse(op, body).map_err(|reason| BagError::Corrupt {
             path: path.to_path_buf(),
             offset,
-            reason: format!("record of opcode {op:#04x}: {e}"),
+            reason,
         })?;
         match rec {
             Record::Chunk { header, data } => {
@@ -429,7 +576,7 @@ fn walk_unfinished_chunk(
     let mut pos = 0;
     while let Some((op, body)) = record_at(&plain, pos) {
         pos += RECORD_PREFIX + body.len();
-        let Ok(rec) = mcap::read::parse_record(op, body) else {
+        let Ok(rec) = parse(op, body) else {
             break;
         };
         if let Flow::Stop = visit(offset, rec)? {
@@ -468,10 +615,10 @@ fn walk_chunk(
             offset,
             reason: format!("chunk ends inside a record at chunk byte {pos}"),
         })?;
-        let rec = mcap::read::parse_record(op, body).map_err(|e| BagError::Corrupt {
+        let rec = parse(op, body).map_err(|reason| BagError::Corrupt {
             path: path.to_path_buf(),
             offset,
-            reason: format!("record of opcode {op:#04x} at chunk byte {pos}: {e}"),
+            reason: format!("{reason} (at chunk byte {pos})"),
         })?;
         pos += RECORD_PREFIX + body.len();
         if let Flow::Stop = visit(offset, rec)? {
@@ -495,6 +642,11 @@ fn decompress_chunk<'a>(
         reason,
     };
     let size = header.uncompressed_size;
+    if size > MAX_CHUNK {
+        return Err(corrupt(format!(
+            "chunk claims {size} bytes uncompressed (more than 1 GiB)"
+        )));
+    }
     let out: Cow<'a, [u8]> = match header.compression.as_str() {
         "" => Cow::Borrowed(data),
         c @ ("zstd" | "lz4") => {
@@ -532,4 +684,26 @@ fn decompress_chunk<'a>(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_string_longer_than_its_record_is_refused_before_parsing() {
+        // A Header record claiming a 3 GB profile string in 12 bytes (found by fuzzing: the
+        // mcap crate would reserve the 3 GB).
+        let mut body = (3_000_000_000u32).to_le_bytes().to_vec();
+        body.extend([b'x'; 8]);
+        assert!(!lengths_fit(records::op::HEADER, &body));
+        assert!(parse(records::op::HEADER, &body)
+            .unwrap_err()
+            .contains("exceeds"));
+        let mut ok = 1u32.to_le_bytes().to_vec();
+        ok.push(b'p');
+        ok.extend(0u32.to_le_bytes());
+        assert!(lengths_fit(records::op::HEADER, &ok));
+        assert!(parse(records::op::HEADER, &ok).is_ok());
+    }
 }

@@ -235,6 +235,31 @@ impl Bag {
         } else {
             (None, vec![path.to_path_buf()])
         };
+        let storages = files
+            .iter()
+            .map(|f| open_storage(f).map(|s| (f.clone(), s)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::from_storages(path, metadata, storages, options)
+    }
+
+    /// A bag from MCAP bytes in memory; `label` names it in errors.
+    pub fn from_mcap_bytes(label: impl AsRef<Path>, data: Vec<u8>) -> Result<Self, BagError> {
+        let label = label.as_ref();
+        let storage = Storage::Mcap(Box::new(McapFile::from_vec(label, data)?));
+        Self::from_storages(
+            label,
+            None,
+            vec![(label.to_path_buf(), storage)],
+            &OpenOptions::default(),
+        )
+    }
+
+    fn from_storages(
+        path: &Path,
+        metadata: Option<Metadata>,
+        storages: Vec<(PathBuf, Storage)>,
+        options: &OpenOptions,
+    ) -> Result<Self, BagError> {
         let mut library = None;
         let mut bag = Bag {
             path: path.to_path_buf(),
@@ -243,8 +268,7 @@ impl Bag {
             metadata,
             warnings: Vec::new(),
         };
-        for file in files {
-            let storage = open_storage(&file)?;
+        for (file, storage) in storages {
             let mut topic_of = BTreeMap::new();
             let (channels, counts): (Vec<(u16, ChannelSpec)>, BTreeMap<u16, u64>) = match &storage {
                 Storage::Mcap(m) => {

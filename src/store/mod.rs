@@ -142,6 +142,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         f.write_all(bytes).map_err(StoreError::io(&tmp))?;
         f.sync_all().map_err(StoreError::io(&tmp))?;
     }
+    crate::faults::point("before-rename");
     std::fs::rename(&tmp, path).map_err(StoreError::io(path))?;
     sync_dir(path.parent().unwrap_or(Path::new(".")))
 }

@@ -282,6 +282,7 @@ impl ParquetRecording<'_> {
 
 impl RecordingWriter for ParquetRecording<'_> {
     fn write_frame(&mut self, index: u32, bytes: &[u8]) -> Result<(), StoreError> {
+        crate::faults::point("frame");
         self.buffered.0.push(index as i32);
         self.buffered.1.push(bytes.to_vec());
         self.written += 1;
@@ -321,6 +322,7 @@ impl RecordingWriter for ParquetRecording<'_> {
             1 << 20,
         )?;
         sync_dir(&self.partial)?;
+        crate::faults::point("files-written");
         let recordings = self.dataset.dir.join("recordings");
         let final_dir = recordings.join(&self.name);
         let mut m = self.dataset.manifest();
@@ -331,6 +333,7 @@ impl RecordingWriter for ParquetRecording<'_> {
         }
         std::fs::rename(&self.partial, &final_dir).map_err(StoreError::io(&final_dir))?;
         sync_dir(&recordings)?;
+        crate::faults::point("renamed");
         let mut meta = rec.meta.clone();
         meta.name = self.name.clone();
         let entry = Entry {

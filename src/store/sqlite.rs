@@ -48,9 +48,30 @@ fn serr(path: &Path) -> impl FnOnce(rusqlite::Error) -> StoreError + '_ {
     }
 }
 
-/// Opens a connection with what SoccerDiffusion's CHECK constraints need (`pi()`).
+/// Opens a connection with what SoccerDiffusion's CHECK constraints need (`pi()`), waiting
+/// for a writer's lock instead of failing.
 pub fn connect(path: &Path, flags: rusqlite::OpenFlags) -> Result<Connection, StoreError> {
+    let journal = path.with_file_name(format!(
+        "{}-journal",
+        path.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    ));
+    if flags.contains(rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY) && journal.exists() {
+        // A killed writer left a hot journal: a read-write open rolls it back (when the file
+        // may be written), so the read-only reader sees the last committed state.
+        if let Ok(rw) =
+            Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE)
+        {
+            let _ = rw.busy_timeout(std::time::Duration::from_secs(30));
+            let _ = rw.query_row("SELECT count(*) FROM sqlite_master", [], |r| {
+                r.get::<_, i64>(0)
+            });
+        }
+    }
     let conn = Connection::open_with_flags(path, flags).map_err(serr(path))?;
+    conn.busy_timeout(std::time::Duration::from_secs(30))
+        .map_err(serr(path))?;
     conn.create_scalar_function(
         "pi",
         0,
@@ -281,6 +302,7 @@ impl Drop for SqliteRecording<'_> {
 
 impl RecordingWriter for SqliteRecording<'_> {
     fn write_frame(&mut self, index: u32, bytes: &[u8]) -> Result<(), StoreError> {
+        crate::faults::point("frame");
         let stamp = self
             .frame_stamps
             .get(index as usize)
@@ -387,6 +409,7 @@ impl RecordingWriter for SqliteRecording<'_> {
                 "INSERT INTO soccerdata_recording (recording_id, name, source_hash, t0_ns, meta_json) VALUES (?1, ?2, ?3, ?4, ?5)",
                 params![id, name, rec.meta.source_hash, t0, json],
             )?;
+            crate::faults::point("before-commit");
             conn.execute_batch("COMMIT")
         })();
         result.map_err(serr(&path))?;

@@ -1,0 +1,3 @@
+//! See `soccerdata::fuzzing::msgdef`.
+#![no_main]
+libfuzzer_sys::fuzz_target!(|data: &[u8]| soccerdata::fuzzing::msgdef(data));

@@ -1,0 +1,31 @@
+//! Every input a fuzz target ever crashed on (`tests/fuzz-regressions/<target>/`), run
+//! through the same target body: each must now return without panic, hang or huge
+//! allocation.
+
+use std::path::Path;
+
+fn run(target: &str, f: fn(&[u8])) -> usize {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fuzz-regressions")
+        .join(target);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return 0;
+    };
+    let mut n = 0;
+    for e in entries.flatten() {
+        let data = std::fs::read(e.path()).unwrap();
+        f(&data);
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn crashing_inputs_no_longer_crash() {
+    use soccerdata::fuzzing;
+    let n = run("msgdef", fuzzing::msgdef)
+        + run("cdr", fuzzing::cdr)
+        + run("bag", fuzzing::bag)
+        + run("profile", fuzzing::profile);
+    assert!(n >= 1, "no regression inputs found");
+}
