@@ -6,46 +6,17 @@ use std::time::Instant;
 
 use crate::bag::{Bag, BagError, Extracted, Filter, Flow, McapFile, Projection};
 
-/// Fields the fast path pulls per message type (what an import needs).
+/// Fields the fast path pulls per message type: what an import reads.
 pub fn import_fields(type_name: &str) -> Option<&'static [&'static str]> {
+    use crate::import::extract::{IMU_FIELDS, JOINT_COMMAND_FIELDS, JOINT_STATE_FIELDS, TF_FIELDS};
+    use crate::import::{COMPRESSED_IMAGE_FIELDS, RAW_IMAGE_FIELDS};
     Some(match crate::bag::normalize_type_name(type_name).as_str() {
-        "sensor_msgs/JointState" => &[
-            "header.stamp.sec",
-            "header.stamp.nanosec",
-            "name",
-            "position",
-        ],
-        "bitbots_msgs/JointCommand" => &[
-            "header.stamp.sec",
-            "header.stamp.nanosec",
-            "joint_names",
-            "positions",
-        ],
-        "sensor_msgs/Imu" => &[
-            "header.stamp.sec",
-            "header.stamp.nanosec",
-            "orientation.x",
-            "orientation.y",
-            "orientation.z",
-            "orientation.w",
-        ],
-        "tf2_msgs/TFMessage" => &[
-            "transforms.header.frame_id",
-            "transforms.child_frame_id",
-            "transforms.transform.rotation.x",
-            "transforms.transform.rotation.y",
-            "transforms.transform.rotation.z",
-            "transforms.transform.rotation.w",
-        ],
-        "sensor_msgs/Image" => &[
-            "header.stamp.sec",
-            "height",
-            "width",
-            "encoding",
-            "step",
-            "data",
-        ],
-        "sensor_msgs/CompressedImage" => &["header.stamp.sec", "format", "data"],
+        "sensor_msgs/JointState" => JOINT_STATE_FIELDS,
+        "bitbots_msgs/JointCommand" => JOINT_COMMAND_FIELDS,
+        "sensor_msgs/Imu" => IMU_FIELDS,
+        "tf2_msgs/TFMessage" => TF_FIELDS,
+        "sensor_msgs/Image" => RAW_IMAGE_FIELDS,
+        "sensor_msgs/CompressedImage" => COMPRESSED_IMAGE_FIELDS,
         "game_controller_hl_interfaces/GameState" => &["game_state", "penalized"],
         _ => return None,
     })

@@ -11,6 +11,25 @@ use crate::joints::{CANONICAL_JOINTS, JOINTS};
 use crate::recording::GameState;
 use crate::resample::{Admit, Timeline};
 
+/// The fields pass one pulls from each synchronized message type.
+pub const JOINT_STATE_FIELDS: &[&str] = &["name", "position"];
+pub const JOINT_COMMAND_FIELDS: &[&str] = &["joint_names", "positions"];
+pub const IMU_FIELDS: &[&str] = &[
+    "orientation.x",
+    "orientation.y",
+    "orientation.z",
+    "orientation.w",
+];
+/// `tf2_msgs/TFMessage`: frames and rotation of every transform.
+pub const TF_FIELDS: &[&str] = &[
+    "transforms.header.frame_id",
+    "transforms.child_frame_id",
+    "transforms.transform.rotation.x",
+    "transforms.transform.rotation.y",
+    "transforms.transform.rotation.z",
+    "transforms.transform.rotation.w",
+];
+
 /// One sample of a stream, with its segment.
 #[derive(Debug, Clone, Copy)]
 pub struct Sample<T> {
@@ -224,32 +243,16 @@ pub fn collect(
     };
     let game_topic = pick(bag, &profile.topics.game_state);
 
-    let mut js = Reader::new(js_topic, &["name", "position"], time)?;
-    let mut cmd = Reader::new(cmd_topic, &["joint_names", "positions"], time)?;
+    let mut js = Reader::new(js_topic, JOINT_STATE_FIELDS, time)?;
+    let mut cmd = Reader::new(cmd_topic, JOINT_COMMAND_FIELDS, time)?;
     let mut orient = match (imu_topic, tf_topic) {
         (Some(t), _) => {
             c.imu_source = format!("imu {}", t.name);
-            Reader::new(
-                t,
-                &[
-                    "orientation.x",
-                    "orientation.y",
-                    "orientation.z",
-                    "orientation.w",
-                ],
-                time,
-            )?
+            Reader::new(t, IMU_FIELDS, time)?
         }
         (None, Some(t)) => {
             c.imu_source = format!("tf {} -> {}", profile.imu.tf_parent, profile.imu.tf_child);
-            let mut fields = vec![
-                "transforms.header.frame_id",
-                "transforms.child_frame_id",
-                "transforms.transform.rotation.x",
-                "transforms.transform.rotation.y",
-                "transforms.transform.rotation.z",
-                "transforms.transform.rotation.w",
-            ];
+            let mut fields = TF_FIELDS.to_vec();
             if time == TimeSource::HeaderStamp {
                 fields.extend([
                     "transforms.header.stamp.sec",

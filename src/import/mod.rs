@@ -211,6 +211,10 @@ pub fn convert_frame(
     Ok((bytes, size))
 }
 
+/// The fields pass two reads from camera messages.
+pub const RAW_IMAGE_FIELDS: &[&str] = &["encoding", "width", "height", "step", "data"];
+pub const COMPRESSED_IMAGE_FIELDS: &[&str] = &["format", "data"];
+
 /// A stored frame's bytes and the camera size it came from.
 type ConvertedFrame = Result<(Vec<u8>, (u32, u32)), ImportError>;
 
@@ -256,10 +260,10 @@ pub fn frames(
         reason: e.clone(),
     })?;
     let compressed = t.type_name.ends_with("CompressedImage");
-    let fields: &[&str] = if compressed {
-        &["format", "data"]
+    let fields = if compressed {
+        COMPRESSED_IMAGE_FIELDS
     } else {
-        &["encoding", "width", "height", "step", "data"]
+        RAW_IMAGE_FIELDS
     };
     let projection = Projection::new(plan, fields).map_err(|e| ImportError::Schema {
         topic: topic.clone(),
