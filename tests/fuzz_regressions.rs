@@ -23,6 +23,16 @@ fn run(target: &str, f: fn(&[u8])) -> usize {
 #[test]
 fn crashing_inputs_no_longer_crash() {
     use soccerdata::fuzzing;
+    // Several inputs made the decoder reserve gigabytes: cap this test process's address
+    // space (this binary holds no other test) so such an allocation fails the test.
+    let limit = libc::rlimit {
+        rlim_cur: 3 << 30,
+        rlim_max: 3 << 30,
+    };
+    // SAFETY: plain setrlimit on our own process.
+    unsafe {
+        libc::setrlimit(libc::RLIMIT_AS, &limit);
+    }
     let n = run("msgdef", fuzzing::msgdef)
         + run("cdr", fuzzing::cdr)
         + run("bag", fuzzing::bag)

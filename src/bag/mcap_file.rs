@@ -355,6 +355,15 @@ fn lengths_fit(op: u8, body: &[u8]) -> bool {
             let n = self.u32()?;
             self.skip(n)
         }
+        /// A byte-length-prefixed run of fixed-size entries: the crate reads whole entries
+        /// until it has passed the length, so a length that is not a multiple overruns.
+        fn entries(&mut self, size: usize) -> Option<()> {
+            let n = self.u32()?;
+            if n % size != 0 {
+                return None;
+            }
+            self.skip(n)
+        }
         fn map_of_strings(&mut self) -> Option<()> {
             let n = self.u32()?;
             let mut inner = C(self.0.get(..n)?);
@@ -379,10 +388,10 @@ fn lengths_fit(op: u8, body: &[u8]) -> bool {
             .and_then(|_| c.prefixed())
             .and_then(|_| c.map_of_strings()),
         records::op::CHUNK => c.skip(28).and_then(|_| c.prefixed()),
-        records::op::MESSAGE_INDEX => c.skip(2).and_then(|_| c.prefixed()),
+        records::op::MESSAGE_INDEX => c.skip(2).and_then(|_| c.entries(16)),
         records::op::CHUNK_INDEX => c
             .skip(32)
-            .and_then(|_| c.prefixed())
+            .and_then(|_| c.entries(10))
             .and_then(|_| c.skip(8))
             .and_then(|_| c.prefixed()),
         records::op::ATTACHMENT => c
@@ -391,13 +400,15 @@ fn lengths_fit(op: u8, body: &[u8]) -> bool {
             .and_then(|_| c.prefixed())
             .and_then(|_| {
                 let n = c.u64()?;
-                c.skip(usize::try_from(n).ok()?)
+                c.skip(usize::try_from(n).ok()?)?;
+                // The crate slices the CRC off the end before checking lengths: it must be there.
+                c.skip(4)
             }),
         records::op::ATTACHMENT_INDEX => c
             .skip(40)
             .and_then(|_| c.prefixed())
             .and_then(|_| c.prefixed()),
-        records::op::STATISTICS => c.skip(42).and_then(|_| c.prefixed()),
+        records::op::STATISTICS => c.skip(42).and_then(|_| c.entries(10)),
         records::op::METADATA => c.prefixed().and_then(|_| c.map_of_strings()),
         records::op::METADATA_INDEX => c.skip(16).and_then(|_| c.prefixed()),
         _ => Some(()),
