@@ -79,18 +79,9 @@ fn sqlite_has_soccerdiffusions_exact_schema_and_python_reads_it() {
         "first_state_shifted": [shift_angle(rec.ticks.joint_state[0][0]), shift_angle(rec.ticks.joint_state[0][17]), std::f64::consts::PI],
         "recording": ["Bit-Bots", "Wolfgang-OP", 480, 480],
     });
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_sqlite.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&db)
-        .arg(expected.to_string())
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
+    common::python(
+        "check_sqlite.py",
+        &[db.as_os_str(), std::ffi::OsStr::new(&expected.to_string())],
     );
 }
 

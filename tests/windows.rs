@@ -188,18 +188,7 @@ fn python_reads_the_parquet_shards() {
     let dir = scratch("windows_pyarrow");
     let out = dir.join("d");
     import(&sample(), &out, "parquet");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_parquet.py");
-    let o = Command::new("python3")
-        .arg(script)
-        .arg(&out)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        o.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    common::python("check_parquet.py", &[out.as_os_str()]);
 }
 
 #[test]
@@ -227,18 +216,12 @@ fn export_then_import_gives_the_same_ticks() {
                    "/camera/image_proc/compressed": rec.frame_times_ns.len()},
         "first_position": rec.ticks.joint_state[0].to_vec(),
     });
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_export.py");
-    let o = Command::new("python3")
-        .arg(script)
-        .arg(&mcap)
-        .arg(expected.to_string())
-        .output()
-        .expect("python3 runs");
-    assert!(
-        o.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
+    common::python(
+        "check_export.py",
+        &[
+            mcap.as_os_str(),
+            std::ffi::OsStr::new(&expected.to_string()),
+        ],
     );
     let second = dir.join("second");
     import(&mcap, &second, "parquet");

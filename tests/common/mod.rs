@@ -83,3 +83,21 @@ pub fn cat(bag: &soccerdata::bag::Bag) -> Vec<J> {
     .unwrap();
     out
 }
+
+/// Runs `tests/python/<script>` with `args`; fails the test with its output unless it passes.
+pub fn python(script: &str, args: &[&std::ffi::OsStr]) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/python")
+        .join(script);
+    let out = std::process::Command::new("python3")
+        .arg(path)
+        .args(args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{script}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
