@@ -485,8 +485,17 @@ fn cat(
 ) -> Result<i32> {
     let bag = open(&path, msg_paths)?;
     for t in &topics {
-        if bag.topic(t).is_none() {
-            anyhow::bail!("{}: no topic {t}", path.display());
+        match bag.topic(t) {
+            None => anyhow::bail!("{}: no topic {t}", path.display()),
+            Some(topic) => {
+                if let Err(why) = &topic.decoder {
+                    anyhow::bail!(
+                        "{}: topic {t} ({}) cannot be decoded: {why}",
+                        path.display(),
+                        topic.type_name
+                    );
+                }
+            }
         }
     }
     let filter = Filter {

@@ -103,11 +103,19 @@ impl Dataset {
                 let conn = sqlite::connect(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)?;
                 let mut recordings = Vec::new();
                 let mut image_ids = Vec::new();
+                // One read transaction: every query sees the same committed recordings, even
+                // while an import commits another one.
+                let sql = |source| StoreError::Sqlite {
+                    path: path.to_path_buf(),
+                    source,
+                };
+                conn.execute_batch("BEGIN").map_err(sql)?;
                 for r in sqlite::list(&conn, path)? {
                     let (rec, ids) = sqlite::load(&conn, path, &r)?;
                     recordings.push(rec);
                     image_ids.push(ids);
                 }
+                conn.execute_batch("COMMIT").map_err(sql)?;
                 Ok(Dataset {
                     path: path.to_path_buf(),
                     format,
