@@ -233,6 +233,7 @@ fn main() {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     // Usage errors exit 1 (clap's own default is 2, which our contract gives to partial imports).
     let cli = match Cli::try_parse() {
