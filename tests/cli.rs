@@ -1,0 +1,135 @@
+//! The command-line contract (DESIGN §9) as scripts rely on it.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use common::{ground_truth, json_diff, scratch, shared};
+use serde_json::Value as J;
+
+fn run(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+#[test]
+fn info_json_has_the_contracted_fields() {
+    let bag = shared("robot/rosbags_tiny_0.5s");
+    let j: J = serde_json::from_str(&run(&["info", bag.to_str().unwrap(), "--json"])).unwrap();
+    for k in ["topics", "start_ns", "end_ns", "files", "compression"] {
+        assert!(j.get(k).is_some(), "no {k}: {j}");
+    }
+    let topics = j["topics"].as_array().unwrap();
+    assert_eq!(topics.len(), 7);
+    for t in topics {
+        assert!(
+            t["topic"].is_string() && t["type"].is_string() && t["count"].is_u64(),
+            "{t}"
+        );
+    }
+    let total: u64 = topics.iter().map(|t| t["count"].as_u64().unwrap()).sum();
+    assert_eq!(
+        total,
+        ground_truth(&shared(
+            "robot/rosbags_tiny_0.5s/rosbags_tiny_0.5s.messages.ndjson"
+        ))
+        .len() as u64
+    );
+    assert!(j["start_ns"].as_u64().unwrap() <= j["end_ns"].as_u64().unwrap());
+}
+
+#[test]
+fn cat_json_prints_the_ground_truth_shape() {
+    let bag = shared("robot/mcap_ros2_tiny_0.5s_jc2025.mcap");
+    let out = run(&["cat", bag.to_str().unwrap(), "--json"]);
+    let truth = ground_truth(&shared("robot/mcap_ros2_tiny_0.5s_jc2025.messages.ndjson"));
+    let lines: Vec<J> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), truth.len());
+    for (i, (a, b)) in lines.iter().zip(&truth).enumerate() {
+        if let Some(d) = json_diff("", a, b) {
+            panic!("line {i}: {d}");
+        }
+    }
+    let some = run(&[
+        "cat",
+        bag.to_str().unwrap(),
+        "--topic",
+        "/gamestate",
+        "--limit",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(some.lines().count(), 1);
+    assert!(some.contains("\"/gamestate\""));
+}
+
+#[test]
+fn window_and_stats_json_have_the_contracted_fields() {
+    let dir = scratch("cli_window");
+    let ds = dir.join("ds");
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample.mcap");
+    run(&[
+        "import",
+        "--profile",
+        "bit-bots",
+        "--no-images",
+        "-o",
+        ds.to_str().unwrap(),
+        sample.to_str().unwrap(),
+    ]);
+    let w: J = serde_json::from_str(&run(&[
+        "window",
+        ds.to_str().unwrap(),
+        "--recording",
+        "sample",
+        "--index",
+        "120",
+        "--json",
+    ]))
+    .unwrap();
+    for k in [
+        "joint_state",
+        "joint_command_history",
+        "rotation",
+        "game_state",
+        "image_times_ns",
+        "target",
+        "pad",
+        "tick_time_ns",
+    ] {
+        assert!(w.get(k).is_some(), "no {k}");
+    }
+    assert_eq!(w["joint_state"].as_array().unwrap().len(), 100);
+    assert_eq!(w["joint_state"][0].as_array().unwrap().len(), 20);
+    assert_eq!(w["target"].as_array().unwrap().len(), 10);
+    assert_eq!(
+        w["pad"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p.as_bool() == Some(true))
+            .count(),
+        0
+    );
+    for row in w["joint_state"].as_array().unwrap() {
+        for a in row.as_array().unwrap() {
+            let a = a.as_f64().unwrap();
+            assert!(a > -std::f64::consts::PI && a <= std::f64::consts::PI);
+        }
+    }
+    let s: J = serde_json::from_str(&run(&["stats", ds.to_str().unwrap(), "--json"])).unwrap();
+    assert!(s["dataset"]["duration_minutes"]["total"].as_f64().unwrap() > 0.19);
+    assert_eq!(s["recordings"].as_array().unwrap().len(), 1);
+}
