@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use super::{content_hash, frames, resample, ImportError, ImportOptions, ImportProfile};
+use super::{
+    content_hash, frames, resample_with_progress, ImportError, ImportOptions, ImportProfile,
+};
 use crate::bag::{Bag, OpenOptions};
 use crate::recording::ImportReport;
 use crate::store::{DatasetWriter, RecordingWriter};
@@ -169,7 +171,14 @@ fn write_bag(
     force: bool,
     bar: &ProgressBar,
 ) -> Result<Vec<RecordingOutcome>, ImportError> {
-    let mut import = resample(bag, hash, bytes, profile, options)?;
+    // Pass one counts messages, pass two frames, on the bag's own bar.
+    bar.set_length(bag.topics().iter().map(|t| t.count).sum());
+    bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} messages"));
+    let mut import = resample_with_progress(bag, hash, bytes, profile, options, &mut |n| {
+        bar.set_position(n)
+    })?;
+    bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} frames"));
+    bar.set_position(0);
     for e in &import.failed_segments {
         for r in &mut import.recordings {
             r.meta

@@ -217,6 +217,17 @@ pub fn collect(
     profile: &ImportProfile,
     options: &ImportOptions,
 ) -> Result<Collected, ImportError> {
+    collect_with_progress(bag, profile, options, &mut |_| {})
+}
+
+/// [`collect`], calling `progress(messages read so far)` every 1024 messages.
+pub fn collect_with_progress(
+    bag: &Bag,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Collected, ImportError> {
+    let mut read = 0u64;
     let time = profile.time_source;
     let mut c = Collected::default();
     let js_topic = require(bag, "joint states", &profile.topics.joint_states)?;
@@ -322,6 +333,10 @@ pub fn collect(
             ..Filter::default()
         },
         |m| -> Result<Flow, crate::bag::BagError> {
+            read += 1;
+            if read % 1024 == 0 {
+                progress(read);
+            }
             let step = (|| -> Result<(), ImportError> {
                 let name = m.topic.name.as_str();
                 if name == js_topic.name {

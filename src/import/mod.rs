@@ -116,7 +116,19 @@ pub fn resample(
     profile: &ImportProfile,
     options: &ImportOptions,
 ) -> Result<BagImport, ImportError> {
-    let collected = extract::collect(&bag, profile, options)?;
+    resample_with_progress(bag, hash, bytes, profile, options, &mut |_| {})
+}
+
+/// [`resample`], reporting messages read in pass one (see [`extract::collect_with_progress`]).
+pub fn resample_with_progress(
+    bag: Bag,
+    hash: &str,
+    bytes: u64,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<BagImport, ImportError> {
+    let collected = extract::collect_with_progress(&bag, profile, options, progress)?;
     let files: Vec<String> = bag
         .files()
         .iter()
