@@ -172,8 +172,8 @@ fn write_bag(
     bar: &ProgressBar,
 ) -> Result<Vec<RecordingOutcome>, ImportError> {
     // Pass one counts messages, pass two frames, on the bag's own bar.
-    bar.set_length(bag.topics().iter().map(|t| t.count).sum());
     bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} messages"));
+    bar.set_length(bag.topics().iter().map(|t| t.count).sum());
     let mut import = resample_with_progress(bag, hash, bytes, profile, options, &mut |n| {
         bar.set_position(n)
     })?;
