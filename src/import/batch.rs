@@ -76,7 +76,7 @@ pub fn import_all(
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(bag) = bags.get(i) else { break };
                 let bar = progress.add(ProgressBar::new(0));
-                bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} frames"));
+                bar.set_style(style("{prefix:>8} {msg}: opening"));
                 bar.set_prefix("bag");
                 bar.set_message(bag.display().to_string());
                 let outcome = import_one(bag, profile, options, store, force, &bar);
