@@ -446,7 +446,7 @@ impl Windows {
             .par_iter()
             .map(|&k| self.get(k))
             .collect::<Result<_, _>>()?;
-        Ok(Batch::stack(&windows, &self.spec))
+        Ok(Batch::stack(&windows))
     }
 
     /// Shuffled batches of `indices` (every index once per pass), built ahead of time on a
@@ -514,7 +514,7 @@ pub struct Batch {
 }
 
 impl Batch {
-    pub fn stack(windows: &[Window], _spec: &WindowSpec) -> Batch {
+    pub fn stack(windows: &[Window]) -> Batch {
         let mut b = Batch {
             size: windows.len(),
             joint_state: Vec::new(),
