@@ -12,6 +12,7 @@ mod mcap_file;
 mod msgdef;
 mod msglib;
 mod rosbag2;
+pub mod values;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -10,8 +10,9 @@ use std::fmt;
 use std::io::BufWriter;
 use std::path::PathBuf;
 
+use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{DecodePlan, MsgLibrary, Value};
-use crate::joints::{CANONICAL_JOINTS, HEAD_JOINTS, JOINTS};
+use crate::joints::{HEAD_JOINTS, JOINTS};
 pub use motion::{quaternion_from_roll_pitch, Motion, SplitMix};
 
 /// Image width and height of the Bit-Bots Basler camera with binning 4.
@@ -419,40 +420,6 @@ fn schedule(args: &FixtureArgs) -> Vec<Event> {
     events
 }
 
-fn header(stamp_ns: u64, frame: &str) -> Value<'_> {
-    Value::Struct(vec![
-        (
-            "stamp",
-            Value::Struct(vec![
-                ("sec", Value::Int((stamp_ns / 1_000_000_000) as i64)),
-                ("nanosec", Value::UInt(stamp_ns % 1_000_000_000)),
-            ]),
-        ),
-        ("frame_id", Value::String(Cow::Borrowed(frame))),
-    ])
-}
-
-fn floats(v: impl IntoIterator<Item = f64>) -> Value<'static> {
-    Value::Array(v.into_iter().map(Value::Float).collect())
-}
-
-fn names(idx: &[usize]) -> Value<'static> {
-    Value::Array(
-        idx.iter()
-            .map(|&j| Value::String(Cow::Borrowed(CANONICAL_JOINTS[j])))
-            .collect(),
-    )
-}
-
-fn quaternion(q: [f64; 4]) -> Value<'static> {
-    Value::Struct(vec![
-        ("x", Value::Float(q[0])),
-        ("y", Value::Float(q[1])),
-        ("z", Value::Float(q[2])),
-        ("w", Value::Float(q[3])),
-    ])
-}
-
 fn transform<'a>(stamp: u64, parent: &'a str, child: &'a str, z: f64, q: [f64; 4]) -> Value<'a> {
     Value::Struct(vec![
         ("header", header(stamp, parent)),
@@ -508,7 +475,7 @@ fn encode_event(
             let all: Vec<usize> = (0..JOINTS).collect();
             Value::Struct(vec![
                 ("header", header(e.stamp_ns, "")),
-                ("name", names(&all)),
+                ("name", joint_names(all.iter().copied())),
                 ("position", floats((0..JOINTS).map(|j| motion.state(j, t)))),
                 ("velocity", floats((0..JOINTS).map(|_| 0.0))),
                 ("effort", floats((0..JOINTS).map(|_| 0.0))),
@@ -540,7 +507,7 @@ fn encode_event(
             Value::Struct(vec![
                 ("header", header(e.stamp_ns, "")),
                 ("from_hcm", Value::Bool(false)),
-                ("joint_names", names(&joints)),
+                ("joint_names", joint_names(joints.iter().copied())),
                 (
                     "positions",
                     floats(joints.iter().map(|&j| motion.command(j, t))),

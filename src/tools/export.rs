@@ -6,9 +6,10 @@ use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{DecodePlan, MsgLibrary, Value};
 use crate::import::frame::encode_jpeg;
-use crate::joints::CANONICAL_JOINTS;
+use crate::joints::JOINTS;
 use crate::recording::GameState;
 use crate::store::dataset::Dataset;
 use crate::store::Format;
@@ -27,33 +28,6 @@ pub enum ExportError {
     Cdr(#[from] crate::bag::CdrError),
     #[error("{0}")]
     Other(String),
-}
-
-fn header(ns: i64, frame: &str) -> Value<'_> {
-    let ns = ns.max(0) as u64;
-    Value::Struct(vec![
-        (
-            "stamp",
-            Value::Struct(vec![
-                ("sec", Value::Int((ns / 1_000_000_000) as i64)),
-                ("nanosec", Value::UInt(ns % 1_000_000_000)),
-            ]),
-        ),
-        ("frame_id", Value::String(Cow::Borrowed(frame))),
-    ])
-}
-
-fn names() -> Value<'static> {
-    Value::Array(
-        CANONICAL_JOINTS
-            .iter()
-            .map(|n| Value::String(Cow::Borrowed(n)))
-            .collect(),
-    )
-}
-
-fn floats(v: &[f64]) -> Value<'static> {
-    Value::Array(v.iter().map(|&x| Value::Float(x)).collect())
 }
 
 /// The Bit-Bots game_state value for a simplified state (what the bit-bots profile maps back).
@@ -141,7 +115,7 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
                     .map_err(|e| ExportError::Other(e.to_string()))?,
             };
             let v = Value::Struct(vec![
-                ("header", header(t, "camera_optical_frame")),
+                ("header", header(t.max(0) as u64, "camera_optical_frame")),
                 (
                     "format",
                     Value::String(Cow::Borrowed("rgb8; jpeg compressed rgb8")),
@@ -153,35 +127,27 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
         }
         let tk = &rec.ticks;
         let js = Value::Struct(vec![
-            ("header", header(t, "")),
-            ("name", names()),
-            ("position", floats(&tk.joint_state[i])),
+            ("header", header(t.max(0) as u64, "")),
+            ("name", joint_names(0..JOINTS)),
+            ("position", floats(tk.joint_state[i])),
         ]);
         emit(&mut w, "/joint_states", t, &js)?;
         let cmd = Value::Struct(vec![
-            ("header", header(t, "")),
-            ("joint_names", names()),
-            ("positions", floats(&tk.joint_command[i])),
+            ("header", header(t.max(0) as u64, "")),
+            ("joint_names", joint_names(0..JOINTS)),
+            ("positions", floats(tk.joint_command[i])),
         ]);
         emit(&mut w, "/DynamixelController/command", t, &cmd)?;
         let q = tk.orientation[i];
         let imu = Value::Struct(vec![
-            ("header", header(t, "imu_frame")),
-            (
-                "orientation",
-                Value::Struct(vec![
-                    ("x", Value::Float(q[0])),
-                    ("y", Value::Float(q[1])),
-                    ("z", Value::Float(q[2])),
-                    ("w", Value::Float(q[3])),
-                ]),
-            ),
+            ("header", header(t.max(0) as u64, "imu_frame")),
+            ("orientation", quaternion(q)),
         ]);
         emit(&mut w, "/imu/data", t, &imu)?;
         let g = tk.game_state[i];
         if last_game != Some(g) {
             let v = Value::Struct(vec![
-                ("header", header(t, "")),
+                ("header", header(t.max(0) as u64, "")),
                 ("game_state", Value::UInt(game_state_code(g))),
             ]);
             emit(&mut w, "/gamestate", t, &v)?;
