@@ -3,28 +3,14 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
-use common::{ground_truth, json_diff, scratch, shared};
+use common::{cli, ground_truth, json_diff, scratch, shared};
 use serde_json::Value as J;
-
-fn run(args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout).unwrap()
-}
 
 #[test]
 fn info_json_has_the_contracted_fields() {
     let bag = shared("robot/rosbags_tiny_0.5s");
-    let j: J = serde_json::from_str(&run(&["info", bag.to_str().unwrap(), "--json"])).unwrap();
+    let j: J = serde_json::from_str(&cli(&["info", bag.to_str().unwrap(), "--json"])).unwrap();
     for k in ["topics", "start_ns", "end_ns", "files", "compression"] {
         assert!(j.get(k).is_some(), "no {k}: {j}");
     }
@@ -50,7 +36,7 @@ fn info_json_has_the_contracted_fields() {
 #[test]
 fn cat_json_prints_the_ground_truth_shape() {
     let bag = shared("robot/mcap_ros2_tiny_0.5s_jc2025.mcap");
-    let out = run(&["cat", bag.to_str().unwrap(), "--json"]);
+    let out = cli(&["cat", bag.to_str().unwrap(), "--json"]);
     let truth = ground_truth(&shared("robot/mcap_ros2_tiny_0.5s_jc2025.messages.ndjson"));
     let lines: Vec<J> = out
         .lines()
@@ -62,7 +48,7 @@ fn cat_json_prints_the_ground_truth_shape() {
             panic!("line {i}: {d}");
         }
     }
-    let some = run(&[
+    let some = cli(&[
         "cat",
         bag.to_str().unwrap(),
         "--topic",
@@ -80,7 +66,7 @@ fn window_and_stats_json_have_the_contracted_fields() {
     let dir = scratch("cli_window");
     let ds = dir.join("ds");
     let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sample.mcap");
-    run(&[
+    cli(&[
         "import",
         "--profile",
         "bit-bots",
@@ -89,7 +75,7 @@ fn window_and_stats_json_have_the_contracted_fields() {
         ds.to_str().unwrap(),
         sample.to_str().unwrap(),
     ]);
-    let w: J = serde_json::from_str(&run(&[
+    let w: J = serde_json::from_str(&cli(&[
         "window",
         ds.to_str().unwrap(),
         "--recording",
@@ -129,7 +115,7 @@ fn window_and_stats_json_have_the_contracted_fields() {
             assert!(a > -std::f64::consts::PI && a <= std::f64::consts::PI);
         }
     }
-    let s: J = serde_json::from_str(&run(&["stats", ds.to_str().unwrap(), "--json"])).unwrap();
+    let s: J = serde_json::from_str(&cli(&["stats", ds.to_str().unwrap(), "--json"])).unwrap();
     assert!(s["dataset"]["duration_minutes"]["total"].as_f64().unwrap() > 0.19);
     assert_eq!(s["recordings"].as_array().unwrap().len(), 1);
 }

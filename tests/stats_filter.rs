@@ -4,27 +4,13 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 use std::sync::Arc;
 
-use common::scratch;
+use common::{cli, scratch};
 use soccerdata::store::dataset::Dataset;
 use soccerdata::synth::{self, FixtureArgs, ImageKind, Motion};
 use soccerdata::tools::still::{still_mask, StillRule};
 use soccerdata::window::{WindowSpec, Windows};
-
-fn run(args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
 
 fn bag(dir: &Path, name: &str, seconds: f64, seed: u64) -> FixtureArgs {
     let mut a = FixtureArgs::new(dir.join(name));
@@ -42,7 +28,7 @@ fn still_windows_are_flagged_and_moving_ones_are_not() {
     let dir = scratch("still_truth");
     let args = bag(&dir, "phases.mcap", 48.0, 3);
     let ds_path = dir.join("ds");
-    run(&[
+    cli(&[
         "import",
         "--profile",
         "bit-bots",
@@ -101,7 +87,7 @@ fn still_windows_are_flagged_and_moving_ones_are_not() {
     );
 
     // `filter` stores the mask; the window server then leaves those windows out.
-    let out = run(&["filter", ds_path.to_str().unwrap(), "--json"]);
+    let out = cli(&["filter", ds_path.to_str().unwrap(), "--json"]);
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     let flagged = mask.iter().filter(|s| **s).count();
     assert_eq!(j["still_windows"].as_u64().unwrap() as usize, flagged);
@@ -134,7 +120,7 @@ fn skipping_still_windows_needs_a_stored_mask() {
     let dir = scratch("still_missing");
     let args = bag(&dir, "m.mcap", 4.0, 1);
     let ds = dir.join("ds");
-    run(&[
+    cli(&[
         "import",
         "--profile",
         "bit-bots",
@@ -167,7 +153,7 @@ fn statistics_equal_counts_taken_from_the_tables() {
     .enumerate()
     {
         let args = bag(&dir, &format!("r{i}.mcap"), *secs, i as u64 + 1);
-        run(&[
+        cli(&[
             "import",
             "--profile",
             "bit-bots",
@@ -181,7 +167,7 @@ fn statistics_equal_counts_taken_from_the_tables() {
         ]);
     }
     let stats: serde_json::Value =
-        serde_json::from_str(&run(&["stats", db.to_str().unwrap(), "--json"])).unwrap();
+        serde_json::from_str(&cli(&["stats", db.to_str().unwrap(), "--json"])).unwrap();
     let conn = rusqlite::Connection::open(&db).unwrap();
     let count = |sql: &str, id: i64| -> f64 {
         conn.query_row(sql, [id], |r| r.get::<_, i64>(0)).unwrap() as f64
@@ -244,7 +230,7 @@ fn statistics_equal_counts_taken_from_the_tables() {
     assert_eq!(stats["recordings"].as_array().unwrap().len(), 3);
     // The HTML report is one file with its plots inline.
     let html = dir.join("report.html");
-    run(&[
+    cli(&[
         "stats",
         db.to_str().unwrap(),
         "--html",
