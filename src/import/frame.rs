@@ -285,6 +285,47 @@ mod tests {
         assert_eq!(resize(&img, 2, 1).data, vec![30, 30, 30, 150, 150, 150]);
     }
 
+    /// The separable resize equals the plain double sum over both axes' weights.
+    #[test]
+    fn resize_matches_the_direct_sum() {
+        let mut rng = crate::synth::SplitMix(4);
+        for &(sw, sh, dw, dh) in &[
+            (3, 2, 2, 3),
+            (7, 5, 3, 9),
+            (64, 48, 60, 60),
+            (5, 5, 5, 2),
+            (1, 4, 3, 2),
+        ] {
+            let data: Vec<u8> = (0..sw * sh * 3).map(|_| rng.below(256) as u8).collect();
+            let img = Rgb {
+                width: sw as u32,
+                height: sh as u32,
+                data,
+            };
+            let got = resize(&img, dw as u32, dh as u32);
+            let (wx, wy) = (axis_weights(sw, dw), axis_weights(sh, dh));
+            for y in 0..dh {
+                for x in 0..dw {
+                    for c in 0..3 {
+                        let mut acc = 0f64;
+                        for (ky, &a) in wy[y].1.iter().enumerate() {
+                            for (kx, &b) in wx[x].1.iter().enumerate() {
+                                let (sx, sy) = (wx[x].0 + kx, wy[y].0 + ky);
+                                acc +=
+                                    a as f64 * b as f64 * img.data[(sy * sw + sx) * 3 + c] as f64;
+                            }
+                        }
+                        let v = got.data[(y * dw + x) * 3 + c] as f64;
+                        assert!(
+                            (v - acc).abs() <= 0.51,
+                            "{sw}x{sh}->{dw}x{dh} at {x},{y},{c}: {v} vs {acc}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn jpeg_round_trip_is_close() {
         let mut data = Vec::new();
