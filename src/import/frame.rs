@@ -304,15 +304,15 @@ mod tests {
             };
             let got = resize(&img, dw as u32, dh as u32);
             let (wx, wy) = (axis_weights(sw, dw), axis_weights(sh, dh));
-            for y in 0..dh {
-                for x in 0..dw {
+            for (y, (fy, wys)) in wy.iter().enumerate() {
+                for (x, (fx, wxs)) in wx.iter().enumerate() {
                     for c in 0..3 {
                         let mut acc = 0f64;
-                        for (ky, &a) in wy[y].1.iter().enumerate() {
-                            for (kx, &b) in wx[x].1.iter().enumerate() {
-                                let (sx, sy) = (wx[x].0 + kx, wy[y].0 + ky);
-                                acc +=
-                                    a as f64 * b as f64 * img.data[(sy * sw + sx) * 3 + c] as f64;
+                        for (ky, &a) in wys.iter().enumerate() {
+                            for (kx, &b) in wxs.iter().enumerate() {
+                                acc += a as f64
+                                    * b as f64
+                                    * img.data[((fy + ky) * sw + fx + kx) * 3 + c] as f64;
                             }
                         }
                         let v = got.data[(y * dw + x) * 3 + c] as f64;
