@@ -655,7 +655,7 @@ pub fn load(
                 image_ticks.time_ns.push(t);
                 image_ticks.source_time_ns.push(src);
                 let f = img
-                    .and_then(|i| image_ids.iter().position(|&x| x == i))
+                    .and_then(|i| image_ids.binary_search(&i).ok())
                     .map(|f| f as u32);
                 if let (Some(f), Some(src)) = (f, src) {
                     frame_times[f as usize] = src;
