@@ -50,6 +50,7 @@ pub mod faults;
 pub mod fuzzing;
 pub mod import;
 pub mod joints;
+pub mod model;
 pub mod recording;
 pub mod resample;
 pub mod store;

@@ -125,6 +125,88 @@ enum Command {
     },
     /// Writes a deterministic Bit-Bots-shaped bag (for tests, benchmarks and the sample).
     Fixture(soccerdata::synth::FixtureArgs),
+    /// Trains the diffusion policy on a dataset (DDPM, AdamW, checkpoints in MODEL_DIR).
+    Train {
+        dataset: PathBuf,
+        /// tiny, default, paper, or a JSON config file (fields left out come from its `base`).
+        #[arg(long, default_value = "tiny")]
+        config: String,
+        /// The model directory.
+        #[arg(short, long)]
+        output: PathBuf,
+        #[arg(long)]
+        max_steps: Option<usize>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Continue from the checkpoint in the output directory.
+        #[arg(long)]
+        resume: bool,
+        /// ImageNet ResNet-18 weights (safetensors, torchvision names) for the image backbone.
+        #[arg(long)]
+        image_weights: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A sampled trajectory for one window, next to the recorded target.
+    Sample {
+        model: PathBuf,
+        dataset: PathBuf,
+        #[arg(long)]
+        recording: String,
+        /// Window index (the tick of "now" is index x stride, stride 1).
+        #[arg(long)]
+        index: usize,
+        /// DDIM steps (default: the model's; a distilled model always uses one).
+        #[arg(long)]
+        steps: Option<usize>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+        /// Also plot trajectory and target per joint.
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+    /// Distills a trained model into a one-step student (encoders frozen, decoder trained
+    /// to reproduce the teacher's deterministic DDIM from the same noise).
+    Distill {
+        teacher: PathBuf,
+        dataset: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+        #[arg(long, default_value_t = 2000)]
+        max_steps: usize,
+        /// DDIM steps of the teacher's targets (default: its config's, 30).
+        #[arg(long)]
+        teacher_steps: Option<usize>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Runs a model over a recorded bag as if live: latency per step and the error of the
+    /// executed (delay-compensated) commands against the recorded ones.
+    Replay {
+        model: PathBuf,
+        bag: PathBuf,
+        #[arg(long)]
+        profile: String,
+        /// DDIM steps for a teacher (a distilled model always uses one).
+        #[arg(long)]
+        steps: Option<usize>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write the executed commands to this MCAP (topic /replay/command).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Replay only the first this many seconds.
+        #[arg(long)]
+        max_seconds: Option<f64>,
+        #[arg(long = "msg-path")]
+        msg_path: Vec<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks (figures on stdout, never asserted).
     Bench {
         #[command(subcommand)]
@@ -209,6 +291,32 @@ enum BenchCommand {
         /// Where the benchmark datasets are written.
         #[arg(long, default_value = "target/bench")]
         scratch: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Inference latency: a distilled step with cached frame features, a new frame, the
+    /// teacher's DDIM.
+    Infer {
+        #[arg(long, default_value = "paper")]
+        config: String,
+        #[arg(long)]
+        images: Option<bool>,
+        #[arg(long, default_value_t = 100)]
+        repeats: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Training steps per second of a model config on synthetic batches.
+    Train {
+        #[arg(long, default_value = "tiny")]
+        config: String,
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        /// Switch images on or off (default: the config's).
+        #[arg(long)]
+        images: Option<bool>,
+        #[arg(long, default_value_t = 20)]
+        steps: usize,
         #[arg(long)]
         json: bool,
     },
@@ -365,16 +473,83 @@ fn run(cli: Cli) -> Result<i32> {
             println!("{report}");
             Ok(0)
         }
+        Command::Train {
+            dataset,
+            config,
+            output,
+            max_steps,
+            seed,
+            resume,
+            image_weights,
+            json,
+        } => train(
+            dataset,
+            &config,
+            output,
+            max_steps,
+            seed,
+            resume,
+            image_weights,
+            json,
+        ),
+        Command::Sample {
+            model,
+            dataset,
+            recording,
+            index,
+            steps,
+            seed,
+            json: _,
+            png,
+        } => sample(model, dataset, &recording, index, steps, seed, png),
+        Command::Distill {
+            teacher,
+            dataset,
+            output,
+            max_steps,
+            teacher_steps,
+            seed,
+            json,
+        } => {
+            let opts = soccerdata::model::distill::DistillOptions {
+                max_steps: Some(max_steps),
+                teacher_steps,
+                seed,
+                progress: true,
+            };
+            let r = soccerdata::model::distill::distill(&teacher, &dataset, &output, &opts)
+                .with_context(|| format!("distilling {}", teacher.display()))?;
+            report(json, &r)
+        }
+        Command::Replay {
+            model,
+            bag,
+            profile,
+            steps,
+            seed,
+            output,
+            max_seconds,
+            msg_path,
+            json,
+        } => {
+            let profile = soccerdata::import::ImportProfile::load(&profile)?;
+            let opts = soccerdata::model::replay::ReplayOptions {
+                msg_paths: msg_path,
+                steps,
+                seed,
+                output,
+                max_seconds,
+                progress: true,
+            };
+            let r = soccerdata::model::replay::replay(&model, &bag, &profile, &opts)
+                .with_context(|| format!("replaying {}", bag.display()))?;
+            report(json, &r)
+        }
         Command::Bench { what } => match what {
             BenchCommand::Read { bag, repeat, json } => {
                 let figures = soccerdata::bench::read(&bag, repeat)
                     .with_context(|| format!("benchmarking {}", bag.display()))?;
-                if json {
-                    println!("{}", serde_json::to_string_pretty(&figures)?);
-                } else {
-                    println!("{figures}");
-                }
-                Ok(0)
+                report(json, &figures)
             }
             BenchCommand::Windows {
                 dataset,
@@ -383,12 +558,28 @@ fn run(cli: Cli) -> Result<i32> {
             } => {
                 let figures = soccerdata::bench::windows(&dataset, count)
                     .with_context(|| format!("benchmarking windows of {}", dataset.display()))?;
-                if json {
-                    println!("{}", serde_json::to_string_pretty(&figures)?);
-                } else {
-                    println!("{figures}");
-                }
-                Ok(0)
+                report(json, &figures)
+            }
+            BenchCommand::Train {
+                config,
+                batch,
+                images,
+                steps,
+                json,
+            } => {
+                let config = soccerdata::model::Config::resolve(&config)?;
+                let figures = soccerdata::model::bench::train(&config, batch, images, steps)?;
+                report(json, &figures)
+            }
+            BenchCommand::Infer {
+                config,
+                images,
+                repeats,
+                json,
+            } => {
+                let config = soccerdata::model::Config::resolve(&config)?;
+                let figures = soccerdata::model::bench::infer(&config, images, repeats)?;
+                report(json, &figures)
             }
             BenchCommand::Import {
                 bag,
@@ -401,12 +592,7 @@ fn run(cli: Cli) -> Result<i32> {
                 let exe = std::env::current_exe()?;
                 let figures = soccerdata::bench::import(&exe, &bag, &profile, repeat, &scratch)
                     .with_context(|| format!("benchmarking import of {}", bag.display()))?;
-                if json {
-                    println!("{}", serde_json::to_string_pretty(&figures)?);
-                } else {
-                    println!("{figures}");
-                }
-                Ok(0)
+                report(json, &figures)
             }
         },
     }
@@ -674,6 +860,90 @@ fn window(
     if let Some(png) = png {
         let img = soccerdata::tools::window_png::render(&w, &spec);
         img.save(&png)
+            .with_context(|| format!("writing {}", png.display()))?;
+    }
+    Ok(0)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train(
+    dataset: PathBuf,
+    config: &str,
+    output: PathBuf,
+    max_steps: Option<usize>,
+    seed: u64,
+    resume: bool,
+    image_weights: Option<PathBuf>,
+    json: bool,
+) -> Result<i32> {
+    let config = soccerdata::model::Config::resolve(config)?;
+    let opts = soccerdata::model::train::TrainOptions {
+        max_steps,
+        seed,
+        resume,
+        image_weights,
+        progress: true,
+    };
+    let r = soccerdata::model::train::train(&dataset, config, &output, &opts)
+        .with_context(|| format!("training on {}", dataset.display()))?;
+    report(json, &r)
+}
+
+/// A result on stdout: JSON for scripts, else its one-line summary.
+fn report<T: serde::Serialize + std::fmt::Display>(json: bool, r: &T) -> Result<i32> {
+    if json {
+        println!("{}", serde_json::to_string(r)?);
+    } else {
+        println!("{r}");
+    }
+    Ok(0)
+}
+
+fn sample(
+    model: PathBuf,
+    dataset: PathBuf,
+    recording: &str,
+    index: usize,
+    steps: Option<usize>,
+    seed: u64,
+    png: Option<PathBuf>,
+) -> Result<i32> {
+    let device = soccerdata::model::cpu();
+    let trained = soccerdata::model::Trained::load(&model, &device)
+        .with_context(|| format!("loading model {}", model.display()))?;
+    let ds = std::sync::Arc::new(open_dataset(&dataset)?);
+    let r = find_recording(&ds, recording)?;
+    let mut spec = trained.config.window_spec();
+    spec.stride = 1;
+    spec.skip_still = false;
+    let windows = soccerdata::window::Windows::new(ds.clone(), spec)?;
+    let w = windows.window(r, index)?;
+    let batch = soccerdata::window::Batch::stack(std::slice::from_ref(&w));
+    let trajectory = trained.sample_batch(&batch, steps, seed, &device);
+    let target: Vec<f32> = w
+        .target
+        .iter()
+        .map(|&a| soccerdata::model::sample::wrap_angle(a))
+        .collect();
+    let rows = |v: &[f32]| -> Vec<Vec<f32>> {
+        v.chunks(soccerdata::joints::JOINTS)
+            .map(|c| c.to_vec())
+            .collect()
+    };
+    let out = serde_json::json!({
+        "recording": ds.recordings()[r].meta.name,
+        "index": index,
+        "tick_time_ns": w.tick_time_ns,
+        "steps": trained.steps_for(steps),
+        "joint_names": soccerdata::joints::CANONICAL_JOINTS,
+        "trajectory": rows(&trajectory),
+        "target": rows(&target),
+        "mse": soccerdata::model::sample::mse(&trajectory, &target),
+    });
+    println!("{}", serde_json::to_string(&out)?);
+    if let Some(png) = png {
+        soccerdata::model::plot::trajectories(&trajectory, &target)
+            .save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
     }
     Ok(0)

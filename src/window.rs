@@ -26,7 +26,9 @@ pub enum Padding {
 }
 
 /// How orientation is represented in a window.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 pub enum OrientationRep {
     /// (x, y, z, w)
     Quaternion,
@@ -457,11 +459,12 @@ impl Windows {
         batch_size: usize,
         seed: u64,
     ) -> BatchIter {
-        let mut rng = SplitMix(seed);
-        for i in (1..indices.len()).rev() {
-            let j = rng.below(i as u64 + 1) as usize;
-            indices.swap(i, j);
-        }
+        shuffle(&mut indices, seed);
+        self.batches_in_order(indices, batch_size)
+    }
+
+    /// Batches of `indices` in the order given, prefetched like [`batches`](Self::batches).
+    pub fn batches_in_order(self: &Arc<Self>, indices: Vec<usize>, batch_size: usize) -> BatchIter {
         let (tx, rx) = std::sync::mpsc::sync_channel(2);
         let me = self.clone();
         let handle = std::thread::spawn(move || {
@@ -475,6 +478,15 @@ impl Windows {
             rx,
             _handle: handle,
         }
+    }
+}
+
+/// Fisher-Yates shuffle with a seeded generator: the same seed gives the same order.
+pub fn shuffle(indices: &mut [usize], seed: u64) {
+    let mut rng = SplitMix(seed);
+    for i in (1..indices.len()).rev() {
+        let j = rng.below(i as u64 + 1) as usize;
+        indices.swap(i, j);
     }
 }
 
@@ -506,6 +518,8 @@ pub struct Batch {
     pub game_state: Vec<GameState>,
     /// `[size, image_history, side, side, 3]`
     pub images: Vec<u8>,
+    /// `[size, image_history]`: the stamp of each frame, `None` for padding.
+    pub image_times_ns: Vec<Option<i64>>,
     /// `[size, target, 20]`
     pub target: Vec<f32>,
     pub tick_time_ns: Vec<i64>,
@@ -523,6 +537,7 @@ impl Batch {
             pad: Vec::new(),
             game_state: Vec::new(),
             images: Vec::new(),
+            image_times_ns: Vec::new(),
             target: Vec::new(),
             tick_time_ns: Vec::new(),
             positions: Vec::new(),
@@ -535,6 +550,7 @@ impl Batch {
             b.pad.extend_from_slice(&w.pad);
             b.game_state.push(w.game_state);
             b.images.extend_from_slice(&w.images);
+            b.image_times_ns.extend_from_slice(&w.image_times_ns);
             b.target.extend_from_slice(&w.target);
             b.tick_time_ns.push(w.tick_time_ns);
             b.positions.push((w.recording, w.tick));

@@ -40,6 +40,64 @@ fn game_state_code(g: GameState) -> u64 {
     }
 }
 
+/// An MCAP writer for `out`'s temporary name, as every export writes it.
+fn writer(tmp: &Path) -> Result<mcap::Writer<std::io::BufWriter<std::fs::File>>, ExportError> {
+    Ok(mcap::WriteOptions::new()
+        .profile("ros2")
+        .library("soccerdata-export")
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(std::fs::File::create(tmp)?))?)
+}
+
+/// Closes the writer, syncs and renames the temporary file into place.
+fn finish(
+    mut w: mcap::Writer<std::io::BufWriter<std::fs::File>>,
+    tmp: &Path,
+    out: &Path,
+) -> Result<(), ExportError> {
+    w.finish()?;
+    let file = w.into_inner().into_inner().map_err(|e| e.into_error())?;
+    file.sync_all()?;
+    std::fs::rename(tmp, out)?;
+    Ok(())
+}
+
+/// Joint commands (canonical order, radians) as Bit-Bots `JointCommand`s on `topic`, one
+/// per time: what `soccerdata replay` executed, for viewing beside the original bag.
+pub fn write_commands(
+    out: &Path,
+    topic: &str,
+    times_ns: &[i64],
+    commands: &[[f64; JOINTS]],
+) -> Result<u64, ExportError> {
+    let lib = MsgLibrary::with_paths(&[]);
+    let ty = "bitbots_msgs/msg/JointCommand";
+    let tmp = out.with_extension("mcap.partial");
+    let mut w = writer(&tmp)?;
+    let schema = w.add_schema(ty, "ros2msg", lib.schema_text(ty)?.as_bytes())?;
+    let id = w.add_channel(schema, topic, "cdr", &BTreeMap::new())?;
+    let plan = DecodePlan::compile(&lib.registry, ty)?;
+    for (k, (&t, c)) in times_ns.iter().zip(commands).enumerate() {
+        let t = t.max(0) as u64;
+        let v = Value::Struct(vec![
+            ("header", header(t, "")),
+            ("joint_names", joint_names(0..JOINTS)),
+            ("positions", floats(*c)),
+        ]);
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: k as u32 + 1,
+                log_time: t,
+                publish_time: t,
+            },
+            &plan.encode(&v)?,
+        )?;
+    }
+    finish(w, &tmp, out)?;
+    Ok(times_ns.len() as u64)
+}
+
 /// Writes recording `r` of `dataset` to `out` (through a temporary name).
 pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportError> {
     let rec = dataset
@@ -48,11 +106,7 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
         .ok_or_else(|| ExportError::Other(format!("no recording {r}")))?;
     let lib = MsgLibrary::with_paths(&[]);
     let tmp = out.with_extension("mcap.partial");
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .library("soccerdata-export")
-        .compression(Some(mcap::Compression::Zstd))
-        .create(std::io::BufWriter::new(std::fs::File::create(&tmp)?))?;
+    let mut w = writer(&tmp)?;
     let streams = [
         ("/joint_states", "sensor_msgs/msg/JointState"),
         (
@@ -154,9 +208,6 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
             last_game = Some(g);
         }
     }
-    w.finish()?;
-    let file = w.into_inner().into_inner().map_err(|e| e.into_error())?;
-    file.sync_all()?;
-    std::fs::rename(&tmp, out)?;
+    finish(w, &tmp, out)?;
     Ok(written)
 }

@@ -1,0 +1,192 @@
+//! A model directory: `config.json`, `normalization.json`, `model.safetensors` (PyTorch
+//! layout: linear weights `[out, in]`, norms as `weight`/`bias`), `optimizer.bpk` while
+//! training, and `state.json` (step, loss history) written last. Every file goes through a
+//! temporary file and a rename, so an interrupted save leaves the previous checkpoint whole.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::store::{
+    BurnToPyTorchAdapter, KeyRemapper, ModuleSnapshot, PyTorchToBurnAdapter, SafetensorsStore,
+};
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use super::config::Config;
+use super::inputs::Normalization;
+use super::net::SoccerDiffusion;
+use super::ModelError;
+use crate::store::write_atomic;
+
+pub const WEIGHTS: &str = "model.safetensors";
+pub const OPTIMIZER: &str = "optimizer.bpk";
+const FORMAT: &str = "soccerdata-model/1";
+
+/// One point of the loss curve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LossPoint {
+    pub step: usize,
+    pub train: f64,
+    pub validation: Option<f64>,
+    pub lr: f64,
+}
+
+/// What a model directory says about how it was made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    pub format: String,
+    /// Optimizer steps taken.
+    pub step: usize,
+    /// One-step student (samples with one decoder pass from pure noise).
+    pub distilled: bool,
+    pub seed: u64,
+    pub losses: Vec<LossPoint>,
+    pub train_recordings: Vec<String>,
+    pub validation_recordings: Vec<String>,
+}
+
+impl ModelState {
+    pub fn new(seed: u64) -> ModelState {
+        ModelState {
+            format: FORMAT.into(),
+            step: 0,
+            distilled: false,
+            seed,
+            losses: Vec::new(),
+            train_recordings: Vec::new(),
+            validation_recordings: Vec::new(),
+        }
+    }
+}
+
+/// A loaded model with everything needed to run it.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    pub config: Config,
+    pub norm: Normalization,
+    pub net: SoccerDiffusion,
+    pub state: ModelState,
+}
+
+fn json<T: Serialize>(dir: &Path, name: &str, value: &T) -> Result<(), ModelError> {
+    let path = dir.join(name);
+    let text = serde_json::to_string_pretty(value).map_err(|e| ModelError::checkpoint(&path, e))?;
+    write_atomic(&path, text.as_bytes()).map_err(|e| ModelError::checkpoint(&path, e))
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<T, ModelError> {
+    let path = dir.join(name);
+    let text = std::fs::read_to_string(&path).map_err(|e| ModelError::io(&path, e))?;
+    serde_json::from_str(&text).map_err(|e| ModelError::checkpoint(&path, e))
+}
+
+/// The network's weights as safetensors bytes, in PyTorch layout.
+pub fn weights_bytes(net: &SoccerDiffusion, path: &Path) -> Result<Vec<u8>, ModelError> {
+    let mut store = SafetensorsStore::from_bytes(None)
+        .with_to_adapter(BurnToPyTorchAdapter)
+        .metadata("format", FORMAT);
+    net.save_into(&mut store)
+        .map_err(|e| ModelError::checkpoint(path, e))?;
+    store
+        .get_bytes()
+        .map_err(|e| ModelError::checkpoint(path, e))
+}
+
+impl Trained {
+    /// Write the whole directory; `state.json` goes last and marks the checkpoint complete.
+    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+        json(dir, "config.json", &self.config)?;
+        json(dir, "normalization.json", &self.norm)?;
+        let path = dir.join(WEIGHTS);
+        let bytes = weights_bytes(&self.net, &path)?;
+        write_atomic(&path, &bytes).map_err(|e| ModelError::checkpoint(&path, e))?;
+        json(dir, "state.json", &self.state)
+    }
+
+    /// Load a model directory onto `device`.
+    pub fn load(dir: &Path, device: &Device) -> Result<Trained, ModelError> {
+        let config: Config = read_json(dir, "config.json")?;
+        config
+            .model
+            .check()
+            .map_err(|e| ModelError::checkpoint(&dir.join("config.json"), e))?;
+        let norm: Normalization = read_json(dir, "normalization.json")?;
+        let state: ModelState = read_json(dir, "state.json")?;
+        if state.format != FORMAT {
+            return Err(ModelError::checkpoint(
+                &dir.join("state.json"),
+                format!("format {:?}, expected {FORMAT:?}", state.format),
+            ));
+        }
+        let mut net = SoccerDiffusion::new(&config.model, device);
+        let path = dir.join(WEIGHTS);
+        let bytes = std::fs::read(&path).map_err(|e| ModelError::io(&path, e))?;
+        let mut store =
+            SafetensorsStore::from_bytes(Some(bytes)).with_from_adapter(PyTorchToBurnAdapter);
+        let result = net
+            .load_from(&mut store)
+            .map_err(|e| ModelError::checkpoint(&path, e))?;
+        if !result.errors.is_empty() || !result.missing.is_empty() {
+            return Err(ModelError::checkpoint(
+                &path,
+                format!(
+                    "weights do not fit config.json: {} missing (first {:?}), {} errors",
+                    result.missing.len(),
+                    result.missing.first().map(|m| &m.0),
+                    result.errors.len()
+                ),
+            ));
+        }
+        Ok(Trained {
+            config,
+            norm,
+            net: net.valid(),
+            state,
+        })
+    }
+}
+
+/// Load ImageNet ResNet-18 weights (torchvision names, e.g. exported with
+/// `safetensors.torch.save_file(torchvision.models.resnet18(weights=...).state_dict(), F)`)
+/// into the image backbone. Returns how many tensors were applied.
+pub fn load_image_weights(net: &mut SoccerDiffusion, path: &Path) -> Result<usize, ModelError> {
+    if net.images.is_none() {
+        return Err(ModelError::Config(
+            "--image-weights given but the config has use_images = false".into(),
+        ));
+    }
+    let remap = KeyRemapper::from_patterns(vec![
+        (r"^(conv1|bn1|layer[1-4])\.", "images.backbone.$1."),
+        (r"\.downsample\.0\.", ".downsample.conv."),
+        (r"\.downsample\.1\.", ".downsample.bn."),
+    ])
+    .map_err(|e| ModelError::checkpoint(path, e))?;
+    let mut store = SafetensorsStore::from_file(path)
+        .with_from_adapter(PyTorchToBurnAdapter)
+        .remap(remap)
+        .allow_partial(true);
+    let result = net
+        .load_from(&mut store)
+        .map_err(|e| ModelError::checkpoint(path, e))?;
+    let applied = result
+        .applied
+        .iter()
+        .filter(|k| k.starts_with("images.backbone."))
+        .count();
+    let expected = net
+        .images
+        .as_ref()
+        .map(|i| i.backbone.num_params())
+        .unwrap_or(0);
+    if applied == 0 || !result.errors.is_empty() {
+        return Err(ModelError::checkpoint(
+            path,
+            format!(
+                "no ResNet-18 tensors applied ({} errors); expected torchvision names like layer1.0.conv1.weight ({expected} parameters)",
+                result.errors.len()
+            ),
+        ));
+    }
+    Ok(applied)
+}

@@ -1,0 +1,316 @@
+//! Model and training configuration, with the three shipped presets (`tiny`, `default`,
+//! `paper`). A config file is JSON of the same shape; missing fields take the preset named
+//! by its `base` field (`default` when absent).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::ModelError;
+use crate::window::{OrientationRep, Padding, WindowSpec};
+
+/// The network: sizes of each encoder and of the decoder, and which modalities it sees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Width of every token.
+    pub hidden: usize,
+    pub heads: usize,
+    /// Feed-forward width as a multiple of `hidden`.
+    pub ff_mult: usize,
+    pub dropout: f64,
+    /// Ticks per patch in the history encoders.
+    pub patch: usize,
+    pub joint_layers: usize,
+    pub command_layers: usize,
+    pub rotation_layers: usize,
+    /// Layers of the temporal transformer over image features.
+    pub image_layers: usize,
+    pub decoder_layers: usize,
+    /// History length in 50 Hz ticks.
+    pub history: usize,
+    /// Predicted commands (the trajectory length F).
+    pub target: usize,
+    /// Frames of image history (10 Hz).
+    pub image_history: usize,
+    /// Side of the square frames fed to ResNet-18.
+    pub image_size: u32,
+    pub orientation: OrientationRep,
+    pub use_joints: bool,
+    pub use_commands: bool,
+    pub use_rotation: bool,
+    pub use_images: bool,
+    pub use_game_state: bool,
+    /// Diffusion steps of the DDPM schedule.
+    pub diffusion_steps: usize,
+    /// DDIM steps when sampling (a distilled model uses one).
+    pub sample_steps: usize,
+    /// DDIM clips its `x0` estimate to +-this (normalised units: the training range is
+    /// [-1, 1]); 0 = off.
+    pub clip_sample: f64,
+    /// What the decoder outputs: `sample` (the trajectory; the noise derived from it) or
+    /// `epsilon` (the noise).
+    #[serde(default)]
+    pub prediction: super::schedule::Prediction,
+}
+
+/// The optimisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub batch_size: usize,
+    pub lr: f64,
+    pub warmup_steps: usize,
+    /// Training stops after this many optimizer steps (`--max-steps` overrides it).
+    pub max_steps: usize,
+    pub weight_decay: f64,
+    /// Each parameter's gradient is scaled down to at most this L2 norm (0 = off).
+    pub grad_clip: f64,
+    /// Exponential moving average of the weights (e.g. 0.999); `None` = off.
+    pub ema: Option<f64>,
+    /// Fraction of recordings held out for validation.
+    pub validation: f64,
+    /// Leave standing-still windows out of training.
+    pub skip_still: bool,
+    /// Ticks between training windows.
+    pub stride: usize,
+    /// Steps between validation passes (and checkpoints).
+    pub eval_every: usize,
+    /// Validation batches per pass.
+    pub eval_batches: usize,
+}
+
+/// A whole run's configuration, saved with the model as `config.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// The preset this config was derived from (informational once resolved).
+    #[serde(default)]
+    pub base: Option<String>,
+    pub model: ModelConfig,
+    pub train: TrainConfig,
+}
+
+impl Config {
+    /// `tiny`: trains in minutes on two CPU cores; no images.
+    pub fn tiny() -> Config {
+        Config {
+            base: Some("tiny".into()),
+            model: ModelConfig {
+                hidden: 64,
+                heads: 4,
+                ff_mult: 2,
+                dropout: 0.0,
+                patch: 5,
+                joint_layers: 1,
+                command_layers: 1,
+                rotation_layers: 1,
+                image_layers: 1,
+                decoder_layers: 2,
+                history: 100,
+                target: 10,
+                image_history: 10,
+                image_size: 64,
+                orientation: OrientationRep::Quaternion,
+                use_joints: true,
+                use_commands: true,
+                use_rotation: true,
+                use_images: false,
+                use_game_state: true,
+                diffusion_steps: 1000,
+                sample_steps: 30,
+                clip_sample: 1.0,
+                prediction: super::schedule::Prediction::Sample,
+            },
+            train: TrainConfig {
+                batch_size: 32,
+                lr: 1e-3,
+                warmup_steps: 50,
+                max_steps: 1500,
+                weight_decay: 1e-4,
+                grad_clip: 1.0,
+                ema: None,
+                validation: 0.2,
+                skip_still: false,
+                stride: 2,
+                eval_every: 250,
+                eval_batches: 8,
+            },
+        }
+    }
+
+    /// `default`: SoccerDiffusion's default model (hidden 128, two-layer encoders, four-layer
+    /// decoder, 100-tick histories, ten frames, a ten-step target).
+    pub fn default_preset() -> Config {
+        Config {
+            base: Some("default".into()),
+            model: ModelConfig {
+                hidden: 128,
+                heads: 4,
+                ff_mult: 4,
+                dropout: 0.1,
+                joint_layers: 2,
+                command_layers: 2,
+                rotation_layers: 2,
+                image_layers: 2,
+                decoder_layers: 4,
+                image_size: 224,
+                use_images: true,
+                ..Config::tiny().model
+            },
+            train: TrainConfig {
+                batch_size: 16,
+                lr: 1e-4,
+                warmup_steps: 500,
+                max_steps: 100_000,
+                ema: Some(0.999),
+                stride: 1,
+                eval_every: 1000,
+                ..Config::tiny().train
+            },
+        }
+    }
+
+    /// `paper`: the SoccerDiffusion paper's Table 2 (hidden 512, 8 heads, four-layer joint and
+    /// rotation encoders, two-layer image encoder, four-layer decoder, batch 256, lr 1e-4).
+    pub fn paper() -> Config {
+        Config {
+            base: Some("paper".into()),
+            model: ModelConfig {
+                hidden: 512,
+                heads: 8,
+                joint_layers: 4,
+                command_layers: 4,
+                rotation_layers: 4,
+                image_layers: 2,
+                decoder_layers: 4,
+                ..Config::default_preset().model
+            },
+            train: TrainConfig {
+                batch_size: 256,
+                lr: 1e-4,
+                max_steps: 300_000,
+                ..Config::default_preset().train
+            },
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Option<Config> {
+        match name {
+            "tiny" => Some(Config::tiny()),
+            "default" => Some(Config::default_preset()),
+            "paper" => Some(Config::paper()),
+            _ => None,
+        }
+    }
+
+    /// A preset name or a JSON file: fields the file leaves out come from its `base` preset.
+    pub fn resolve(name_or_path: &str) -> Result<Config, ModelError> {
+        if let Some(c) = Config::preset(name_or_path) {
+            return Ok(c);
+        }
+        let path = Path::new(name_or_path);
+        let text = std::fs::read_to_string(path).map_err(|e| ModelError::io(path, e))?;
+        Config::from_json(&text).map_err(|e| ModelError::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// Parse a config, filling what it leaves out from its `base` preset.
+    pub fn from_json(text: &str) -> Result<Config, String> {
+        let mut value: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let base_name = value
+            .get("base")
+            .and_then(|b| b.as_str())
+            .unwrap_or("default")
+            .to_string();
+        let base = Config::preset(&base_name)
+            .ok_or_else(|| format!("unknown base preset {base_name:?} (tiny, default or paper)"))?;
+        let mut merged = serde_json::to_value(&base).map_err(|e| e.to_string())?;
+        merge(&mut merged, value.take());
+        let config: Config = serde_json::from_value(merged).map_err(|e| e.to_string())?;
+        config.model.check()?;
+        Ok(config)
+    }
+
+    /// The window spec that feeds this model.
+    pub fn window_spec(&self) -> WindowSpec {
+        let m = &self.model;
+        WindowSpec {
+            history: m.history,
+            target: m.target,
+            image_history: m.image_history,
+            stride: self.train.stride.max(1),
+            padding: Padding::Zeros,
+            image_size: m.image_size,
+            images: m.use_images,
+            orientation: m.orientation,
+            skip_still: self.train.skip_still,
+        }
+    }
+}
+
+impl ModelConfig {
+    /// Reject sizes the network cannot be built with.
+    pub fn check(&self) -> Result<(), String> {
+        if self.hidden == 0 || self.heads == 0 || self.hidden % self.heads != 0 {
+            return Err(format!(
+                "hidden ({}) must be a positive multiple of heads ({})",
+                self.hidden, self.heads
+            ));
+        }
+        if self.hidden % 2 != 0 {
+            return Err("hidden must be even (sinusoidal embeddings)".into());
+        }
+        if self.patch == 0 || self.history == 0 || self.history % self.patch != 0 {
+            return Err(format!(
+                "history ({}) must be a positive multiple of patch ({})",
+                self.history, self.patch
+            ));
+        }
+        if self.target == 0 || self.diffusion_steps < 2 || self.sample_steps == 0 {
+            return Err("target, diffusion_steps and sample_steps must be positive".into());
+        }
+        if self.use_images && (self.image_history == 0 || self.image_size < 32) {
+            return Err("images need image_history >= 1 and image_size >= 32".into());
+        }
+        Ok(())
+    }
+}
+
+/// Overlay `patch` onto `base`, object by object.
+fn merge(base: &mut serde_json::Value, patch: serde_json::Value) {
+    match (base, patch) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(p)) => {
+            for (k, v) in p {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_overrides_its_base() {
+        let c = Config::from_json(r#"{"base": "tiny", "model": {"hidden": 32}}"#).unwrap();
+        assert_eq!(c.model.hidden, 32);
+        assert_eq!(c.model.decoder_layers, Config::tiny().model.decoder_layers);
+        assert!(Config::from_json(r#"{"model": {"hiden": 32}}"#).is_err());
+        assert!(Config::from_json(r#"{"model": {"hidden": 30, "heads": 4}}"#).is_err());
+    }
+
+    #[test]
+    fn presets_are_valid() {
+        for name in ["tiny", "default", "paper"] {
+            Config::preset(name).unwrap().model.check().unwrap();
+        }
+    }
+}

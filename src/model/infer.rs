@@ -1,0 +1,230 @@
+//! The real-time inference engine: rolling buffers fed by the caller (50 Hz ticks, 10 Hz
+//! frames), image features cached per frame, and one decoder pass (a distilled student) or
+//! N DDIM steps (a teacher) per prediction.
+
+use std::collections::VecDeque;
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use super::checkpoint::Trained;
+use super::inputs::{frame_chw, game_state_index, host, tensor3};
+use super::net::{FrameInput, Inputs};
+use super::sample::{ddim_from_latents, one_step, wrap_angle};
+use super::schedule::NoiseSchedule;
+use super::train::gaussian;
+use crate::import::frame::{resize, Rgb};
+use crate::joints::JOINTS;
+use crate::recording::GameState;
+use crate::synth::SplitMix;
+
+/// One 50 Hz sample of the robot's state, as the caller has it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickInput {
+    /// Radians, canonical joint order.
+    pub joint_state: [f32; JOINTS],
+    /// The command sent at this tick.
+    pub command: [f32; JOINTS],
+    /// (x, y, z, w), yaw-free.
+    pub orientation: [f64; 4],
+    pub roll: f64,
+    pub pitch: f64,
+    pub game_state: GameState,
+}
+
+impl TickInput {
+    /// Tick `i` of a resampled recording.
+    pub fn from_ticks(ticks: &crate::recording::Ticks, i: usize) -> TickInput {
+        TickInput {
+            joint_state: ticks.joint_state[i].map(|v| v as f32),
+            command: ticks.joint_command[i].map(|v| v as f32),
+            orientation: ticks.orientation[i],
+            roll: ticks.roll[i],
+            pitch: ticks.pitch[i],
+            game_state: ticks.game_state[i],
+        }
+    }
+}
+
+/// Rolling buffers and a loaded model, ready to predict from "now".
+pub struct Engine {
+    trained: Trained,
+    schedule: NoiseSchedule,
+    device: Device,
+    steps: usize,
+    rng: SplitMix,
+    ticks: VecDeque<TickInput>,
+    /// ResNet-18 features `[1, 512]` of the newest frames, oldest first.
+    frames: VecDeque<Tensor<2>>,
+    black: Option<Tensor<2>>,
+    /// Frames that went through the backbone (each new frame once).
+    pub frames_encoded: usize,
+}
+
+impl Engine {
+    /// `steps`: DDIM steps for a teacher (default: its config's); a student always uses one.
+    pub fn new(trained: Trained, steps: Option<usize>, seed: u64) -> Engine {
+        let device = super::cpu();
+        let steps = trained.steps_for(steps);
+        let schedule = NoiseSchedule::for_model(&trained.config.model);
+        Engine {
+            trained,
+            schedule,
+            device,
+            steps,
+            rng: SplitMix(seed),
+            ticks: VecDeque::new(),
+            frames: VecDeque::new(),
+            black: None,
+            frames_encoded: 0,
+        }
+    }
+
+    /// Restart the noise stream (predictions from the same buffers then repeat exactly).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = SplitMix(seed);
+    }
+
+    pub fn model(&self) -> &Trained {
+        &self.trained
+    }
+
+    /// Steps each prediction runs.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Append the newest tick; the buffer keeps the model's history length.
+    pub fn push_tick(&mut self, tick: TickInput) {
+        self.ticks.push_back(tick);
+        while self.ticks.len() > self.trained.config.model.history {
+            self.ticks.pop_front();
+        }
+    }
+
+    /// Append the newest camera frame (any size, RGB): resized and encoded once, now.
+    pub fn push_frame(&mut self, frame: &Rgb) {
+        let m = &self.trained.config.model;
+        if !m.use_images {
+            return;
+        }
+        let (side, keep) = (m.image_size, m.image_history);
+        let resized;
+        let px = if frame.width == side && frame.height == side {
+            &frame.data
+        } else {
+            resized = resize(frame, side, side);
+            &resized.data
+        };
+        let features = self.encode_frame(px);
+        self.frames.push_back(features);
+        while self.frames.len() > keep {
+            self.frames.pop_front();
+        }
+    }
+
+    /// The camera delivered no new frame this image tick: the newest one is held again
+    /// (as the 10 Hz grid does), reusing its features.
+    pub fn repeat_frame(&mut self) {
+        if let Some(last) = self.frames.back().cloned() {
+            self.frames.push_back(last);
+            while self.frames.len() > self.trained.config.model.image_history {
+                self.frames.pop_front();
+            }
+        }
+    }
+
+    /// Backbone features `[1, 512]` of one `side x side` RGB frame.
+    fn encode_frame(&mut self, px: &[u8]) -> Tensor<2> {
+        let side = self.trained.config.model.image_size as usize;
+        let mut chw = vec![0f32; side * side * 3];
+        frame_chw(px, &mut chw);
+        let t = Tensor::<4>::from_data(TensorData::new(chw, [1, 3, side, side]), &self.device);
+        self.frames_encoded += 1;
+        match &self.trained.net.images {
+            Some(enc) => enc.frame_features(t),
+            None => Tensor::zeros([1, super::resnet::FEATURES], &self.device),
+        }
+    }
+
+    /// The conditioning of "now": the buffers, padded in front as the training windows are
+    /// (zeros, the identity orientation, black frames).
+    fn inputs(&mut self) -> Inputs {
+        let m = self.trained.config.model.clone();
+        let h = m.history;
+        let dims = m.orientation.dims();
+        let mut js = vec![0f32; h * JOINTS];
+        let mut cs = vec![0f32; h * JOINTS];
+        let mut rs = vec![0f32; h * dims];
+        let pad = h - self.ticks.len();
+        for p in 0..pad {
+            m.orientation.encode(
+                [0.0, 0.0, 0.0, 1.0],
+                0.0,
+                0.0,
+                &mut rs[p * dims..(p + 1) * dims],
+            );
+        }
+        for (i, t) in self.ticks.iter().enumerate() {
+            let s = pad + i;
+            js[s * JOINTS..(s + 1) * JOINTS].copy_from_slice(&t.joint_state);
+            cs[s * JOINTS..(s + 1) * JOINTS].copy_from_slice(&t.command);
+            m.orientation.encode(
+                t.orientation,
+                t.roll,
+                t.pitch,
+                &mut rs[s * dims..(s + 1) * dims],
+            );
+        }
+        let norm = &self.trained.norm;
+        norm.joint_state.apply(&mut js);
+        norm.command.apply(&mut cs);
+        norm.rotation.apply(&mut rs);
+        let game = self
+            .ticks
+            .back()
+            .map_or(GameState::Unknown, |t| t.game_state);
+        let frames = m.use_images.then(|| {
+            let missing = m.image_history - self.frames.len();
+            let mut list = Vec::with_capacity(m.image_history);
+            if missing > 0 {
+                let side = m.image_size as usize;
+                if self.black.is_none() {
+                    let black = self.encode_frame(&vec![0u8; side * side * 3]);
+                    self.black = Some(black);
+                }
+                let black = self.black.clone().expect("set above");
+                list.extend(std::iter::repeat_n(black, missing));
+            }
+            list.extend(self.frames.iter().cloned());
+            let f = Tensor::cat(list, 0);
+            FrameInput::Features(f.reshape([1, m.image_history, super::resnet::FEATURES]))
+        });
+        let d = &self.device;
+        Inputs {
+            joint_state: tensor3(js, [1, h, JOINTS], d),
+            commands: tensor3(cs, [1, h, JOINTS], d),
+            rotation: tensor3(rs, [1, h, dims], d),
+            game_state: Tensor::from_data(TensorData::new(vec![game_state_index(game)], [1]), d),
+            frames,
+        }
+    }
+
+    /// A trajectory from now: `[F * 20]` radians; point k is for tick `newest + 1 + k` (the
+    /// window's target, which starts one tick after its history ends).
+    pub fn infer(&mut self) -> Vec<f32> {
+        let inputs = self.inputs();
+        let net = &self.trained.net;
+        let latents = net.encode(&inputs);
+        let f = self.trained.config.model.target;
+        let noise = gaussian(&mut self.rng, [1, f, JOINTS], &self.device);
+        let x = if self.trained.state.distilled {
+            one_step(net, &self.schedule, latents.as_ref(), noise)
+        } else {
+            ddim_from_latents(net, &self.schedule, latents.as_ref(), noise, self.steps)
+        };
+        let mut out = host(x);
+        self.trained.norm.command.invert(&mut out);
+        out.iter_mut().for_each(|v| *v = wrap_angle(*v));
+        out
+    }
+}

@@ -1,0 +1,229 @@
+//! From window batches to model tensors: normalisation statistics (fitted on the training
+//! split, saved with the model) and the upload of a [`Batch`], frames deduplicated.
+
+use std::collections::HashMap;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::net::{FrameInput, Inputs};
+use super::ModelError;
+use crate::joints::JOINTS;
+use crate::recording::GameState;
+use crate::window::{Batch, Windows};
+
+/// ImageNet channel statistics, as torchvision's ResNet expects.
+const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// Smallest half-range (radians), so a joint that barely moves in training is not blown up
+/// when it moves later.
+const MIN_HALF_RANGE: f32 = 0.05;
+
+/// A per-dimension affine map, `(x - center) / scale`. Fitted as min-max to [-1, 1], as
+/// Diffusion Policy does, so DDIM can clip its `x0` estimate to [-1, 1] exactly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stat {
+    pub center: Vec<f32>,
+    pub scale: Vec<f32>,
+}
+
+impl Stat {
+    /// The range of the rows of `data` (`dims` values a row) mapped onto [-1, 1].
+    fn fit(data: &[f32], dims: usize) -> Stat {
+        let mut lo = vec![f32::INFINITY; dims];
+        let mut hi = vec![f32::NEG_INFINITY; dims];
+        for row in data.chunks_exact(dims) {
+            for (d, &v) in row.iter().enumerate() {
+                lo[d] = lo[d].min(v);
+                hi[d] = hi[d].max(v);
+            }
+        }
+        let center = (0..dims).map(|d| (lo[d] + hi[d]) / 2.0).collect();
+        let scale = (0..dims)
+            .map(|d| ((hi[d] - lo[d]) / 2.0).max(MIN_HALF_RANGE))
+            .collect();
+        Stat { center, scale }
+    }
+
+    fn identity(dims: usize) -> Stat {
+        Stat {
+            center: vec![0.0; dims],
+            scale: vec![1.0; dims],
+        }
+    }
+
+    /// Normalise rows in place.
+    pub fn apply(&self, data: &mut [f32]) {
+        let dims = self.center.len();
+        for row in data.chunks_exact_mut(dims) {
+            for ((v, m), s) in row.iter_mut().zip(&self.center).zip(&self.scale) {
+                *v = (*v - m) / s;
+            }
+        }
+    }
+
+    /// Undo [`apply`](Self::apply).
+    pub fn invert(&self, data: &mut [f32]) {
+        let dims = self.center.len();
+        for row in data.chunks_exact_mut(dims) {
+            for ((v, m), s) in row.iter_mut().zip(&self.center).zip(&self.scale) {
+                *v = *v * s + m;
+            }
+        }
+    }
+}
+
+/// The statistics a model was trained with; joint commands share one set for history and
+/// target, so the trajectory is predicted in the same units it is conditioned on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normalization {
+    pub joint_state: Stat,
+    pub command: Stat,
+    pub rotation: Stat,
+}
+
+impl Normalization {
+    /// No-op statistics (tests, synthetic tasks).
+    pub fn identity(rotation_dims: usize) -> Normalization {
+        Normalization {
+            joint_state: Stat::identity(JOINTS),
+            command: Stat::identity(JOINTS),
+            rotation: Stat::identity(rotation_dims),
+        }
+    }
+
+    /// Fit on up to `max_windows` of `indices` (evenly spread), from their unpadded history rows.
+    pub fn fit(
+        windows: &Windows,
+        indices: &[usize],
+        max_windows: usize,
+    ) -> Result<Normalization, ModelError> {
+        let dims = windows.spec().orientation.dims();
+        let take = indices.len().min(max_windows.max(1));
+        let picked: Vec<usize> = (0..take)
+            .map(|i| indices[i * indices.len() / take.max(1)])
+            .collect();
+        let (mut js, mut cs) = (Vec::new(), Vec::new());
+        for k in picked {
+            let w = windows.get(k)?;
+            for (step, &pad) in w.pad.iter().enumerate() {
+                if !pad {
+                    js.extend_from_slice(&w.joint_state[step * JOINTS..(step + 1) * JOINTS]);
+                    cs.extend_from_slice(
+                        &w.joint_command_history[step * JOINTS..(step + 1) * JOINTS],
+                    );
+                }
+            }
+            cs.extend_from_slice(&w.target);
+        }
+        if js.is_empty() {
+            return Err(ModelError::Data(
+                "no unpadded history to fit normalisation on".into(),
+            ));
+        }
+        Ok(Normalization {
+            joint_state: Stat::fit(&js, JOINTS),
+            command: Stat::fit(&cs, JOINTS),
+            // Every orientation form is bounded and already O(1); its spread on flat ground
+            // is tiny, so standardising it would turn a stumble into a 50-sigma input.
+            rotation: Stat::identity(dims),
+        })
+    }
+
+    /// Upload a batch, normalised; `images` decides whether frames are sent.
+    pub fn inputs(&self, b: &Batch, images: bool, device: &Device) -> Inputs {
+        let n = b.size;
+        let h = b.pad.len() / n.max(1);
+        let dims = self.rotation.center.len();
+        let mut js = b.joint_state.clone();
+        self.joint_state.apply(&mut js);
+        let mut cs = b.joint_command_history.clone();
+        self.command.apply(&mut cs);
+        let mut rs = b.rotation.clone();
+        self.rotation.apply(&mut rs);
+        let gs: Vec<i64> = b.game_state.iter().map(|&g| game_state_index(g)).collect();
+        Inputs {
+            joint_state: tensor3(js, [n, h, JOINTS], device),
+            commands: tensor3(cs, [n, h, JOINTS], device),
+            rotation: tensor3(rs, [n, h, dims], device),
+            game_state: Tensor::from_data(TensorData::new(gs, [n]), device),
+            frames: (images && !b.images.is_empty()).then(|| frames(b, device)),
+        }
+    }
+
+    /// The batch's target, normalised: `[B, F, 20]`.
+    pub fn target(&self, b: &Batch, device: &Device) -> Tensor<3> {
+        let mut t = b.target.clone();
+        self.command.apply(&mut t);
+        let f = t.len() / (b.size.max(1) * JOINTS);
+        tensor3(t, [b.size, f, JOINTS], device)
+    }
+}
+
+/// The embedding row of a game state.
+pub fn game_state_index(g: GameState) -> i64 {
+    match g {
+        GameState::Playing => 0,
+        GameState::Positioning => 1,
+        GameState::Stopped => 2,
+        GameState::Unknown => 3,
+    }
+}
+
+pub fn tensor3(v: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// A tensor's values, on the host.
+pub fn host(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
+/// Frames `[side, side, 3]` (u8, RGB) to the ImageNet-normalised CHW layout.
+pub fn frame_chw(px: &[u8], out: &mut [f32]) {
+    let plane = px.len() / 3;
+    for (i, p) in px.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            out[c * plane + i] = (p[c] as f32 / 255.0 - IMAGENET_MEAN[c]) / IMAGENET_STD[c];
+        }
+    }
+}
+
+/// The batch's distinct frames (by recording and stamp; every padding frame is the same
+/// black frame) and, per slot, which one it is: overlapping windows encode a frame once.
+fn frames(b: &Batch, device: &Device) -> FrameInput {
+    let slots = b.image_times_ns.len();
+    let frame_len = b.images.len() / slots.max(1);
+    let k = slots / b.size.max(1);
+    let mut distinct: HashMap<(usize, Option<i64>), i64> = HashMap::new();
+    let mut order: Vec<usize> = Vec::new();
+    let index: Vec<i64> = (0..slots)
+        .map(|s| {
+            let key = (b.positions[s / k.max(1)].0, b.image_times_ns[s]);
+            let key = match key.1 {
+                Some(_) => key,
+                None => (usize::MAX, None),
+            };
+            *distinct.entry(key).or_insert_with(|| {
+                order.push(s);
+                order.len() as i64 - 1
+            })
+        })
+        .collect();
+    let side = ((frame_len / 3) as f64).sqrt() as usize;
+    let mut pixels = vec![0f32; order.len() * frame_len];
+    pixels
+        .par_chunks_mut(frame_len.max(1))
+        .zip(order.par_iter())
+        .for_each(|(out, &s)| frame_chw(&b.images[s * frame_len..(s + 1) * frame_len], out));
+    FrameInput::Pixels {
+        pixels: Tensor::from_data(
+            TensorData::new(pixels, [order.len(), 3, side, side]),
+            device,
+        ),
+        index: Tensor::from_data(TensorData::new(index, [slots]), device),
+        batch: b.size,
+    }
+}

@@ -1,0 +1,199 @@
+//! The SoccerDiffusion network (DESIGN §8): encoders into one latent sequence, and a
+//! cross-attention decoder that denoises a noisy future trajectory (its output is read as
+//! the noise or as the clean trajectory, see [`Prediction`](super::schedule::Prediction)).
+//!
+//! `encode` and `decode` are separate because everything the encoders see is independent of
+//! the diffusion step: a DDIM run encodes once and decodes N times, and distillation shares
+//! the latents between teacher and student.
+
+use burn::module::Module;
+use burn::nn::transformer::{
+    TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder,
+    TransformerEncoderInput,
+};
+use burn::nn::{Embedding, EmbeddingConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::tensor::{Device, Int, Tensor};
+
+use super::config::ModelConfig;
+use super::layers::{encoder, positions, sinusoidal, PatchEncoder};
+use super::resnet::{ResNet18, FEATURES};
+use crate::joints::JOINTS;
+
+/// Game states the learned token distinguishes (see [`game_state_index`](super::inputs::game_state_index)).
+pub const GAME_STATES: usize = 4;
+
+/// ResNet-18 per frame, then a transformer over the frames of a window.
+#[derive(Module, Debug)]
+pub struct ImageEncoder {
+    pub backbone: ResNet18,
+    pub proj: Linear,
+    pub temporal: TransformerEncoder,
+}
+
+impl ImageEncoder {
+    /// `[N, 3, S, S]` to `[N, 512]`: the per-frame part, computed once per distinct frame.
+    pub fn frame_features(&self, pixels: Tensor<4>) -> Tensor<2> {
+        self.backbone.forward(pixels)
+    }
+
+    /// `[B, K, 512]` frame features to `[B, K, hidden]` tokens.
+    pub fn tokens(&self, features: Tensor<3>) -> Tensor<3> {
+        let x = self.proj.forward(features);
+        let [_, k, h] = x.dims();
+        let device = x.device();
+        let x = x + positions(k, h, &device);
+        self.temporal.forward(TransformerEncoderInput::new(x))
+    }
+}
+
+/// What the image encoder is given for a batch.
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)] // one per batch; boxing would only add a hop
+pub enum FrameInput {
+    /// Distinct frames `[U, 3, S, S]` and, for each of the `B * K` slots, which one it is.
+    Pixels {
+        pixels: Tensor<4>,
+        index: Tensor<1, Int>,
+        batch: usize,
+    },
+    /// Frame features already computed (the inference engine's cache): `[B, K, 512]`.
+    Features(Tensor<3>),
+}
+
+/// One batch of conditioning, normalised, on the model's device.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    /// `[B, history, 20]`
+    pub joint_state: Tensor<3>,
+    /// `[B, history, 20]`
+    pub commands: Tensor<3>,
+    /// `[B, history, rotation dims]`
+    pub rotation: Tensor<3>,
+    /// `[B]`
+    pub game_state: Tensor<1, Int>,
+    pub frames: Option<FrameInput>,
+}
+
+#[derive(Module, Debug)]
+pub struct SoccerDiffusion {
+    pub joints: Option<PatchEncoder>,
+    pub commands: Option<PatchEncoder>,
+    pub rotation: Option<PatchEncoder>,
+    pub images: Option<ImageEncoder>,
+    pub game_state: Option<Embedding>,
+    /// Projects the sinusoidal diffusion-step embedding to its token.
+    pub step: Linear,
+    pub traj_in: Linear,
+    pub decoder: TransformerDecoder,
+    pub norm: LayerNorm,
+    pub traj_out: Linear,
+    pub hidden: usize,
+}
+
+impl SoccerDiffusion {
+    pub fn new(cfg: &ModelConfig, device: &Device) -> SoccerDiffusion {
+        let h = cfg.hidden;
+        let rot = cfg.orientation.dims();
+        SoccerDiffusion {
+            joints: cfg
+                .use_joints
+                .then(|| PatchEncoder::new(cfg, JOINTS, cfg.joint_layers, device)),
+            commands: cfg
+                .use_commands
+                .then(|| PatchEncoder::new(cfg, JOINTS, cfg.command_layers, device)),
+            rotation: cfg
+                .use_rotation
+                .then(|| PatchEncoder::new(cfg, rot, cfg.rotation_layers, device)),
+            images: cfg.use_images.then(|| ImageEncoder {
+                backbone: ResNet18::new(device),
+                proj: LinearConfig::new(FEATURES, h).init(device),
+                temporal: encoder(cfg, cfg.image_layers, device),
+            }),
+            game_state: cfg
+                .use_game_state
+                .then(|| EmbeddingConfig::new(GAME_STATES, h).init(device)),
+            step: LinearConfig::new(h, h).init(device),
+            traj_in: LinearConfig::new(JOINTS, h).init(device),
+            decoder: TransformerDecoderConfig::new(
+                h,
+                h * cfg.ff_mult,
+                cfg.heads,
+                cfg.decoder_layers,
+            )
+            .with_dropout(cfg.dropout)
+            .with_norm_first(true)
+            .init(device),
+            norm: LayerNormConfig::new(h).init(device),
+            traj_out: LinearConfig::new(h, JOINTS).init(device),
+            hidden: h,
+        }
+    }
+
+    /// Image tokens `[B, K, hidden]` from whichever form the frames come in.
+    fn image_tokens(&self, enc: &ImageEncoder, frames: &FrameInput) -> Tensor<3> {
+        let features = match frames {
+            FrameInput::Features(f) => f.clone(),
+            FrameInput::Pixels {
+                pixels,
+                index,
+                batch,
+            } => {
+                let distinct = enc.frame_features(pixels.clone());
+                let slots = distinct.select(0, index.clone());
+                let [n, c] = slots.dims();
+                slots.reshape([*batch, n / batch.max(&1), c])
+            }
+        };
+        enc.tokens(features)
+    }
+
+    /// The latent sequence `[B, L, hidden]`; `None` when every modality is switched off.
+    pub fn encode(&self, x: &Inputs) -> Option<Tensor<3>> {
+        let mut parts = Vec::new();
+        if let Some(e) = &self.joints {
+            parts.push(e.forward(x.joint_state.clone()));
+        }
+        if let Some(e) = &self.commands {
+            parts.push(e.forward(x.commands.clone()));
+        }
+        if let Some(e) = &self.rotation {
+            parts.push(e.forward(x.rotation.clone()));
+        }
+        if let (Some(e), Some(frames)) = (&self.images, &x.frames) {
+            parts.push(self.image_tokens(e, frames));
+        }
+        if let Some(e) = &self.game_state {
+            parts.push(e.forward(x.game_state.clone().unsqueeze_dim(1)));
+        }
+        (!parts.is_empty()).then(|| Tensor::cat(parts, 1))
+    }
+
+    /// The predicted noise `[B, F, 20]` of the noisy trajectory `x_t` at diffusion steps `t`.
+    pub fn decode(&self, latents: Option<&Tensor<3>>, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        let device = x_t.device();
+        let [_, f, _] = x_t.dims();
+        let steps: Vec<f64> = t.iter().map(|&t| t as f64).collect();
+        let step = self
+            .step
+            .forward(sinusoidal(&steps, self.hidden, &device))
+            .unsqueeze_dim(1);
+        // The step is a token of the memory (as in Diffusion Policy's transformer) and is also
+        // added to every trajectory token: the noise level then reaches each token directly
+        // instead of through one of ~60 attended keys, which trains several times faster.
+        let y = self.traj_in.forward(x_t) + positions(f, self.hidden, &device) + step.clone();
+        let memory = match latents {
+            Some(l) => Tensor::cat(vec![l.clone(), step], 1),
+            None => step,
+        };
+        let y = self
+            .decoder
+            .forward(TransformerDecoderInput::new(y, memory));
+        self.traj_out.forward(y)
+    }
+
+    /// Encode and decode in one pass (training).
+    pub fn forward(&self, x: &Inputs, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        let latents = self.encode(x);
+        self.decode(latents.as_ref(), x_t, t)
+    }
+}

@@ -1,0 +1,218 @@
+//! Running the inference engine over a recorded bag as if live.
+//!
+//! The bag is resampled by the import pipeline (causal: a tick holds the last sample at or
+//! before it). A simulated clock walks the 50 Hz ticks. At tick `i` the engine holds ticks
+//! `< i` and the frames of image ticks up to `floor((i - 1) / 5)`, exactly a window's
+//! history; when it is idle it starts a prediction, whose measured wall time decides when
+//! the result reaches the player. Meanwhile the player keeps executing the previous
+//! trajectory, and each tick's executed command is compared with the recorded one.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::checkpoint::Trained;
+use super::infer::{Engine, TickInput};
+use super::player::{FakeClock, Player, Trajectory};
+use super::ModelError;
+use crate::import::frame::STORED_SIZE;
+use crate::import::frame::{resize, Rgb};
+use crate::import::{frames, resample_bag, FrameEncoding, ImportOptions, ImportProfile};
+use crate::joints::JOINTS;
+use crate::window::TICKS_PER_IMAGE;
+
+#[derive(Debug, Clone, Default)]
+pub struct ReplayOptions {
+    /// DDIM steps for a teacher (a student always uses one).
+    pub steps: Option<usize>,
+    pub seed: u64,
+    /// Write the executed commands to this MCAP (`/replay/command`, bitbots JointCommand).
+    pub output: Option<PathBuf>,
+    /// Stop after this many seconds of the recording.
+    pub max_seconds: Option<f64>,
+    /// Directories of .msg files for bags without definitions.
+    pub msg_paths: Vec<PathBuf>,
+    pub progress: bool,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayReport {
+    pub recording: String,
+    pub ticks: usize,
+    pub inferences: usize,
+    pub steps: usize,
+    pub latency_ms_p50: f64,
+    pub latency_ms_p99: f64,
+    /// Wall time to encode one new frame through ResNet-18 (median), if the model sees images.
+    pub frame_encode_ms_p50: Option<f64>,
+    pub frames_encoded: usize,
+    /// Ticks with an executed command, and the MSE of those against the recorded ones (rad²).
+    pub executed_ticks: usize,
+    pub executed_mse: f64,
+    /// The same ticks predicted by holding the command from before each inference started.
+    pub hold_mse: f64,
+    /// Ticks whose trajectory had run out (its last point held).
+    pub stale_ticks: usize,
+    /// Trajectory points whose time had passed when their trajectory arrived.
+    pub dropped_points: usize,
+}
+
+impl std::fmt::Display for ReplayReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms; executed commands MSE {:.5} rad^2 (hold {:.5}), {} stale ticks, {} points dropped",
+            self.recording,
+            self.ticks,
+            self.inferences,
+            self.steps,
+            self.latency_ms_p50,
+            self.latency_ms_p99,
+            self.executed_mse,
+            self.hold_mse,
+            self.stale_ticks,
+            self.dropped_points
+        )
+    }
+}
+
+/// The `q`-quantile of `v` (sorted in place), in the same units.
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Replay `bag` through the model in `model_dir`.
+pub fn replay(
+    model_dir: &Path,
+    bag: &Path,
+    profile: &ImportProfile,
+    opts: &ReplayOptions,
+) -> Result<ReplayReport, ModelError> {
+    let trained = Trained::load(model_dir, &super::cpu())?;
+    let m = trained.config.model.clone();
+    let options = ImportOptions {
+        msg_paths: opts.msg_paths.clone(),
+        ..ImportOptions::default()
+    };
+    let mut import = resample_bag(bag, profile, &options)
+        .map_err(|e| ModelError::Data(format!("{}: {e}", bag.display())))?;
+    if import.recordings.len() > 1 {
+        tracing::warn!(
+            "{}: {} segments (clock jumps); replaying the first",
+            bag.display(),
+            import.recordings.len()
+        );
+    }
+    // Frames of the first segment, at the model's size (pass two of the import).
+    let mut pixels: Vec<Rgb> = Vec::new();
+    if m.use_images {
+        let side = m.image_size;
+        frames(&mut import, 0, FrameEncoding::RawRgb, |_, bytes| {
+            let full = Rgb {
+                width: STORED_SIZE,
+                height: STORED_SIZE,
+                data: bytes.to_vec(),
+            };
+            pixels.push(resize(&full, side, side));
+            Ok(())
+        })
+        .map_err(|e| ModelError::Data(format!("{}: {e}", bag.display())))?;
+    }
+    let rec = &import.recordings[0];
+    let tk = &rec.ticks;
+    let mut n = tk.len();
+    if let Some(s) = opts.max_seconds {
+        n = n.min((s * crate::import::build::TICK_HZ) as usize);
+    }
+    let dt = (1e9 / crate::import::build::TICK_HZ) as i64;
+    let mut engine = Engine::new(trained, opts.steps, opts.seed);
+    let mut player = Player::new(FakeClock::new(tk.time_ns.first().copied().unwrap_or(0)));
+    let bar = super::progress(opts.progress, n as u64, "replay", "ticks");
+    let mut latencies = Vec::new();
+    let mut encodes = Vec::new();
+    let mut pending: Option<(i64, Trajectory, usize)> = None;
+    let mut current_hold: Option<usize> = None;
+    let mut busy_until = i64::MIN;
+    let mut pushed_image_ticks = 0usize;
+    let (mut sq, mut hold_sq, mut executed, mut stale) = (0.0, 0.0, 0usize, 0usize);
+    let mut out_times = Vec::new();
+    let mut out_commands = Vec::new();
+    for i in 0..n {
+        let now = tk.time_ns[i];
+        player.clock().set(now);
+        if let Some((ready, _, _)) = &pending {
+            if *ready <= now {
+                let (_, t, hold_tick) = pending.take().expect("checked");
+                if player.submit(t) {
+                    current_hold = Some(hold_tick);
+                }
+            }
+        }
+        if let Some(e) = player.step() {
+            let rec_cmd = &tk.joint_command[i];
+            let hold = current_hold.map_or(rec_cmd, |h| &tk.joint_command[h]);
+            for j in 0..JOINTS {
+                sq += (e.command[j] as f64 - rec_cmd[j]).powi(2);
+                hold_sq += (hold[j] - rec_cmd[j]).powi(2);
+            }
+            executed += 1;
+            stale += e.stale as usize;
+            out_times.push(now);
+            out_commands.push(e.command.map(|v| v as f64));
+        }
+        // Frames the window at tick i may see: image ticks up to floor((i - 1) / 5).
+        let last_image = (i as i64 - 1).div_euclid(TICKS_PER_IMAGE);
+        while (pushed_image_ticks as i64) <= last_image
+            && pushed_image_ticks < rec.images.frame.len()
+        {
+            let j = pushed_image_ticks;
+            if let Some(f) = rec.images.frame[j] {
+                let same = j > 0 && rec.images.frame[j - 1] == Some(f);
+                if let (false, Some(px)) = (same, pixels.get(f as usize)) {
+                    let began = Instant::now();
+                    engine.push_frame(px);
+                    encodes.push(began.elapsed().as_secs_f64() * 1e3);
+                } else {
+                    engine.repeat_frame();
+                }
+            }
+            pushed_image_ticks += 1;
+        }
+        if i > 0 && now >= busy_until {
+            let began = Instant::now();
+            let flat = engine.infer();
+            let ms = began.elapsed().as_secs_f64() * 1e3;
+            latencies.push(ms);
+            let ready = now + (ms * 1e6) as i64;
+            busy_until = ready;
+            pending = Some((ready, Trajectory::from_flat(now, dt, &flat), i - 1));
+        }
+        engine.push_tick(TickInput::from_ticks(tk, i));
+        bar.set_position(i as u64 + 1);
+    }
+    bar.finish_and_clear();
+    if let Some(out) = &opts.output {
+        crate::tools::export::write_commands(out, "/replay/command", &out_times, &out_commands)
+            .map_err(|e| ModelError::checkpoint(out, e))?;
+    }
+    let inferences = latencies.len();
+    let c = (executed * JOINTS).max(1) as f64;
+    Ok(ReplayReport {
+        recording: rec.meta.name.clone(),
+        ticks: n,
+        inferences,
+        steps: engine.steps(),
+        latency_ms_p50: quantile(&mut latencies, 0.5),
+        latency_ms_p99: quantile(&mut latencies, 0.99),
+        frame_encode_ms_p50: (!encodes.is_empty()).then(|| quantile(&mut encodes, 0.5)),
+        frames_encoded: engine.frames_encoded,
+        executed_ticks: executed,
+        executed_mse: sq / c,
+        hold_mse: hold_sq / c,
+        stale_ticks: stale,
+        dropped_points: player.dropped,
+    })
+}

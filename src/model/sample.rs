@@ -1,0 +1,175 @@
+//! Sampling trajectories: DDIM from noise for a teacher, one decoder pass for a distilled
+//! student, and the comparisons against the recorded future and a zero-order hold.
+
+use burn::tensor::{Device, Tensor};
+
+use super::checkpoint::Trained;
+use super::inputs::host;
+use super::net::{Inputs, SoccerDiffusion};
+use super::schedule::NoiseSchedule;
+use super::train::gaussian;
+use crate::joints::JOINTS;
+use crate::synth::SplitMix;
+use crate::window::{Batch, Windows};
+
+/// Deterministic DDIM with `steps` steps from `noise` (`[B, F, 20]`, normalised units),
+/// encoding the conditioning once.
+pub fn ddim(
+    net: &SoccerDiffusion,
+    schedule: &NoiseSchedule,
+    inputs: &Inputs,
+    noise: Tensor<3>,
+    steps: usize,
+) -> Tensor<3> {
+    let latents = net.encode(inputs);
+    ddim_from_latents(net, schedule, latents.as_ref(), noise, steps)
+}
+
+/// [`ddim`] with the latents already computed (distillation shares them).
+pub fn ddim_from_latents(
+    net: &SoccerDiffusion,
+    schedule: &NoiseSchedule,
+    latents: Option<&Tensor<3>>,
+    noise: Tensor<3>,
+    steps: usize,
+) -> Tensor<3> {
+    let [b, _, _] = noise.dims();
+    let ts = schedule.ddim_timesteps(steps);
+    schedule.ddim(noise, &ts, |x, t| {
+        let t = vec![t; b];
+        schedule.noise_from_output(x.clone(), net.decode(latents, x, &t), &t)
+    })
+}
+
+/// The distilled student's single pass: noise at the last diffusion step straight to `x0`.
+pub fn one_step(
+    net: &SoccerDiffusion,
+    schedule: &NoiseSchedule,
+    latents: Option<&Tensor<3>>,
+    noise: Tensor<3>,
+) -> Tensor<3> {
+    let [b, _, _] = noise.dims();
+    net.decode(latents, noise, &vec![schedule.steps() - 1; b])
+}
+
+impl Trained {
+    /// Steps a sample of this model uses when asked for `steps` (a student always uses one).
+    pub fn steps_for(&self, steps: Option<usize>) -> usize {
+        if self.state.distilled {
+            1
+        } else {
+            steps.unwrap_or(self.config.model.sample_steps).max(1)
+        }
+    }
+
+    /// Sampled trajectories for a batch, in radians: `[B * F * 20]`, time-major per window.
+    pub fn sample_batch(
+        &self,
+        batch: &Batch,
+        steps: Option<usize>,
+        seed: u64,
+        device: &Device,
+    ) -> Vec<f32> {
+        let schedule = NoiseSchedule::for_model(&self.config.model);
+        let inputs = self
+            .norm
+            .inputs(batch, self.config.model.use_images, device);
+        let mut rng = SplitMix(seed);
+        let noise = gaussian(
+            &mut rng,
+            [batch.size, self.config.model.target, JOINTS],
+            device,
+        );
+        let x = if self.state.distilled {
+            let latents = self.net.encode(&inputs);
+            one_step(&self.net, &schedule, latents.as_ref(), noise)
+        } else {
+            ddim(&self.net, &schedule, &inputs, noise, self.steps_for(steps))
+        };
+        let mut out = host(x);
+        self.norm.command.invert(&mut out);
+        out.iter_mut().for_each(|v| *v = wrap_angle(*v));
+        out
+    }
+}
+
+/// An angle in (-pi, pi].
+pub fn wrap_angle(a: f32) -> f32 {
+    use std::f32::consts::PI;
+    let w = a - 2.0 * PI * ((a + PI) / (2.0 * PI)).floor();
+    if w <= -PI {
+        w + 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// Mean squared difference of two equally long arrays.
+pub fn mse(a: &[f32], b: &[f32]) -> f64 {
+    let n = a.len().min(b.len()).max(1);
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum::<f64>()
+        / n as f64
+}
+
+/// The zero-order-hold baseline: every future step repeats the last commanded position.
+pub fn hold_prediction(batch: &Batch, target: usize) -> Vec<f32> {
+    let h = batch.pad.len() / batch.size.max(1);
+    let mut out = Vec::with_capacity(batch.size * target * JOINTS);
+    for w in 0..batch.size {
+        let last = &batch.joint_command_history[(w * h + h - 1) * JOINTS..(w * h + h) * JOINTS];
+        for _ in 0..target {
+            out.extend_from_slice(last);
+        }
+    }
+    out
+}
+
+/// Sampled trajectory vs. recorded future, and zero-order hold vs. recorded future (MSE, rad²).
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct SampleScore {
+    pub windows: usize,
+    pub sample_mse: f64,
+    pub hold_mse: f64,
+}
+
+/// Score a model's samples on up to `n` windows of `indices`, evenly spread.
+pub fn score(
+    trained: &Trained,
+    windows: &Windows,
+    indices: &[usize],
+    n: usize,
+    steps: Option<usize>,
+    device: &Device,
+) -> Result<SampleScore, super::ModelError> {
+    let batches = super::train::fixed_batches(windows, indices, n.div_ceil(32), 32)?;
+    let (mut s, mut h, mut count) = (0.0, 0.0, 0usize);
+    for (i, b) in batches.iter().enumerate() {
+        let pred = trained.sample_batch(b, steps, 1000 + i as u64, device);
+        s += mse(&pred, &b.target) * b.size as f64;
+        h += mse(&hold_prediction(b, trained.config.model.target), &b.target) * b.size as f64;
+        count += b.size;
+    }
+    let c = count.max(1) as f64;
+    Ok(SampleScore {
+        windows: count,
+        sample_mse: s / c,
+        hold_mse: h / c,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn angles_wrap_into_minus_pi_pi() {
+        use std::f32::consts::PI;
+        assert!((wrap_angle(PI) - PI).abs() < 1e-6);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-6);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-5);
+        assert_eq!(wrap_angle(0.5), 0.5);
+    }
+}

@@ -1,0 +1,463 @@
+//! DDPM training: AdamW, linear warm-up then cosine learning rate, per-parameter gradient
+//! clipping, optional EMA, validation noise-MSE on held-out recordings, checkpoints that
+//! `--resume` continues from exactly (batch order and noise are functions of seed and step).
+
+use std::any::Any;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use burn::grad_clipping::GradientClippingConfig;
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+
+use super::checkpoint::{load_image_weights, LossPoint, ModelState, Trained, OPTIMIZER};
+use super::config::Config;
+use super::inputs::{tensor3, Normalization};
+use super::net::SoccerDiffusion;
+use super::schedule::NoiseSchedule;
+use super::{curve, ModelError};
+use crate::joints::JOINTS;
+use crate::store::dataset::Dataset;
+use crate::store::write_atomic;
+use crate::synth::SplitMix;
+use crate::window::{shuffle, Batch, Windows};
+
+/// Windows sampled to fit the normalisation statistics.
+const NORM_WINDOWS: usize = 4096;
+
+#[derive(Debug, Clone, Default)]
+pub struct TrainOptions {
+    /// Overrides the config's `max_steps`.
+    pub max_steps: Option<usize>,
+    pub seed: u64,
+    /// Continue from the checkpoint in the output directory.
+    pub resume: bool,
+    /// ImageNet ResNet-18 weights (torchvision names) to start the backbone from.
+    pub image_weights: Option<PathBuf>,
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrainReport {
+    pub steps: usize,
+    pub train_windows: usize,
+    pub validation_windows: usize,
+    /// Validation noise-MSE before the first step and after the last.
+    pub first_validation: Option<f64>,
+    pub last_validation: Option<f64>,
+    pub last_train: f64,
+    pub windows_per_s: f64,
+}
+
+impl std::fmt::Display for TrainReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.4}"));
+        write!(
+            f,
+            "{} steps on {} windows ({} held out): validation noise-MSE {} -> {}, {:.0} windows/s",
+            self.steps,
+            self.train_windows,
+            self.validation_windows,
+            v(self.first_validation),
+            v(self.last_validation),
+            self.windows_per_s
+        )
+    }
+}
+
+/// An exponential moving average of the loss for display (the first value starts it).
+pub fn smooth(running: f64, value: f64) -> f64 {
+    if running.is_nan() {
+        value
+    } else {
+        0.95 * running + 0.05 * value
+    }
+}
+
+/// The learning rate at `step`: linear warm-up, then cosine decay to 10% at `total`.
+pub fn learning_rate(base: f64, warmup: usize, total: usize, step: usize) -> f64 {
+    if step < warmup {
+        return base * (step + 1) as f64 / warmup as f64;
+    }
+    let span = total.saturating_sub(warmup).max(1) as f64;
+    let p = ((step - warmup) as f64 / span).min(1.0);
+    base * (0.1 + 0.9 * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()))
+}
+
+/// Diffusion steps and noise for one batch, from `rng` (host-side, so runs are reproducible).
+pub fn draw_noise(
+    rng: &mut SplitMix,
+    batch: usize,
+    target: usize,
+    steps: usize,
+    device: &Device,
+) -> (Vec<usize>, Tensor<3>) {
+    let t: Vec<usize> = (0..batch)
+        .map(|_| rng.below(steps as u64) as usize)
+        .collect();
+    let noise = gaussian(rng, [batch, target, JOINTS], device);
+    (t, noise)
+}
+
+/// A standard-normal tensor from `rng`.
+pub fn gaussian(rng: &mut SplitMix, shape: [usize; 3], device: &Device) -> Tensor<3> {
+    let n = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.gaussian() as f32).collect();
+    tensor3(v, shape, device)
+}
+
+/// The denoising loss of one batch: MSE between the predicted and the true noise.
+pub fn noise_loss(
+    net: &SoccerDiffusion,
+    norm: &Normalization,
+    schedule: &NoiseSchedule,
+    batch: &Batch,
+    images: bool,
+    rng: &mut SplitMix,
+    device: &Device,
+) -> Tensor<1> {
+    let inputs = norm.inputs(batch, images, device);
+    let x0 = norm.target(batch, device);
+    let [b, f, _] = x0.dims();
+    let (t, noise) = draw_noise(rng, b, f, schedule.steps(), device);
+    let xt = schedule.add_noise(x0, noise.clone(), &t);
+    let pred = schedule.noise_from_output(xt.clone(), net.forward(&inputs, xt, &t), &t);
+    let per_sample = (pred - noise)
+        .powi_scalar(2)
+        .mean_dim(2)
+        .mean_dim(1)
+        .reshape([b]);
+    let w = min_snr_weights(schedule, &t, device);
+    (per_sample * w).mean()
+}
+
+/// Min-SNR-5 loss weights (Hang et al. 2023) for noise prediction: `min(SNR, 5) / SNR`.
+/// Steps with little noise, where the noise is hard to tell and the sample barely depends
+/// on it, stop dominating the gradient; training then learns to use the conditioning
+/// several times faster.
+fn min_snr_weights(schedule: &NoiseSchedule, t: &[usize], device: &Device) -> Tensor<1> {
+    const GAMMA: f64 = 5.0;
+    let w: Vec<f32> = t
+        .iter()
+        .map(|&t| {
+            let ab = schedule.alphas_cumprod[t];
+            let snr = ab / (1.0 - ab);
+            (snr.clamp(1.0, GAMMA) / snr) as f32
+        })
+        .collect();
+    let n = w.len();
+    Tensor::from_data(burn::tensor::TensorData::new(w, [n]), device)
+}
+
+/// Mean noise-MSE over fixed validation batches with fixed noise (comparable across steps).
+pub fn validation_loss(
+    net: &SoccerDiffusion,
+    norm: &Normalization,
+    schedule: &NoiseSchedule,
+    batches: &[Batch],
+    images: bool,
+    device: &Device,
+) -> Option<f64> {
+    if batches.is_empty() {
+        return None;
+    }
+    let mut rng = SplitMix(0x5EED_0F7A_11E5);
+    let total: f64 = batches
+        .iter()
+        .map(|b| {
+            let l = noise_loss(net, norm, schedule, b, images, &mut rng, device);
+            l.into_scalar::<f32>() as f64
+        })
+        .sum();
+    Some(total / batches.len() as f64)
+}
+
+/// Evenly spread windows of `indices`, `count` batches of `size`.
+pub fn fixed_batches(
+    windows: &Windows,
+    indices: &[usize],
+    count: usize,
+    size: usize,
+) -> Result<Vec<Batch>, ModelError> {
+    let n = (count * size).min(indices.len());
+    let picked: Vec<usize> = (0..n)
+        .map(|i| indices[i * indices.len() / n.max(1)])
+        .collect();
+    picked
+        .chunks(size.max(1))
+        .map(|c| windows.batch(c).map_err(ModelError::from))
+        .collect()
+}
+
+/// The training and validation windows of a dataset under a config.
+pub struct Split {
+    pub windows: Arc<Windows>,
+    pub train: Vec<usize>,
+    pub validation: Vec<usize>,
+    pub train_recordings: Vec<String>,
+    pub validation_recordings: Vec<String>,
+}
+
+/// Open `dataset` with the windows `config` needs and split it by recording.
+pub fn split(dataset: &Path, config: &Config, seed: u64) -> Result<Split, ModelError> {
+    let ds = Arc::new(Dataset::open(dataset)?);
+    let windows = Arc::new(Windows::new(ds, config.window_spec())?);
+    let (tr, va) = windows.split(config.train.validation, seed);
+    let names = |r: &[usize]| -> Vec<String> {
+        r.iter()
+            .map(|&i| windows.dataset().recordings()[i].meta.name.clone())
+            .collect()
+    };
+    let (train_recordings, validation_recordings) = (names(&tr), names(&va));
+    let train = windows.of_recordings(&tr);
+    let validation = windows.of_recordings(&va);
+    if train.is_empty() {
+        return Err(ModelError::Data(format!(
+            "{}: no training windows (recordings shorter than history + target?)",
+            dataset.display()
+        )));
+    }
+    Ok(Split {
+        windows,
+        train,
+        validation,
+        train_recordings,
+        validation_recordings,
+    })
+}
+
+/// Train a model on `dataset` into `out` (a model directory).
+pub fn train(
+    dataset: &Path,
+    mut config: Config,
+    out: &Path,
+    opts: &TrainOptions,
+) -> Result<TrainReport, ModelError> {
+    if let Some(m) = opts.max_steps {
+        config.train.max_steps = m;
+    }
+    let device = super::cpu().autodiff();
+    let resume = opts.resume && out.join("state.json").exists();
+    let mut trained = if resume {
+        let mut t = Trained::load(out, &device)?;
+        t.config.train.max_steps = config.train.max_steps;
+        t.net = t.net.train();
+        t
+    } else {
+        device.seed(opts.seed);
+        let mut net = SoccerDiffusion::new(&config.model, &device);
+        if let Some(w) = &opts.image_weights {
+            let n = load_image_weights(&mut net, w)?;
+            tracing::info!("loaded {n} ResNet-18 tensors from {}", w.display());
+        }
+        Trained {
+            config: config.clone(),
+            norm: Normalization::identity(config.model.orientation.dims()),
+            net,
+            state: ModelState::new(opts.seed),
+        }
+    };
+    let config = trained.config.clone();
+    let seed = trained.state.seed;
+    let split = split(dataset, &config, seed)?;
+    if split.validation.is_empty() {
+        tracing::warn!(
+            "{}: one recording only, so no validation split: validation loss is not reported",
+            dataset.display()
+        );
+    }
+    if !resume {
+        let mut spec = config.window_spec();
+        spec.images = false;
+        let plain = Windows::new(Arc::new(Dataset::open(dataset)?), spec)?;
+        trained.norm = Normalization::fit(&plain, &split.train, NORM_WINDOWS)?;
+        trained.state.train_recordings = split.train_recordings.clone();
+        trained.state.validation_recordings = split.validation_recordings.clone();
+    }
+    let tc = &config.train;
+    let images = config.model.use_images;
+    let schedule = NoiseSchedule::for_model(&config.model);
+    let mut optim: ModuleOptimizer = AdamWConfig::new()
+        .with_weight_decay(tc.weight_decay as f32)
+        .with_grad_clipping(
+            (tc.grad_clip > 0.0).then_some(GradientClippingConfig::Norm(tc.grad_clip as f32)),
+        )
+        .init();
+    if resume && out.join(OPTIMIZER).exists() {
+        let path = out.join(OPTIMIZER);
+        optim = optim
+            .load(&path)
+            .map_err(|e| ModelError::checkpoint(&path, e))?;
+    }
+    let val_batches = fixed_batches(
+        &split.windows,
+        &split.validation,
+        tc.eval_batches,
+        tc.batch_size,
+    )?;
+    let inner = super::cpu();
+    let mut net = trained.net.clone();
+    let mut ema = tc.ema.map(|_| net.valid());
+    let first_validation = if resume {
+        trained.state.losses.iter().find_map(|p| p.validation)
+    } else {
+        validation_loss(
+            &net.valid(),
+            &trained.norm,
+            &schedule,
+            &val_batches,
+            images,
+            &inner,
+        )
+    };
+    let start = trained.state.step;
+    let total = tc.max_steps;
+    let per_epoch = split.train.len().div_ceil(tc.batch_size.max(1));
+    let bar = super::progress(opts.progress, total as u64, "train", "steps");
+    bar.set_position(start as u64);
+    let began = Instant::now();
+    let mut seen = 0usize;
+    let mut step = start;
+    let mut running = f64::NAN;
+    let mut last_validation = trained.state.losses.last().and_then(|p| p.validation);
+    while step < total {
+        let epoch = step / per_epoch;
+        let mut order = split.train.clone();
+        shuffle(&mut order, seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
+        let skip = (step % per_epoch) * tc.batch_size;
+        let rest = order.split_off(skip.min(order.len()));
+        for batch in split.windows.batches_in_order(rest, tc.batch_size) {
+            if step >= total {
+                break;
+            }
+            let batch = batch?;
+            let mut rng = SplitMix(seed ^ (step as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+            let loss = noise_loss(
+                &net,
+                &trained.norm,
+                &schedule,
+                &batch,
+                images,
+                &mut rng,
+                &device,
+            );
+            let value = loss.clone().into_scalar::<f32>() as f64;
+            if !value.is_finite() {
+                return Err(ModelError::Data(format!(
+                    "loss became {value} at step {step}"
+                )));
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            let lr = learning_rate(tc.lr, tc.warmup_steps, total, step);
+            net = optim.step(lr, net, grads);
+            if let (Some(decay), Some(e)) = (tc.ema, ema.take()) {
+                ema = Some(ema_update(e, &net, decay));
+            }
+            step += 1;
+            seen += batch.size;
+            running = smooth(running, value);
+            let eval_now = step % tc.eval_every.max(1) == 0 || step == total;
+            let mut validation = None;
+            if eval_now {
+                let snapshot = ema.clone().unwrap_or_else(|| net.valid());
+                validation = validation_loss(
+                    &snapshot,
+                    &trained.norm,
+                    &schedule,
+                    &val_batches,
+                    images,
+                    &inner,
+                );
+                last_validation = validation.or(last_validation);
+            }
+            if eval_now || step % 10 == 0 {
+                trained.state.losses.push(LossPoint {
+                    step,
+                    train: running,
+                    validation,
+                    lr,
+                });
+            }
+            if eval_now {
+                trained.state.step = step;
+                trained.net = ema.clone().unwrap_or_else(|| net.valid());
+                checkpoint(&trained, &optim, out)?;
+            }
+            let rate = seen as f64 / began.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!("loss {running:.4} lr {lr:.2e} {rate:.0} win/s"));
+            bar.set_position(step as u64);
+        }
+    }
+    if step == start {
+        // Nothing to do (already at max_steps): still leave a complete directory behind.
+        trained.net = ema.clone().unwrap_or_else(|| net.valid());
+        checkpoint(&trained, &optim, out)?;
+    }
+    bar.finish_and_clear();
+    Ok(TrainReport {
+        steps: step,
+        train_windows: split.train.len(),
+        validation_windows: split.validation.len(),
+        first_validation,
+        last_validation,
+        last_train: running,
+        windows_per_s: seen as f64 / began.elapsed().as_secs_f64().max(1e-9),
+    })
+}
+
+/// Model directory, optimizer state and loss curve, each written atomically.
+fn checkpoint(trained: &Trained, optim: &ModuleOptimizer, out: &Path) -> Result<(), ModelError> {
+    std::fs::create_dir_all(out).map_err(|e| ModelError::io(out, e))?;
+    let path = out.join(OPTIMIZER);
+    let bytes = optim
+        .into_bytes()
+        .map_err(|e| ModelError::checkpoint(&path, e))?;
+    write_atomic(&path, &bytes).map_err(|e| ModelError::checkpoint(&path, e))?;
+    let svg = curve::svg(&trained.state.losses, "noise-prediction MSE");
+    let path = out.join("loss.svg");
+    write_atomic(&path, svg.as_bytes()).map_err(|e| ModelError::checkpoint(&path, e))?;
+    trained.save(out)
+}
+
+/// Collects each parameter's current value (detached) by id.
+struct Collect(HashMap<ParamId, Box<dyn Any + Send>>);
+
+impl ModuleVisitor for Collect {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0.insert(param.id, Box::new(param.val().inner()));
+    }
+}
+
+/// `ema <- decay * ema + (1 - decay) * current`, parameter by parameter.
+struct Blend {
+    current: HashMap<ParamId, Box<dyn Any + Send>>,
+    decay: f64,
+}
+
+impl ModuleMapper for Blend {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let Some(cur) = self
+            .current
+            .remove(&param.id)
+            .and_then(|b| b.downcast::<Tensor<D>>().ok())
+        else {
+            return param;
+        };
+        let decay = self.decay;
+        param.map(|old| old.mul_scalar(decay) + cur.mul_scalar(1.0 - decay))
+    }
+}
+
+/// One EMA update of `ema` towards `net`.
+pub fn ema_update(ema: SoccerDiffusion, net: &SoccerDiffusion, decay: f64) -> SoccerDiffusion {
+    let mut collect = Collect(HashMap::new());
+    net.visit(&mut collect);
+    ema.map(&mut Blend {
+        current: collect.0,
+        decay,
+    })
+}

@@ -1,0 +1,211 @@
+//! Distillation, the inference engine and replay: the engine fed tick by tick predicts what
+//! the batch path predicts for the same window, frames are encoded once, a distilled
+//! student stays close to its teacher, and replay writes what it executed.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+
+use burn::module::Module;
+use common::scratch;
+use soccerdata::joints::JOINTS;
+use soccerdata::model::checkpoint::ModelState;
+use soccerdata::model::infer::{Engine, TickInput};
+use soccerdata::model::inputs::Normalization;
+use soccerdata::model::{cpu, Config, SoccerDiffusion, Trained};
+use soccerdata::store::dataset::Dataset;
+use soccerdata::synth::FixtureArgs;
+use soccerdata::window::{Batch, Windows};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+}
+
+fn run(cmd: &mut Command) -> String {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Two generated recordings with JPEG frames, imported.
+fn dataset(dir: &Path, images: bool) -> (PathBuf, Vec<PathBuf>) {
+    let mut bags = Vec::new();
+    for k in 1..=2u64 {
+        let mut args = FixtureArgs::new(dir.join(format!("walk{k}.mcap")));
+        args.duration = 20.0;
+        args.walk_s = 2.0 + k as f64;
+        args.images = if images {
+            soccerdata::synth::ImageKind::Jpeg
+        } else {
+            soccerdata::synth::ImageKind::None
+        };
+        args.start_sec += k * 1000;
+        soccerdata::synth::write_fixture(&args).unwrap();
+        bags.push(args.output);
+    }
+    let out = dir.join("ds");
+    run(bin()
+        .args(["import", "--profile", "bit-bots", "-o"])
+        .arg(&out)
+        .args(&bags));
+    (out, bags)
+}
+
+/// An untrained model (random weights are as good as any for equivalence) with images.
+fn random_model(images: bool) -> Trained {
+    let mut config = Config::tiny();
+    config.model.hidden = 32;
+    config.model.use_images = images;
+    config.model.image_size = 32;
+    config.model.image_history = 3;
+    config.model.history = 20;
+    let d = cpu();
+    d.seed(3);
+    Trained {
+        config: config.clone(),
+        norm: Normalization::identity(config.model.orientation.dims()),
+        net: SoccerDiffusion::new(&config.model, &d).valid(),
+        state: ModelState::new(0),
+    }
+}
+
+#[test]
+fn the_engine_fed_live_predicts_what_the_window_predicts() {
+    let dir = scratch("engine-equivalence");
+    let (ds, _) = dataset(&dir, true);
+    let ds = Arc::new(Dataset::open(&ds).unwrap());
+    for (images, distilled) in [(true, false), (false, true)] {
+        let mut trained = random_model(images);
+        trained.state.distilled = distilled;
+        let mut spec = trained.config.window_spec();
+        spec.stride = 1;
+        let windows = Windows::new(ds.clone(), spec).unwrap();
+        let rec = &ds.recordings()[0];
+        let tk = &rec.ticks;
+        let mut engine = Engine::new(trained.clone(), Some(5), 7);
+        // Feed ticks [0, i) and the frames of image ticks <= floor((i - 1) / 5), then predict
+        // at i; compare with the window at i through the batch path, same noise.
+        let mut pushed = 0usize;
+        for i in [7usize, 33, 260] {
+            while pushed < i {
+                engine.push_tick(TickInput::from_ticks(tk, pushed));
+                if images && pushed % 5 == 0 {
+                    // Image tick pushed / 5 becomes visible once tick pushed + 1 is "now".
+                    match rec.images.frame[pushed / 5] {
+                        Some(f) if pushed >= 5 && rec.images.frame[pushed / 5 - 1] == Some(f) => {
+                            engine.repeat_frame()
+                        }
+                        Some(f) => engine.push_frame(&ds.frame_rgb(0, f).unwrap()),
+                        None => {}
+                    }
+                }
+                pushed += 1;
+            }
+            engine.reseed(7);
+            let got = engine.infer();
+            let w = windows.window(0, i).unwrap();
+            let want = trained.sample_batch(&Batch::stack(&[w]), Some(5), 7, &cpu());
+            assert_eq!(got.len(), trained.config.model.target * JOINTS);
+            let worst = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(
+                worst < 1e-4,
+                "tick {i} (images {images}): differs by {worst}"
+            );
+        }
+        if images {
+            // Each distinct frame went through the backbone once (plus the black padding).
+            let distinct = rec.images.frame[..=259 / 5]
+                .iter()
+                .flatten()
+                .collect::<std::collections::BTreeSet<_>>()
+                .len();
+            assert!(
+                engine.frames_encoded <= distinct + 1,
+                "{} > {distinct} + 1",
+                engine.frames_encoded
+            );
+            let before = engine.frames_encoded;
+            engine.infer();
+            engine.infer();
+            assert_eq!(
+                engine.frames_encoded, before,
+                "predicting re-encoded frames"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_distilled_student_stays_close_to_its_teacher_and_replays_live() {
+    let dir = scratch("distill");
+    let (ds, bags) = dataset(&dir, false);
+    let teacher = dir.join("teacher");
+    run(bin()
+        .arg("train")
+        .arg(&ds)
+        .args(["--config", "tiny", "--max-steps", "300", "-o"])
+        .arg(&teacher));
+    let student = dir.join("student");
+    let out = run(bin()
+        .arg("distill")
+        .arg(&teacher)
+        .arg(&ds)
+        .args(["--max-steps", "150", "--json", "-o"])
+        .arg(&student));
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+    eprintln!("distillation: {r}");
+    let st = r["student_vs_teacher"].as_f64().unwrap();
+    let tr = r["teacher_vs_recorded"].as_f64().unwrap();
+    assert!(
+        st < 0.5 * tr,
+        "student strays {st} from a teacher {tr} off the recording"
+    );
+    let loaded = Trained::load(&student, &cpu()).unwrap();
+    assert!(loaded.state.distilled);
+    // The encoders are the teacher's, unchanged: the same latents.
+    let t = Trained::load(&teacher, &cpu()).unwrap();
+    let b = soccerdata::model::bench::synthetic_batch(&t.config, 2, false, 1);
+    let latents = |m: &Trained| {
+        let x = m.norm.inputs(&b, false, &cpu());
+        soccerdata::model::inputs::host(m.net.encode(&x).unwrap())
+    };
+    assert_eq!(latents(&t), latents(&loaded));
+
+    // The student samples in one step from the CLI.
+    let v: serde_json::Value =
+        serde_json::from_str(&run(bin().arg("sample").arg(&student).arg(&ds).args([
+            "--recording",
+            "0",
+            "--index",
+            "300",
+            "--steps",
+            "30",
+            "--json",
+        ])))
+        .unwrap();
+    assert_eq!(v["steps"], 1);
+
+    // Replay writes one executed command per tick it executed, readable as a bag.
+    let mcap = dir.join("replay.mcap");
+    let r: serde_json::Value = serde_json::from_str(&run(bin()
+        .arg("replay")
+        .arg(&student)
+        .arg(&bags[1])
+        .args(["--profile", "bit-bots", "--json", "-o"])
+        .arg(&mcap)))
+    .unwrap();
+    eprintln!("replay: {r}");
+    let executed = r["executed_ticks"].as_u64().unwrap();
+    assert!(executed > 900, "{r}");
+    let bag = soccerdata::bag::Bag::open(&mcap).unwrap();
+    let topic = bag.topic("/replay/command").unwrap();
+    assert_eq!(topic.count, executed);
+    assert!(r["latency_ms_p99"].as_f64().unwrap() > 0.0);
+    assert!(r["executed_mse"].as_f64().unwrap().is_finite());
+}

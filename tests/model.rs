@@ -1,0 +1,422 @@
+//! The diffusion model: schedule and sampler against their closed forms, a finite-difference
+//! gradient check, save/load, learning on generated bags, and multimodality.
+//!
+//! Run with `--nocapture` to see the figures the closing notes quote.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use burn::module::Module;
+use burn::nn::attention::{MhaInput, MultiHeadAttentionConfig};
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::tensor::{Tensor, TensorData};
+use common::scratch;
+use soccerdata::joints::JOINTS;
+use soccerdata::model::checkpoint::ModelState;
+use soccerdata::model::inputs::{host, tensor3, Normalization};
+use soccerdata::model::sample::{ddim_from_latents, mse};
+use soccerdata::model::train::{gaussian, TrainOptions};
+use soccerdata::model::{cpu, Config, NoiseSchedule, SoccerDiffusion, Trained};
+use soccerdata::synth::{FixtureArgs, SplitMix};
+
+#[test]
+fn forward_noising_equals_its_closed_form() {
+    let s = NoiseSchedule::squared_cosine(1000);
+    // The tensor form is exactly sqrt(ab) x0 + sqrt(1 - ab) eps, per sample.
+    let d = cpu();
+    let x0 = tensor3(vec![0.5, -1.0, 2.0, 0.25], [2, 2, 1], &d);
+    let eps = tensor3(vec![1.0, 0.0, -0.5, 0.3], [2, 2, 1], &d);
+    let got = host(s.add_noise(x0, eps, &[10, 700]));
+    for (i, (x, e)) in [(0.5, 1.0), (-1.0, 0.0), (2.0, -0.5), (0.25, 0.3)]
+        .iter()
+        .enumerate()
+    {
+        let ab = s.alphas_cumprod[if i < 2 { 10 } else { 700 }];
+        let want = ab.sqrt() * x + (1.0 - ab).sqrt() * e;
+        assert!(
+            (got[i] as f64 - want).abs() < 1e-6,
+            "{i}: {} vs {want}",
+            got[i]
+        );
+    }
+    // And it is what t one-step transitions x <- sqrt(1 - b) x + sqrt(b) e give in distribution.
+    let mut rng = SplitMix(7);
+    for t in [0usize, 50, 300, 999] {
+        let (x0, n) = (0.8f64, 40_000);
+        let mut sum = 0.0;
+        let mut sq = 0.0;
+        for _ in 0..n {
+            let mut x = x0;
+            for step in 0..=t {
+                let b = s.beta(step);
+                x = (1.0 - b).sqrt() * x + b.sqrt() * rng.gaussian();
+            }
+            sum += x;
+            sq += x * x;
+        }
+        let mean = sum / n as f64;
+        let var = sq / n as f64 - mean * mean;
+        let ab = s.alphas_cumprod[t];
+        assert!((mean - ab.sqrt() * x0).abs() < 0.02, "t {t}: mean {mean}");
+        assert!((var - (1.0 - ab)).abs() < 0.02, "t {t}: var {var}");
+    }
+}
+
+#[test]
+fn ddim_with_the_true_noise_recovers_x0() {
+    let s = NoiseSchedule::squared_cosine(1000);
+    let d = cpu();
+    let mut rng = SplitMix(3);
+    let x0 = gaussian(&mut rng, [3, 10, JOINTS], &d);
+    let start = gaussian(&mut rng, [3, 10, JOINTS], &d);
+    for steps in [30, 5, 1] {
+        let ts = s.ddim_timesteps(steps);
+        let x0c = x0.clone();
+        // The oracle knows x0, so its noise is (x_t - sqrt(ab) x0) / sqrt(1 - ab).
+        let got = s.ddim(start.clone(), &ts, |x, t| {
+            let ab = s.alphas_cumprod[t];
+            (x - x0c.clone().mul_scalar(ab.sqrt())).div_scalar((1.0 - ab).sqrt())
+        });
+        let err = mse(&host(got), &host(x0.clone()));
+        assert!(err < 1e-5, "{steps} steps: mse {err}");
+    }
+}
+
+#[test]
+fn attention_gradient_matches_finite_differences() {
+    let d = cpu().autodiff();
+    d.seed(5);
+    let mha = MultiHeadAttentionConfig::new(8, 2)
+        .with_dropout(0.0)
+        .init(&d);
+    let mut rng = SplitMix(11);
+    let x: Vec<f32> = (0..3 * 8).map(|_| rng.gaussian() as f32).collect();
+    let r: Vec<f32> = (0..3 * 8).map(|_| rng.gaussian() as f32).collect();
+    let weights = Tensor::<3>::from_data(TensorData::new(r.clone(), [1, 3, 8]), &d);
+    let loss_of = |v: &[f32]| -> f64 {
+        let inner = cpu();
+        let m = mha.valid();
+        let t = Tensor::<3>::from_data(TensorData::new(v.to_vec(), [1, 3, 8]), &inner);
+        let w = Tensor::<3>::from_data(TensorData::new(r.clone(), [1, 3, 8]), &inner);
+        let out = m.forward(MhaInput::self_attn(t)).context;
+        (out * w).sum().into_scalar::<f32>() as f64
+    };
+    let input = Tensor::<3>::from_data(TensorData::new(x.clone(), [1, 3, 8]), &d).require_grad();
+    let out = mha.forward(MhaInput::self_attn(input.clone())).context;
+    let grads = (out * weights).sum().backward();
+    let analytic: Vec<f32> = input
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let h = 1e-2f32;
+    for i in 0..x.len() {
+        let (mut up, mut down) = (x.clone(), x.clone());
+        up[i] += h;
+        down[i] -= h;
+        let numeric = (loss_of(&up) - loss_of(&down)) / (2.0 * h as f64);
+        let a = analytic[i] as f64;
+        assert!(
+            (a - numeric).abs() <= 1e-2 * a.abs().max(1.0),
+            "d loss / d x[{i}]: autodiff {a}, finite difference {numeric}"
+        );
+    }
+}
+
+/// A small model with every modality on, images included (32 px frames).
+fn small_config() -> Config {
+    let mut c = Config::tiny();
+    c.model.hidden = 32;
+    c.model.use_images = true;
+    c.model.image_size = 32;
+    c.model.image_history = 2;
+    c
+}
+
+#[test]
+fn save_then_load_gives_identical_outputs() {
+    let config = small_config();
+    let d = cpu();
+    d.seed(9);
+    let net = SoccerDiffusion::new(&config.model, &d).valid();
+    let trained = Trained {
+        config: config.clone(),
+        norm: Normalization::identity(config.model.orientation.dims()),
+        net,
+        state: ModelState::new(0),
+    };
+    let batch = soccerdata::model::bench::synthetic_batch(&config, 3, true, 4);
+    let before = trained.sample_batch(&batch, Some(4), 1, &d);
+    let dir = scratch("model-save-load");
+    trained.save(&dir).unwrap();
+    let loaded = Trained::load(&dir, &d).unwrap();
+    let after = loaded.sample_batch(&batch, Some(4), 1, &d);
+    assert_eq!(before, after);
+    // PyTorch layout: a linear weight is stored [out, in].
+    let bytes = std::fs::read(dir.join("model.safetensors")).unwrap();
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header_len]).unwrap();
+    assert_eq!(
+        header["traj_out.weight"]["shape"],
+        serde_json::json!([JOINTS, 32])
+    );
+    assert!(header
+        .get("images.backbone.layer2.0.downsample.bn.weight")
+        .is_some());
+    // A config that does not match the weights is refused, naming the file.
+    let mut other = config.clone();
+    other.model.hidden = 64;
+    std::fs::write(
+        dir.join("config.json"),
+        serde_json::to_string(&other).unwrap(),
+    )
+    .unwrap();
+    let err = Trained::load(&dir, &d).unwrap_err().to_string();
+    assert!(err.contains("model.safetensors"), "{err}");
+}
+
+/// Three generated recordings of one robot walking and standing, with different rhythms,
+/// imported without images.
+fn generated_dataset(name: &str) -> PathBuf {
+    let dir = scratch(name);
+    let mut bags = Vec::new();
+    for seed in 1..=3u64 {
+        let mut args = FixtureArgs::new(dir.join(format!("walk{seed}.mcap")));
+        args.duration = 30.0;
+        args.walk_s = 2.0 + seed as f64;
+        args.stand_s = 1.0 + 0.5 * seed as f64;
+        args.images = soccerdata::synth::ImageKind::None;
+        args.start_sec += seed * 1000;
+        soccerdata::synth::write_fixture(&args).unwrap();
+        bags.push(args.output);
+    }
+    let out = dir.join("ds");
+    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .args(["import", "--profile", "bit-bots", "--no-images", "-o"])
+        .arg(&out)
+        .args(&bags)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+fn train_tiny(dataset: &Path, out: &Path, steps: usize) -> soccerdata::model::train::TrainReport {
+    let mut config = Config::tiny();
+    config.train.eval_every = steps;
+    let opts = TrainOptions {
+        max_steps: Some(steps),
+        seed: 1,
+        ..Default::default()
+    };
+    soccerdata::model::train::train(dataset, config, out, &opts).unwrap()
+}
+
+#[test]
+fn tiny_learns_generated_walking_and_beats_a_zero_order_hold() {
+    let ds = generated_dataset("model-learn");
+    let out = ds.with_file_name("model");
+    let report = train_tiny(&ds, &out, 600);
+    let (first, last) = (
+        report.first_validation.unwrap(),
+        report.last_validation.unwrap(),
+    );
+    eprintln!(
+        "validation noise-MSE {first:.4} -> {last:.4} after {} steps",
+        report.steps
+    );
+    assert!(last < 0.3 * first, "validation noise-MSE {first} -> {last}");
+
+    let trained = Trained::load(&out, &cpu()).unwrap();
+    let split = soccerdata::model::train::split(&ds, &trained.config, trained.state.seed).unwrap();
+    let score = soccerdata::model::sample::score(
+        &trained,
+        &split.windows,
+        &split.validation,
+        128,
+        None,
+        &cpu(),
+    )
+    .unwrap();
+    eprintln!(
+        "DDIM-30 sample MSE {:.5} rad^2 vs zero-order hold {:.5} on {} held-out windows",
+        score.sample_mse, score.hold_mse, score.windows
+    );
+    assert!(score.sample_mse < score.hold_mse, "{score:?}");
+    for file in [
+        "config.json",
+        "normalization.json",
+        "model.safetensors",
+        "optimizer.bpk",
+        "state.json",
+        "loss.svg",
+    ] {
+        assert!(out.join(file).exists(), "{file} missing");
+    }
+
+    // Resuming continues from the checkpoint's step instead of starting over.
+    let mut config = Config::tiny();
+    config.train.eval_every = 50;
+    let opts = TrainOptions {
+        max_steps: Some(650),
+        seed: 1,
+        resume: true,
+        ..Default::default()
+    };
+    let resumed = soccerdata::model::train::train(&ds, config, &out, &opts).unwrap();
+    assert_eq!(resumed.steps, 650);
+    let state: ModelState =
+        serde_json::from_str(&std::fs::read_to_string(out.join("state.json")).unwrap()).unwrap();
+    assert_eq!(state.step, 650);
+    assert!(state.losses.windows(2).all(|w| w[0].step < w[1].step));
+
+    // The CLI samples a window of it, as JSON, in radians.
+    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .arg("sample")
+        .arg(&out)
+        .arg(&ds)
+        .args([
+            "--recording",
+            "0",
+            "--index",
+            "400",
+            "--steps",
+            "10",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["steps"], 10);
+    assert_eq!(v["trajectory"].as_array().unwrap().len(), 10);
+    assert_eq!(v["target"][0].as_array().unwrap().len(), JOINTS);
+    let pi = std::f64::consts::PI;
+    for row in v["trajectory"].as_array().unwrap() {
+        for a in row.as_array().unwrap() {
+            let a = a.as_f64().unwrap();
+            assert!(a > -pi && a <= pi, "{a}");
+        }
+    }
+}
+
+/// A synthetic two-mode task: the same (zero) history, followed by `+a` or `-a` on every joint.
+fn two_mode_batch(
+    rng: &mut SplitMix,
+    size: usize,
+    config: &Config,
+) -> (soccerdata::window::Batch, Vec<f32>) {
+    let mut b = soccerdata::model::bench::synthetic_batch(config, size, false, 0);
+    b.joint_state.iter_mut().for_each(|v| *v = 0.0);
+    b.joint_command_history.iter_mut().for_each(|v| *v = 0.0);
+    b.rotation.iter_mut().for_each(|v| *v = 0.0);
+    let signs: Vec<f32> = (0..size)
+        .map(|_| if rng.below(2) == 0 { 1.0 } else { -1.0 })
+        .collect();
+    let per = config.model.target * JOINTS;
+    for (w, s) in signs.iter().enumerate() {
+        b.target[w * per..(w + 1) * per]
+            .iter_mut()
+            .for_each(|v| *v = s * MODE);
+    }
+    (b, signs)
+}
+
+const MODE: f32 = 1.0;
+
+/// Fractions of samples nearer `+MODE` than the midpoint, nearer `-MODE`, and in between
+/// (by the sample's mean over its steps and joints).
+fn mode_fractions(samples: &[f32], per: usize) -> [f64; 3] {
+    let mut counts = [0usize; 3];
+    for s in samples.chunks(per) {
+        let mean = s.iter().sum::<f32>() / per as f32;
+        let k = if mean > MODE / 2.0 {
+            0
+        } else if mean < -MODE / 2.0 {
+            1
+        } else {
+            2
+        };
+        counts[k] += 1;
+    }
+    let n = (samples.len() / per).max(1) as f64;
+    counts.map(|c| c as f64 / n)
+}
+
+#[test]
+fn diffusion_keeps_two_modes_where_regression_averages_them() {
+    let config = Config::tiny();
+    let d = cpu().autodiff();
+    d.seed(1);
+    let norm = Normalization::identity(config.model.orientation.dims());
+    let schedule = NoiseSchedule::for_model(&config.model);
+    let mut diffusion = SoccerDiffusion::new(&config.model, &d);
+    let mut regression = SoccerDiffusion::new(&config.model, &d);
+    let (mut opt_d, mut opt_r) = (AdamWConfig::new().init(), AdamWConfig::new().init());
+    let mut rng = SplitMix(21);
+    let f = config.model.target;
+    for _ in 0..400 {
+        let (b, _) = two_mode_batch(&mut rng, 64, &config);
+        let loss = soccerdata::model::train::noise_loss(
+            &diffusion, &norm, &schedule, &b, false, &mut rng, &d,
+        );
+        if std::env::var("DBG").is_ok() {
+            eprintln!("diffusion loss {}", loss.clone().into_scalar::<f32>());
+        }
+        let g = GradientsParams::from_grads(loss.backward(), &diffusion);
+        diffusion = opt_d.step(2e-3, diffusion, g);
+        // The regression head: the same network asked for the future directly (MSE to it).
+        let inputs = norm.inputs(&b, false, &d);
+        let zeros = Tensor::<3>::zeros([b.size, f, JOINTS], &d);
+        let pred = regression.forward(&inputs, zeros, &vec![0; b.size]);
+        let loss = (pred - norm.target(&b, &d)).powi_scalar(2).mean();
+        let g = GradientsParams::from_grads(loss.backward(), &regression);
+        regression = opt_r.step(2e-3, regression, g);
+    }
+    let inner = cpu();
+    let (b, _) = two_mode_batch(&mut rng, 200, &config);
+    let inputs = norm.inputs(&b, false, &inner);
+    let diffusion = diffusion.valid();
+    let latents = diffusion.encode(&inputs);
+    let noise = gaussian(&mut rng, [b.size, f, JOINTS], &inner);
+    let sampled = host(ddim_from_latents(
+        &diffusion,
+        &schedule,
+        latents.as_ref(),
+        noise,
+        30,
+    ));
+    let regression = regression.valid();
+    let zeros = Tensor::<3>::zeros([b.size, f, JOINTS], &inner);
+    let regressed = host(regression.forward(&inputs, zeros, &vec![0; b.size]));
+    if std::env::var("DBG").is_ok() {
+        for c in sampled.chunks(f * JOINTS).take(8) {
+            let m = c.iter().sum::<f32>() / c.len() as f32;
+            let sd = (c.iter().map(|v| (v - m).powi(2)).sum::<f32>() / c.len() as f32).sqrt();
+            eprintln!("sample mean {m:.3} sd {sd:.3}");
+        }
+    }
+    let fd = mode_fractions(&sampled, f * JOINTS);
+    let fr = mode_fractions(&regressed, f * JOINTS);
+    eprintln!(
+        "diffusion: {:.2} near +a, {:.2} near -a, {:.2} neither",
+        fd[0], fd[1], fd[2]
+    );
+    eprintln!(
+        "regression: {:.2} near +a, {:.2} near -a, {:.2} neither",
+        fr[0], fr[1], fr[2]
+    );
+    assert!(
+        fd[0] > 0.25 && fd[1] > 0.25 && fd[2] < 0.1,
+        "diffusion {fd:?}"
+    );
+    assert!(fr[2] > 0.9, "regression {fr:?}");
+    let mean_abs = regressed.iter().map(|v| v.abs()).sum::<f32>() / regressed.len() as f32;
+    assert!(
+        mean_abs < 0.3,
+        "regression should sit near the mean 0, |x| = {mean_abs}"
+    );
+}
