@@ -420,3 +420,105 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
         "regression should sit near the mean 0, |x| = {mean_abs}"
     );
 }
+
+#[test]
+fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
+    use burn::store::{BurnToPyTorchAdapter, KeyRemapper, ModuleSnapshot, SafetensorsStore};
+    let d = cpu();
+    d.seed(1);
+    let config = small_config();
+    // A "pretrained" ResNet-18 written as torchvision names it (downsample.0 / downsample.1,
+    // norms as weight/bias, no prefix).
+    let source = soccerdata::model::resnet::ResNet18::new(&d);
+    let file = scratch("image-weights").join("resnet18.safetensors");
+    let mut store = SafetensorsStore::from_file(&file)
+        .with_to_adapter(BurnToPyTorchAdapter)
+        .remap(
+            KeyRemapper::from_patterns(vec![
+                (r"\.downsample\.conv\.", ".downsample.0."),
+                (r"\.downsample\.bn\.", ".downsample.1."),
+            ])
+            .unwrap(),
+        );
+    source.save_into(&mut store).unwrap();
+    let mut net = SoccerDiffusion::new(&config.model, &d);
+    let applied = soccerdata::model::checkpoint::load_image_weights(&mut net, &file).unwrap();
+    assert!(applied >= 100, "{applied} tensors applied");
+    let x = Tensor::<4>::from_data(
+        TensorData::new(
+            (0..2 * 3 * 32 * 32)
+                .map(|i| (i % 17) as f32 / 17.0)
+                .collect::<Vec<_>>(),
+            [2, 3, 32, 32],
+        ),
+        &d,
+    );
+    let want: Vec<f32> = source
+        .valid()
+        .forward(x.clone())
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+    let got: Vec<f32> = net
+        .valid()
+        .images
+        .unwrap()
+        .backbone
+        .forward(x)
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+    assert_eq!(want, got);
+    // Weights without any ResNet tensor are refused with the file's name.
+    let empty = scratch("image-weights-empty").join("other.safetensors");
+    let mut store = SafetensorsStore::from_file(&empty);
+    burn::nn::LinearConfig::new(2, 2)
+        .init(&d)
+        .save_into(&mut store)
+        .unwrap();
+    let err = soccerdata::model::checkpoint::load_image_weights(&mut net, &empty).unwrap_err();
+    assert!(err.to_string().contains("other.safetensors"), "{err}");
+}
+
+#[test]
+fn a_killed_run_resumes_exactly_where_it_stopped() {
+    let ds = generated_dataset("model-resume");
+    let dir = ds.parent().unwrap().to_path_buf();
+    let config = dir.join("small.json");
+    std::fs::write(
+        &config,
+        r#"{"base": "tiny", "model": {"hidden": 32}, "train": {"eval_every": 20, "ema": 0.9}}"#,
+    )
+    .unwrap();
+    let train = |out: &Path, crash: Option<&str>, resume: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_soccerdata"));
+        c.arg("train").arg(&ds).arg("--config").arg(&config);
+        c.args(["--max-steps", "40", "--seed", "4", "-o"]).arg(out);
+        if resume {
+            c.arg("--resume");
+        }
+        if let Some(at) = crash {
+            c.env("SOCCERDATA_CRASH_AT", at);
+        }
+        c.output().unwrap().status
+    };
+    let straight = dir.join("straight");
+    assert!(train(&straight, None, false).success());
+    // Killed at step 27, after the checkpoint of step 20: that checkpoint is whole.
+    let killed = dir.join("killed");
+    assert!(!train(&killed, Some("train-step:27"), false).success());
+    let state: ModelState =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("state.json")).unwrap()).unwrap();
+    assert_eq!(state.step, 20);
+    Trained::load(&killed, &cpu()).unwrap();
+    assert!(train(&killed, None, true).success());
+    // The EMA weights (what model.safetensors holds here) depend on every step's weights,
+    // and those on AdamW's moments: equal only if batches, noise and optimizer state all
+    // came back.
+    let a = std::fs::read(straight.join("model.safetensors")).unwrap();
+    let b = std::fs::read(killed.join("model.safetensors")).unwrap();
+    assert!(
+        a == b,
+        "the resumed run ends with other weights than the straight one"
+    );
+}

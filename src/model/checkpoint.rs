@@ -84,6 +84,9 @@ fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<T, 
 pub fn weights_bytes(net: &SoccerDiffusion, path: &Path) -> Result<Vec<u8>, ModelError> {
     let mut store = SafetensorsStore::from_bytes(None)
         .with_to_adapter(BurnToPyTorchAdapter)
+        // One metadata key: burn's defaults sit in a hash map, whose order would make two
+        // saves of the same weights differ byte-wise.
+        .clear_metadata()
         .metadata("format", FORMAT);
     net.save_into(&mut store)
         .map_err(|e| ModelError::checkpoint(path, e))?;

@@ -241,11 +241,17 @@ pub fn train(
         config.train.max_steps = m;
     }
     let device = super::cpu().autodiff();
+    std::fs::create_dir_all(out).map_err(|e| ModelError::io(out, e))?;
     let resume = opts.resume && out.join("state.json").exists();
     let mut trained = if resume {
         let mut t = Trained::load(out, &device)?;
         t.config.train.max_steps = config.train.max_steps;
-        t.net = t.net.train();
+        // The training weights with their parameter ids, which the optimizer state is
+        // keyed by (safetensors keeps names, not ids).
+        t.net = load_module(
+            SoccerDiffusion::new(&t.config.model, &device),
+            &out.join(TRAIN_WEIGHTS),
+        )?;
         t
     } else {
         device.seed(opts.seed);
@@ -301,7 +307,17 @@ pub fn train(
     )?;
     let inner = super::cpu();
     let mut net = trained.net.clone();
-    let mut ema = tc.ema.map(|_| net.valid());
+    let mut ema = match tc.ema {
+        Some(_) if resume && out.join(EMA_WEIGHTS).exists() => Some(
+            load_module(
+                SoccerDiffusion::new(&config.model, &inner),
+                &out.join(EMA_WEIGHTS),
+            )?
+            .valid(),
+        ),
+        Some(_) => Some(net.valid()),
+        None => None,
+    };
     let first_validation = if resume {
         trained.state.losses.iter().find_map(|p| p.validation)
     } else {
@@ -358,6 +374,7 @@ pub fn train(
                 ema = Some(ema_update(e, &net, decay));
             }
             step += 1;
+            crate::faults::point("train-step");
             seen += batch.size;
             running = smooth(running, value);
             let eval_now = step % tc.eval_every.max(1) == 0 || step == total;
@@ -385,6 +402,10 @@ pub fn train(
             if eval_now {
                 trained.state.step = step;
                 trained.net = ema.clone().unwrap_or_else(|| net.valid());
+                save_module(&net, &out.join(TRAIN_WEIGHTS))?;
+                if let Some(e) = &ema {
+                    save_module(e, &out.join(EMA_WEIGHTS))?;
+                }
                 checkpoint(&trained, &optim, out)?;
             }
             let rate = seen as f64 / began.elapsed().as_secs_f64().max(1e-9);
@@ -395,6 +416,7 @@ pub fn train(
     if step == start {
         // Nothing to do (already at max_steps): still leave a complete directory behind.
         trained.net = ema.clone().unwrap_or_else(|| net.valid());
+        save_module(&net, &out.join(TRAIN_WEIGHTS))?;
         checkpoint(&trained, &optim, out)?;
     }
     bar.finish_and_clear();
@@ -407,6 +429,28 @@ pub fn train(
         last_train: running,
         windows_per_s: seen as f64 / began.elapsed().as_secs_f64().max(1e-9),
     })
+}
+
+/// The training weights in burn's own format, which keeps parameter ids.
+const TRAIN_WEIGHTS: &str = "train.bpk";
+/// The EMA weights, likewise (its ids are the training weights' ids).
+const EMA_WEIGHTS: &str = "ema.bpk";
+
+fn save_module(net: &SoccerDiffusion, path: &Path) -> Result<(), ModelError> {
+    let bytes = net
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| ModelError::checkpoint(path, e))?;
+    write_atomic(path, &bytes).map_err(|e| ModelError::checkpoint(path, e))
+}
+
+fn load_module(net: SoccerDiffusion, path: &Path) -> Result<SoccerDiffusion, ModelError> {
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+        .map_err(|e| ModelError::checkpoint(path, e))?;
+    net.try_load_record(record)
+        .map_err(|e| ModelError::checkpoint(path, e))
 }
 
 /// Model directory, optimizer state and loss curve, each written atomically.
@@ -460,4 +504,45 @@ pub fn ema_update(ema: SoccerDiffusion, net: &SoccerDiffusion, decay: f64) -> So
         current: collect.0,
         decay,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Config;
+    use burn::module::Module;
+
+    #[test]
+    fn ema_moves_each_weight_towards_the_model() {
+        let d = crate::model::cpu();
+        let cfg = Config::tiny().model;
+        let net = SoccerDiffusion::new(&cfg, &d);
+        let ema = net.valid();
+        let moved = net.clone().map(&mut Shift(1.0));
+        let blended = ema_update(ema, &moved, 0.75);
+        let w = |m: &SoccerDiffusion| -> Vec<f32> {
+            m.traj_out.weight.val().into_data().try_to_vec().unwrap()
+        };
+        for (b, o) in w(&blended).iter().zip(w(&net)) {
+            assert!((b - (o + 0.25)).abs() < 1e-6, "{b} vs {o} + 0.25");
+        }
+    }
+
+    #[test]
+    fn learning_rate_warms_up_then_decays_to_a_tenth() {
+        assert!((learning_rate(1.0, 10, 100, 0) - 0.1).abs() < 1e-12);
+        assert!((learning_rate(1.0, 10, 100, 9) - 1.0).abs() < 1e-12);
+        assert!((learning_rate(1.0, 10, 100, 100) - 0.1).abs() < 1e-12);
+        assert!(learning_rate(1.0, 10, 100, 50) < 1.0);
+    }
+
+    /// Adds a constant to every float parameter.
+    struct Shift(f64);
+
+    impl ModuleMapper for Shift {
+        fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let c = self.0;
+            p.map(|t| t.add_scalar(c))
+        }
+    }
 }
