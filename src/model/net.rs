@@ -11,7 +11,7 @@ use burn::nn::transformer::{
     TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder,
     TransformerEncoderInput,
 };
-use burn::nn::{Embedding, EmbeddingConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor};
 
 use super::config::ModelConfig;
@@ -85,7 +85,6 @@ pub struct SoccerDiffusion {
     pub step: Linear,
     pub traj_in: Linear,
     pub decoder: TransformerDecoder,
-    pub norm: LayerNorm,
     pub traj_out: Linear,
     pub hidden: usize,
 }
@@ -123,7 +122,6 @@ impl SoccerDiffusion {
             .with_dropout(cfg.dropout)
             .with_norm_first(true)
             .init(device),
-            norm: LayerNormConfig::new(h).init(device),
             traj_out: LinearConfig::new(h, JOINTS).init(device),
             hidden: h,
         }
@@ -149,19 +147,30 @@ impl SoccerDiffusion {
 
     /// The latent sequence `[B, L, hidden]`; `None` when every modality is switched off.
     pub fn encode(&self, x: &Inputs) -> Option<Tensor<3>> {
-        let mut parts = Vec::new();
-        if let Some(e) = &self.joints {
-            parts.push(e.forward(x.joint_state.clone()));
-        }
-        if let Some(e) = &self.commands {
-            parts.push(e.forward(x.commands.clone()));
-        }
-        if let Some(e) = &self.rotation {
-            parts.push(e.forward(x.rotation.clone()));
-        }
-        if let (Some(e), Some(frames)) = (&self.images, &x.frames) {
-            parts.push(self.image_tokens(e, frames));
-        }
+        let run = |e: &Option<PatchEncoder>, input: &Tensor<3>| {
+            e.as_ref().map(|e| e.forward(input.clone()))
+        };
+        let joints = || run(&self.joints, &x.joint_state);
+        let commands = || run(&self.commands, &x.commands);
+        let rotation = || run(&self.rotation, &x.rotation);
+        let images = || match (&self.images, &x.frames) {
+            (Some(e), Some(frames)) => Some(self.image_tokens(e, frames)),
+            _ => None,
+        };
+        // The encoders are independent. At inference (batch 1, 20 tokens) one operation is
+        // too small to keep every core busy, so they run side by side: the paper-size step
+        // went from 95 to 69 ms on 2 cores. In training the batch fills the cores and side
+        // by side measured slightly slower, so there they run in turn.
+        let (j, c, r, i) = if x.joint_state.is_autodiff() {
+            (joints(), commands(), rotation(), images())
+        } else {
+            let ((j, c), (r, i)) = rayon::join(
+                || rayon::join(joints, commands),
+                || rayon::join(rotation, images),
+            );
+            (j, c, r, i)
+        };
+        let mut parts: Vec<Tensor<3>> = [j, c, r, i].into_iter().flatten().collect();
         if let Some(e) = &self.game_state {
             parts.push(e.forward(x.game_state.clone().unsqueeze_dim(1)));
         }
@@ -188,6 +197,10 @@ impl SoccerDiffusion {
         let y = self
             .decoder
             .forward(TransformerDecoderInput::new(y, memory));
+        // No final layer norm: it normalises away the magnitude of the trajectory tokens,
+        // which the head has to reproduce. On the two-mode task (400 steps, epsilon
+        // prediction) dropping it took the samples landing between the modes from 48 of 64
+        // to 13 of 64.
         self.traj_out.forward(y)
     }
 
