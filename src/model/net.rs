@@ -187,8 +187,8 @@ impl SoccerDiffusion {
             .forward(sinusoidal(&steps, self.hidden, &device))
             .unsqueeze_dim(1);
         // The step is a token of the memory (as in Diffusion Policy's transformer) and is also
-        // added to every trajectory token: the noise level then reaches each token directly
-        // instead of through one of ~60 attended keys, which trains several times faster.
+        // added to every trajectory token, so the noise level reaches each token directly
+        // instead of only through one of ~60 attended keys.
         let y = self.traj_in.forward(x_t) + positions(f, self.hidden, &device) + step.clone();
         let memory = match latents {
             Some(l) => Tensor::cat(vec![l.clone(), step], 1),
