@@ -211,6 +211,11 @@ impl Config {
             return Ok(c);
         }
         let path = Path::new(name_or_path);
+        if !path.exists() {
+            return Err(ModelError::Config(format!(
+                "{name_or_path}: neither a preset (tiny, default, paper) nor a config file"
+            )));
+        }
         let text = std::fs::read_to_string(path).map_err(|e| ModelError::io(path, e))?;
         Config::from_json(&text).map_err(|e| ModelError::Config(format!("{}: {e}", path.display())))
     }
@@ -305,6 +310,15 @@ mod tests {
         assert_eq!(c.model.decoder_layers, Config::tiny().model.decoder_layers);
         assert!(Config::from_json(r#"{"model": {"hiden": 32}}"#).is_err());
         assert!(Config::from_json(r#"{"model": {"hidden": 30, "heads": 4}}"#).is_err());
+    }
+
+    #[test]
+    fn an_unknown_name_says_what_it_accepts() {
+        let err = Config::resolve("no-such-config").unwrap_err().to_string();
+        assert!(
+            err.contains("no-such-config") && err.contains("tiny"),
+            "{err}"
+        );
     }
 
     #[test]
