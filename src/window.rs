@@ -276,6 +276,11 @@ impl Windows {
         &self.dataset
     }
 
+    /// The shared dataset, for serving it under another spec without opening it again.
+    pub fn dataset_arc(&self) -> Arc<Dataset> {
+        self.dataset.clone()
+    }
+
     /// Windows in all.
     pub fn len(&self) -> usize {
         self.index.len()
@@ -479,6 +484,12 @@ impl Windows {
             _handle: handle,
         }
     }
+}
+
+/// `n` of `indices` (all if fewer), evenly spread over them, in order.
+pub fn spread(indices: &[usize], n: usize) -> Vec<usize> {
+    let n = n.min(indices.len());
+    (0..n).map(|i| indices[i * indices.len() / n]).collect()
 }
 
 /// Fisher-Yates shuffle with a seeded generator: the same seed gives the same order.

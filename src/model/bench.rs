@@ -169,13 +169,6 @@ impl fmt::Display for InferFigures {
     }
 }
 
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
-        .copied()
-        .unwrap_or(f64::NAN)
-}
-
 fn timed(mut f: impl FnMut()) -> f64 {
     let began = Instant::now();
     f();
@@ -273,11 +266,11 @@ pub fn infer(
         images: m.use_images,
         threads: rayon::current_num_threads(),
         repeats,
-        student_ms_p50: percentile(&mut lat, 0.5),
-        student_ms_p99: percentile(&mut lat, 0.99),
-        decoder_ms_p50: percentile(&mut dec, 0.5),
-        frame_encode_ms_p50: (!encodes.is_empty()).then(|| percentile(&mut encodes, 0.5)),
+        student_ms_p50: super::quantile(&mut lat, 0.5),
+        student_ms_p99: super::quantile(&mut lat, 0.99),
+        decoder_ms_p50: super::quantile(&mut dec, 0.5),
+        frame_encode_ms_p50: (!encodes.is_empty()).then(|| super::quantile(&mut encodes, 0.5)),
         teacher_steps: teacher.steps(),
-        teacher_ms_p50: percentile(&mut tea, 0.5),
+        teacher_ms_p50: super::quantile(&mut tea, 0.5),
     })
 }

@@ -14,8 +14,7 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::Tensor;
 
 use super::checkpoint::{LossPoint, Trained};
-use super::inputs::host;
-use super::sample::{ddim_from_latents, mse, one_step, wrap_angle};
+use super::sample::{ddim_from_latents, mse, one_step};
 use super::schedule::NoiseSchedule;
 use super::train::{fixed_batches, gaussian, learning_rate, smooth, split};
 use super::{curve, ModelError};
@@ -218,18 +217,12 @@ fn compare(
 ) -> DistillReport {
     let images = teacher.config.model.use_images;
     let (mut st, mut sr, mut tr, mut n) = (0.0, 0.0, 0.0, 0usize);
-    let to_radians = |x: Tensor<3>| -> Vec<f32> {
-        let mut v = host(x);
-        teacher.norm.command.invert(&mut v);
-        v.iter_mut().for_each(|a| *a = wrap_angle(*a));
-        v
-    };
     for (i, b) in batches.iter().enumerate() {
         let mut rng = SplitMix(0xD157_1770 + i as u64);
         let (latents, noise, target) =
             teacher_target(teacher, schedule, b, images, teacher_steps, &mut rng);
-        let s = to_radians(one_step(&student.net, schedule, latents.as_ref(), noise));
-        let t = to_radians(target);
+        let s = student.radians(one_step(&student.net, schedule, latents.as_ref(), noise));
+        let t = teacher.radians(target);
         let w = b.size as f64;
         st += mse(&s, &t) * w;
         sr += mse(&s, &b.target) * w;

@@ -7,9 +7,8 @@ use std::collections::VecDeque;
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::checkpoint::Trained;
-use super::inputs::{frame_chw, game_state_index, host, tensor3};
+use super::inputs::{frame_chw, game_state_index, tensor3};
 use super::net::{FrameInput, Inputs};
-use super::sample::{ddim_from_latents, one_step, wrap_angle};
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::import::frame::{resize, Rgb};
@@ -217,14 +216,9 @@ impl Engine {
         let latents = net.encode(&inputs);
         let f = self.trained.config.model.target;
         let noise = gaussian(&mut self.rng, [1, f, JOINTS], &self.device);
-        let x = if self.trained.state.distilled {
-            one_step(net, &self.schedule, latents.as_ref(), noise)
-        } else {
-            ddim_from_latents(net, &self.schedule, latents.as_ref(), noise, self.steps)
-        };
-        let mut out = host(x);
-        self.trained.norm.command.invert(&mut out);
-        out.iter_mut().for_each(|v| *v = wrap_angle(*v));
-        out
+        let x = self
+            .trained
+            .denoise(&self.schedule, latents.as_ref(), noise, self.steps);
+        self.trained.radians(x)
     }
 }

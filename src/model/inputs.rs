@@ -101,10 +101,7 @@ impl Normalization {
         max_windows: usize,
     ) -> Result<Normalization, ModelError> {
         let dims = windows.spec().orientation.dims();
-        let take = indices.len().min(max_windows.max(1));
-        let picked: Vec<usize> = (0..take)
-            .map(|i| indices[i * indices.len() / take.max(1)])
-            .collect();
+        let picked = crate::window::spread(indices, max_windows.max(1));
         let (mut js, mut cs) = (Vec::new(), Vec::new());
         for k in picked {
             let w = windows.get(k)?;

@@ -44,6 +44,15 @@ pub fn progress(show: bool, total: u64, label: &str, unit: &str) -> indicatif::P
     bar
 }
 
+/// The `q`-quantile of `v` (sorted in place); NaN when empty.
+pub fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    match v.len() {
+        0 => f64::NAN,
+        n => v[((n - 1) as f64 * q).round() as usize],
+    }
+}
+
 /// The CPU device (burn's `flex` backend, multi-threaded through rayon).
 pub fn cpu() -> burn::tensor::Device {
     burn::tensor::Device::flex()

@@ -13,7 +13,7 @@ use std::time::Instant;
 use super::checkpoint::Trained;
 use super::infer::{Engine, TickInput};
 use super::player::{FakeClock, Player, Trajectory};
-use super::ModelError;
+use super::{quantile, ModelError};
 use crate::import::frame::STORED_SIZE;
 use crate::import::frame::{resize, Rgb};
 use crate::import::{frames, resample_bag, FrameEncoding, ImportOptions, ImportProfile};
@@ -73,15 +73,6 @@ impl std::fmt::Display for ReplayReport {
             self.dropped_points
         )
     }
-}
-
-/// The `q`-quantile of `v` (sorted in place), in the same units.
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
 /// Replay `bag` through the model in `model_dir`.

@@ -5,27 +5,15 @@ use burn::tensor::{Device, Tensor};
 
 use super::checkpoint::Trained;
 use super::inputs::host;
-use super::net::{Inputs, SoccerDiffusion};
+use super::net::SoccerDiffusion;
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::joints::JOINTS;
 use crate::synth::SplitMix;
 use crate::window::{Batch, Windows};
 
-/// Deterministic DDIM with `steps` steps from `noise` (`[B, F, 20]`, normalised units),
-/// encoding the conditioning once.
-pub fn ddim(
-    net: &SoccerDiffusion,
-    schedule: &NoiseSchedule,
-    inputs: &Inputs,
-    noise: Tensor<3>,
-    steps: usize,
-) -> Tensor<3> {
-    let latents = net.encode(inputs);
-    ddim_from_latents(net, schedule, latents.as_ref(), noise, steps)
-}
-
-/// [`ddim`] with the latents already computed (distillation shares them).
+/// Deterministic DDIM with `steps` steps from `noise` (`[B, F, 20]`, normalised units), on
+/// latents encoded once (distillation shares them between teacher and student).
 pub fn ddim_from_latents(
     net: &SoccerDiffusion,
     schedule: &NoiseSchedule,
@@ -80,12 +68,29 @@ impl Trained {
             [batch.size, self.config.model.target, JOINTS],
             device,
         );
-        let x = if self.state.distilled {
-            let latents = self.net.encode(&inputs);
-            one_step(&self.net, &schedule, latents.as_ref(), noise)
+        let latents = self.net.encode(&inputs);
+        let x = self.denoise(&schedule, latents.as_ref(), noise, self.steps_for(steps));
+        self.radians(x)
+    }
+
+    /// The model's way from noise to a trajectory: one pass for a student, `steps` DDIM steps
+    /// for a teacher (normalised units).
+    pub fn denoise(
+        &self,
+        schedule: &NoiseSchedule,
+        latents: Option<&Tensor<3>>,
+        noise: Tensor<3>,
+        steps: usize,
+    ) -> Tensor<3> {
+        if self.state.distilled {
+            one_step(&self.net, schedule, latents, noise)
         } else {
-            ddim(&self.net, &schedule, &inputs, noise, self.steps_for(steps))
-        };
+            ddim_from_latents(&self.net, schedule, latents, noise, steps)
+        }
+    }
+
+    /// A normalised trajectory on the host, in radians wrapped to (-pi, pi].
+    pub fn radians(&self, x: Tensor<3>) -> Vec<f32> {
         let mut out = host(x);
         self.norm.command.invert(&mut out);
         out.iter_mut().for_each(|v| *v = wrap_angle(*v));

@@ -23,7 +23,7 @@ use crate::joints::JOINTS;
 use crate::store::dataset::Dataset;
 use crate::store::write_atomic;
 use crate::synth::SplitMix;
-use crate::window::{shuffle, Batch, Windows};
+use crate::window::{shuffle, spread, Batch, Windows};
 
 /// Windows sampled to fit the normalisation statistics.
 const NORM_WINDOWS: usize = 4096;
@@ -183,11 +183,7 @@ pub fn fixed_batches(
     count: usize,
     size: usize,
 ) -> Result<Vec<Batch>, ModelError> {
-    let n = (count * size).min(indices.len());
-    let picked: Vec<usize> = (0..n)
-        .map(|i| indices[i * indices.len() / n.max(1)])
-        .collect();
-    picked
+    spread(indices, count * size)
         .chunks(size.max(1))
         .map(|c| windows.batch(c).map_err(ModelError::from))
         .collect()
@@ -279,7 +275,7 @@ pub fn train(
     if !resume {
         let mut spec = config.window_spec();
         spec.images = false;
-        let plain = Windows::new(Arc::new(Dataset::open(dataset)?), spec)?;
+        let plain = Windows::new(split.windows.dataset_arc(), spec)?;
         trained.norm = Normalization::fit(&plain, &split.train, NORM_WINDOWS)?;
         trained.state.train_recordings = split.train_recordings.clone();
         trained.state.validation_recordings = split.validation_recordings.clone();
