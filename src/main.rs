@@ -161,6 +161,10 @@ enum Command {
         steps: Option<usize>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Draw this many samples of the window, each from its own noise, and report how
+        /// they group into modes (`samples` and `modes` in the JSON).
+        #[arg(long, default_value_t = 1)]
+        samples: usize,
         #[arg(long)]
         json: bool,
         /// Also plot trajectory and target per joint.
@@ -202,6 +206,10 @@ enum Command {
         /// Replay only the first this many seconds.
         #[arg(long)]
         max_seconds: Option<f64>,
+        /// Take every inference to last this long instead of its measured time (what a
+        /// slower robot CPU would see).
+        #[arg(long)]
+        latency_ms: Option<f64>,
         #[arg(long = "msg-path")]
         msg_path: Vec<PathBuf>,
         #[arg(long)]
@@ -499,9 +507,10 @@ fn run(cli: Cli) -> Result<i32> {
             index,
             steps,
             seed,
+            samples,
             json: _,
             png,
-        } => sample(model, dataset, &recording, index, steps, seed, png),
+        } => sample(model, dataset, &recording, index, steps, seed, samples, png),
         Command::Distill {
             teacher,
             dataset,
@@ -529,6 +538,7 @@ fn run(cli: Cli) -> Result<i32> {
             seed,
             output,
             max_seconds,
+            latency_ms,
             msg_path,
             json,
         } => {
@@ -539,6 +549,7 @@ fn run(cli: Cli) -> Result<i32> {
                 seed,
                 output,
                 max_seconds,
+                latency_ms,
                 progress: true,
             };
             let r = soccerdata::model::replay::replay(&model, &bag, &profile, &opts)
@@ -899,6 +910,7 @@ fn report<T: serde::Serialize + std::fmt::Display>(json: bool, r: &T) -> Result<
     Ok(0)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn sample(
     model: PathBuf,
     dataset: PathBuf,
@@ -906,6 +918,7 @@ fn sample(
     index: usize,
     steps: Option<usize>,
     seed: u64,
+    samples: usize,
     png: Option<PathBuf>,
 ) -> Result<i32> {
     let device = soccerdata::model::cpu();
@@ -918,8 +931,9 @@ fn sample(
     spec.skip_still = false;
     let windows = soccerdata::window::Windows::new(ds.clone(), spec)?;
     let w = windows.window(r, index)?;
-    let batch = soccerdata::window::Batch::stack(std::slice::from_ref(&w));
-    let trajectory = trained.sample_batch(&batch, steps, seed, &device);
+    let drawn = trained.samples_of(&w, samples, steps, seed, &device);
+    let per = trained.config.model.target * soccerdata::joints::JOINTS;
+    let trajectory = drawn[..per.min(drawn.len())].to_vec();
     let target: Vec<f32> = w
         .target
         .iter()
@@ -930,7 +944,7 @@ fn sample(
             .map(|c| c.to_vec())
             .collect()
     };
-    let out = serde_json::json!({
+    let mut out = serde_json::json!({
         "recording": ds.recordings()[r].meta.name,
         "index": index,
         "tick_time_ns": w.tick_time_ns,
@@ -940,6 +954,12 @@ fn sample(
         "target": rows(&target),
         "mse": soccerdata::model::sample::mse(&trajectory, &target),
     });
+    if samples > 1 {
+        let modes = soccerdata::model::modes::modes(&drawn, per);
+        eprintln!("{samples} samples: {modes}");
+        out["samples"] = drawn.chunks(per).map(rows).collect();
+        out["modes"] = serde_json::to_value(&modes)?;
+    }
     println!("{}", serde_json::to_string(&out)?);
     if let Some(png) = png {
         soccerdata::model::plot::trajectories(&trajectory, &target)

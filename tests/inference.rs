@@ -190,6 +190,30 @@ fn a_distilled_student_stays_close_to_its_teacher_and_replays_live() {
         ])))
         .unwrap();
     assert_eq!(v["steps"], 1);
+    // Several samples of one window, each from its own noise, grouped into modes.
+    let v: serde_json::Value =
+        serde_json::from_str(&run(bin().arg("sample").arg(&student).arg(&ds).args([
+            "--recording",
+            "0",
+            "--index",
+            "300",
+            "--samples",
+            "8",
+            "--json",
+        ])))
+        .unwrap();
+    let samples = v["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 8);
+    assert_ne!(samples[0], samples[1], "samples share their noise");
+    assert_eq!(samples[0], v["trajectory"]);
+    let shares: f64 = v["modes"]["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["share"].as_f64().unwrap())
+        .sum::<f64>()
+        + v["modes"]["between"].as_f64().unwrap();
+    assert!((shares - 1.0).abs() < 1e-9, "{}", v["modes"]);
 
     // Replay writes one executed command per tick it executed, readable as a bag.
     let mcap = dir.join("replay.mcap");
@@ -208,4 +232,45 @@ fn a_distilled_student_stays_close_to_its_teacher_and_replays_live() {
     assert_eq!(topic.count, executed);
     assert!(r["latency_ms_p99"].as_f64().unwrap() > 0.0);
     assert!(r["executed_mse"].as_f64().unwrap().is_finite());
+
+    // With a fake latency the executed points are known (ticks 20 ms apart; a prediction
+    // starts at tick i, the first tick when the engine is idle, and its point k is for
+    // tick i + k): 0 ms arrives at tick i + 1, which executes point 1 and starts the next;
+    // 30 ms arrives at i + 2 (point 2), runs point 3 at i + 3, and is replaced at i + 4;
+    // 250 ms arrives 13 ticks on, after all 10 points: every executed tick is stale.
+    let replay = |latency: &str| -> serde_json::Value {
+        serde_json::from_str(&run(bin()
+            .arg("replay")
+            .arg(&student)
+            .arg(&bags[1])
+            .args(["--profile", "bit-bots", "--max-seconds", "4", "--json"])
+            .args(["--latency-ms", latency])))
+        .unwrap()
+    };
+    let points = |r: &serde_json::Value| -> Vec<u64> {
+        r["executed_points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect()
+    };
+    let r = replay("0");
+    let n = r["ticks"].as_u64().unwrap();
+    assert_eq!(n, 200, "{r}");
+    let p = points(&r);
+    assert_eq!(p[1], n - 2, "{p:?}");
+    assert_eq!(p.iter().sum::<u64>(), n - 2, "{p:?}");
+    assert_eq!(r["dropped_points"].as_u64().unwrap(), n - 2);
+    let r = replay("30");
+    let p = points(&r);
+    assert_eq!(p[2] + p[3], n - 3, "{p:?}");
+    assert!(p[2].abs_diff(p[3]) <= 1, "{p:?}");
+    assert_eq!(r["stale_ticks"].as_u64().unwrap(), 0);
+    // Each trajectory executes point 2 once, on arrival, having dropped points 0 and 1.
+    assert_eq!(r["dropped_points"].as_u64().unwrap(), 2 * p[2], "{r}");
+    let r = replay("250");
+    let p = points(&r);
+    assert_eq!(p[9], r["stale_ticks"].as_u64().unwrap(), "{p:?}");
+    assert_eq!(p[9], n - 14, "{p:?}");
 }

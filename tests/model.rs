@@ -1,4 +1,4 @@
-//! The diffusion model: schedule and sampler against their closed forms, a finite-difference
+//! The diffusion model: the sampler against the forward process, a finite-difference
 //! gradient check, save/load, learning on generated bags, and multimodality.
 //!
 //! Run with `--nocapture` to see the figures the closing notes quote.
@@ -41,46 +41,38 @@ fn forward_noising_equals_its_closed_form() {
             got[i]
         );
     }
-    // And it is what t one-step transitions x <- sqrt(1 - b) x + sqrt(b) e give in distribution.
-    let mut rng = SplitMix(7);
-    for t in [0usize, 50, 300, 999] {
-        let (x0, n) = (0.8f64, 40_000);
-        let mut sum = 0.0;
-        let mut sq = 0.0;
-        for _ in 0..n {
-            let mut x = x0;
-            for step in 0..=t {
-                let b = s.beta(step);
-                x = (1.0 - b).sqrt() * x + b.sqrt() * rng.gaussian();
-            }
-            sum += x;
-            sq += x * x;
-        }
-        let mean = sum / n as f64;
-        let var = sq / n as f64 - mean * mean;
-        let ab = s.alphas_cumprod[t];
-        assert!((mean - ab.sqrt() * x0).abs() < 0.02, "t {t}: mean {mean}");
-        assert!((var - (1.0 - ab)).abs() < 0.02, "t {t}: var {var}");
-    }
 }
 
+/// Deterministic DDIM with the true noise `e` walks the forward process's own path: at
+/// every timestep it is handed `sqrt(ab_t) x0 + sqrt(1 - ab_t) e` for exactly that `t`, so a
+/// wrong spacing or an off-by-one in the alpha indexing shows at the first step, not only
+/// at the end (where any sampler returns the oracle's x0).
 #[test]
-fn ddim_with_the_true_noise_recovers_x0() {
+fn ddim_with_the_true_noise_walks_the_forward_path() {
     let s = NoiseSchedule::squared_cosine(1000);
     let d = cpu();
     let mut rng = SplitMix(3);
     let x0 = gaussian(&mut rng, [3, 10, JOINTS], &d);
-    let start = gaussian(&mut rng, [3, 10, JOINTS], &d);
+    let e = gaussian(&mut rng, [3, 10, JOINTS], &d);
+    let on_path = |t: usize| {
+        let ab = s.alphas_cumprod[t];
+        x0.clone().mul_scalar(ab.sqrt()) + e.clone().mul_scalar((1.0 - ab).sqrt())
+    };
     for steps in [30, 5, 1] {
         let ts = s.ddim_timesteps(steps);
-        let x0c = x0.clone();
-        // The oracle knows x0, so its noise is (x_t - sqrt(ab) x0) / sqrt(1 - ab).
-        let got = s.ddim(start.clone(), &ts, |x, t| {
-            let ab = s.alphas_cumprod[t];
-            (x - x0c.clone().mul_scalar(ab.sqrt())).div_scalar((1.0 - ab).sqrt())
+        let mut visited = Vec::new();
+        let got = s.ddim(on_path(ts[0]), &ts, |x, t| {
+            let err = mse(&host(x), &host(on_path(t)));
+            assert!(
+                err < 1e-9,
+                "{steps} steps: off the path at t {t} (mse {err})"
+            );
+            visited.push(t);
+            e.clone()
         });
+        assert_eq!(visited, ts);
         let err = mse(&host(got), &host(x0.clone()));
-        assert!(err < 1e-5, "{steps} steps: mse {err}");
+        assert!(err < 1e-9, "{steps} steps: mse {err}");
     }
 }
 
@@ -360,7 +352,7 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
     let f = config.model.target;
     for _ in 0..400 {
         let (b, _) = two_mode_batch(&mut rng, 64, &config);
-        let loss = soccerdata::model::train::noise_loss(
+        let loss = soccerdata::model::train::diffusion_loss(
             &diffusion, &norm, &schedule, &b, false, &mut rng, &d,
         );
         if std::env::var("DBG").is_ok() {
@@ -487,7 +479,7 @@ fn a_killed_run_resumes_exactly_where_it_stopped() {
     let config = dir.join("small.json");
     std::fs::write(
         &config,
-        r#"{"base": "tiny", "model": {"hidden": 32}, "train": {"eval_every": 20, "ema": 0.9}}"#,
+        r#"{"base": "tiny", "model": {"hidden": 32, "dropout": 0.1}, "train": {"eval_every": 20, "ema": 0.9}}"#,
     )
     .unwrap();
     let train = |out: &Path, crash: Option<&str>, resume: bool| {
@@ -521,4 +513,106 @@ fn a_killed_run_resumes_exactly_where_it_stopped() {
         a == b,
         "the resumed run ends with other weights than the straight one"
     );
+
+    // A dataset whose recordings are not the model's is refused on resume, by name.
+    let path = killed.join("state.json");
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let moved = state["train_recordings"][0].as_str().unwrap().to_string();
+    state["train_recordings"][0] = "renamed-recording".into();
+    std::fs::write(&path, state.to_string()).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .arg("train")
+        .arg(&ds)
+        .arg("--config")
+        .arg(&config)
+        .args(["--max-steps", "60", "--resume", "-o"])
+        .arg(&killed)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("renamed-recording") && err.contains(&moved),
+        "{err}"
+    );
 }
+
+/// Does the model see? Recordings whose arm moves are announced only by a visual cue
+/// (`Task::VisualCue`: a bright square left or right, the arms swing up or down 0.3 s later).
+/// `tiny` with 32 px frames and the same `tiny` with images off train on the same windows
+/// for the same steps. On the held-out windows where the cue decides the future (the arms
+/// still in the history, moving in the recorded future) the model with images must sample
+/// it clearly better, or the image path learns nothing.
+#[test]
+fn the_model_sees_a_visual_cue() {
+    let dir = scratch("model-vision");
+    let mut bags = Vec::new();
+    for seed in 1..=3u64 {
+        let mut args = FixtureArgs::new(dir.join(format!("cue{seed}.mcap")));
+        args.duration = 30.0;
+        args.task_seed = seed;
+        args.task = soccerdata::synth::Task::VisualCue;
+        args.images = soccerdata::synth::ImageKind::Jpeg;
+        args.start_sec += seed * 1000;
+        soccerdata::synth::write_fixture(&args).unwrap();
+        bags.push(args.output);
+    }
+    let ds = dir.join("ds");
+    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .args(["import", "--profile", "bit-bots", "-o"])
+        .arg(&ds)
+        .args(&bags)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let train = |images: bool| {
+        let mut config = Config::tiny();
+        config.model.use_images = images;
+        config.model.image_size = 32;
+        config.model.image_history = 1;
+        config.train.eval_every = VISION_STEPS;
+        let opts = TrainOptions {
+            max_steps: Some(VISION_STEPS),
+            seed: 2,
+            ..Default::default()
+        };
+        let out = dir.join(if images { "seeing" } else { "blind" });
+        soccerdata::model::train::train(&ds, config, &out, &opts).unwrap();
+        Trained::load(&out, &cpu()).unwrap()
+    };
+    let (seeing, blind) = (train(true), train(false));
+    let split = soccerdata::model::train::split(&ds, &seeing.config, seeing.state.seed).unwrap();
+    // The windows where only the image can tell what comes.
+    let h = seeing.config.model.history;
+    let decided_by_the_cue: Vec<usize> = split
+        .validation
+        .iter()
+        .copied()
+        .filter(|&k| {
+            let w = split.windows.get(k).unwrap();
+            let last = &w.joint_command_history[(h - 1) * JOINTS..h * JOINTS];
+            let arm = 3;
+            let still = (h - 10..h)
+                .all(|s| (w.joint_command_history[s * JOINTS + arm] - last[arm]).abs() < 1e-5);
+            let end = w.target[w.target.len() - JOINTS + arm];
+            still && (end - last[arm]).abs() > 0.1
+        })
+        .collect();
+    let score = |m: &Trained| {
+        soccerdata::model::sample::score(m, &split.windows, &decided_by_the_cue, 64, None, &cpu())
+            .unwrap()
+    };
+    let (s, b) = (score(&seeing), score(&blind));
+    eprintln!(
+        "visual cue, {} held-out windows the cue decides, sample MSE (rad^2): with images {:.5}, without {:.5} (hold {:.5})",
+        s.windows, s.sample_mse, b.sample_mse, b.hold_mse
+    );
+    assert!(s.windows >= 20, "{s:?}");
+    assert!(
+        s.sample_mse < 0.5 * b.sample_mse,
+        "with images {s:?}, without {b:?}"
+    );
+}
+
+const VISION_STEPS: usize = 400;

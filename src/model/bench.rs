@@ -10,7 +10,7 @@ use super::config::Config;
 use super::inputs::Normalization;
 use super::net::SoccerDiffusion;
 use super::schedule::NoiseSchedule;
-use super::train::noise_loss;
+use super::train::diffusion_loss;
 use super::ModelError;
 use crate::joints::JOINTS;
 use crate::recording::GameState;
@@ -100,7 +100,7 @@ pub fn train(
         if i == 1 {
             began = Instant::now();
         }
-        let loss = noise_loss(&net, &norm, &schedule, &b, images, &mut rng, &device);
+        let loss = diffusion_loss(&net, &norm, &schedule, &b, images, &mut rng, &device);
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(1e-4, net, grads);
     }

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::schedule::{Prediction, Weighting};
 use super::ModelError;
 use crate::window::{OrientationRep, Padding, WindowSpec};
 
@@ -51,7 +52,14 @@ pub struct ModelConfig {
     /// What the decoder outputs: `sample` (the trajectory; the noise derived from it) or
     /// `epsilon` (the noise).
     #[serde(default)]
-    pub prediction: super::schedule::Prediction,
+    pub prediction: Prediction,
+    /// How each diffusion step's error is weighted: `plain` (the paper's), `min_snr` or
+    /// `truncated_min_snr` (see `Weighting`).
+    #[serde(default)]
+    pub weighting: Weighting,
+    /// The cap gamma of the min-SNR weightings.
+    #[serde(default = "default_snr_gamma")]
+    pub snr_gamma: f64,
 }
 
 /// The optimisation.
@@ -63,6 +71,10 @@ pub struct TrainConfig {
     pub warmup_steps: usize,
     /// Training stops after this many optimizer steps (`--max-steps` overrides it).
     pub max_steps: usize,
+    /// Or after this many passes over the training windows, when set (and no
+    /// `--max-steps` is given).
+    #[serde(default)]
+    pub epochs: Option<usize>,
     pub weight_decay: f64,
     /// Each parameter's gradient is scaled down to at most this L2 norm (0 = off).
     pub grad_clip: f64,
@@ -120,13 +132,16 @@ impl Config {
                 diffusion_steps: 1000,
                 sample_steps: 30,
                 clip_sample: 1.0,
-                prediction: super::schedule::Prediction::Sample,
+                prediction: Prediction::Sample,
+                weighting: Weighting::TruncatedMinSnr,
+                snr_gamma: 5.0,
             },
             train: TrainConfig {
                 batch_size: 32,
                 lr: 1e-3,
                 warmup_steps: 50,
                 max_steps: 1500,
+                epochs: None,
                 weight_decay: 1e-4,
                 grad_clip: 1.0,
                 ema: None,
@@ -171,14 +186,21 @@ impl Config {
         }
     }
 
-    /// `paper`: the SoccerDiffusion paper's Table 2 (hidden 512, 8 heads, four-layer joint and
-    /// rotation encoders, two-layer image encoder, four-layer decoder, batch 256, lr 1e-4).
+    /// `paper`: the SoccerDiffusion paper's Table 2 (hidden 512, 8 heads, patch 5, axis-angle
+    /// rotation, four-layer history encoders, two-layer image encoder, four-layer decoder,
+    /// batch 256, lr 1e-4, cosine, 300 epochs, noise prediction with the plain MSE), with
+    /// feed-forward = hidden as in SoccerDiffusion's code.
     pub fn paper() -> Config {
         Config {
             base: Some("paper".into()),
             model: ModelConfig {
                 hidden: 512,
                 heads: 8,
+                ff_mult: 1,
+                patch: 5,
+                orientation: OrientationRep::AxisAngle,
+                prediction: Prediction::Epsilon,
+                weighting: Weighting::Plain,
                 joint_layers: 4,
                 command_layers: 4,
                 rotation_layers: 4,
@@ -189,7 +211,7 @@ impl Config {
             train: TrainConfig {
                 batch_size: 256,
                 lr: 1e-4,
-                max_steps: 300_000,
+                epochs: Some(300),
                 ..Config::default_preset().train
             },
         }
@@ -282,6 +304,10 @@ impl ModelConfig {
     }
 }
 
+fn default_snr_gamma() -> f64 {
+    5.0
+}
+
 /// Overlay `patch` onto `base`, object by object.
 fn merge(base: &mut serde_json::Value, patch: serde_json::Value) {
     match (base, patch) {
@@ -319,6 +345,42 @@ mod tests {
             err.contains("no-such-config") && err.contains("tiny"),
             "{err}"
         );
+    }
+
+    /// `paper` against the SoccerDiffusion paper's Table 2 (and its code's feed-forward width).
+    #[test]
+    fn paper_is_the_papers_table_2() {
+        let c = Config::paper();
+        let m = &c.model;
+        assert_eq!((m.hidden, m.heads, m.ff_mult, m.patch), (512, 8, 1, 5));
+        assert_eq!(m.orientation, OrientationRep::AxisAngle);
+        assert_eq!(
+            (m.joint_layers, m.command_layers, m.rotation_layers),
+            (4, 4, 4)
+        );
+        assert_eq!((m.image_layers, m.decoder_layers), (2, 4));
+        assert_eq!((m.history, m.target, m.image_history), (100, 10, 10));
+        assert_eq!((m.diffusion_steps, m.sample_steps), (1000, 30));
+        assert_eq!(m.prediction, Prediction::Epsilon);
+        assert_eq!(m.weighting, Weighting::Plain);
+        assert!(m.use_images && m.image_size == 224);
+        let t = &c.train;
+        assert_eq!((t.batch_size, t.lr, t.epochs), (256, 1e-4, Some(300)));
+    }
+
+    #[test]
+    fn weightings_read_as_named() {
+        let c = Config::from_json(
+            r#"{"base": "tiny", "model": {"prediction": "epsilon", "weighting": "min_snr", "snr_gamma": 3}}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            (c.model.weighting, c.model.snr_gamma),
+            (Weighting::MinSnr, 3.0)
+        );
+        assert_eq!(c.model.prediction, Prediction::Epsilon);
+        let c = Config::from_json(r#"{"base": "tiny", "model": {"weighting": "plain"}}"#).unwrap();
+        assert_eq!(c.model.weighting, Weighting::Plain);
     }
 
     #[test]

@@ -16,7 +16,7 @@ use burn::tensor::Tensor;
 use super::checkpoint::{LossPoint, Trained};
 use super::sample::{ddim_from_latents, mse, one_step};
 use super::schedule::NoiseSchedule;
-use super::train::{fixed_batches, gaussian, learning_rate, smooth, split};
+use super::train::{fixed_batches, gaussian, learning_rate, smooth, stored_split};
 use super::{curve, ModelError};
 use crate::joints::JOINTS;
 use crate::synth::SplitMix;
@@ -87,7 +87,8 @@ pub fn distill(
         .unwrap_or(config.model.sample_steps)
         .max(1);
     let schedule = NoiseSchedule::for_model(&config.model);
-    let data = split(dataset, &config, teacher.state.seed)?;
+    // The teacher's own split, so its held-out recordings stay held out.
+    let data = stored_split(dataset, &config, &teacher.state).or_else(|m| m.keep_the_rest())?;
     let held_out = if data.validation.is_empty() {
         tracing::warn!("one recording only: the held-out comparison uses training windows");
         &data.train

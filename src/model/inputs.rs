@@ -11,7 +11,8 @@ use super::net::{FrameInput, Inputs};
 use super::ModelError;
 use crate::joints::JOINTS;
 use crate::recording::GameState;
-use crate::window::{Batch, Windows};
+use crate::store::dataset::Dataset;
+use crate::window::Batch;
 
 /// ImageNet channel statistics, as torchvision's ResNet expects.
 const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -20,6 +21,11 @@ const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 /// Smallest half-range (radians), so a joint that barely moves in training is not blown up
 /// when it moves later.
 const MIN_HALF_RANGE: f32 = 0.05;
+
+/// Each fitted range is widened by this fraction of its half-range on either side, so the
+/// training data fills [-1/1.1, 1/1.1] and the sampler's clip at 1 still lets the model go
+/// a little past anything it saw.
+pub const MARGIN: f32 = 0.1;
 
 /// A per-dimension affine map, `(x - center) / scale`. Fitted as min-max to [-1, 1], as
 /// Diffusion Policy does, so DDIM can clip its `x0` estimate to [-1, 1] exactly.
@@ -30,7 +36,8 @@ pub struct Stat {
 }
 
 impl Stat {
-    /// The range of the rows of `data` (`dims` values a row) mapped onto [-1, 1].
+    /// The range of the rows of `data` (`dims` values a row) mapped onto [-1, 1], widened
+    /// by [`MARGIN`].
     fn fit(data: &[f32], dims: usize) -> Stat {
         let mut lo = vec![f32::INFINITY; dims];
         let mut hi = vec![f32::NEG_INFINITY; dims];
@@ -42,7 +49,7 @@ impl Stat {
         }
         let center = (0..dims).map(|d| (lo[d] + hi[d]) / 2.0).collect();
         let scale = (0..dims)
-            .map(|d| ((hi[d] - lo[d]) / 2.0).max(MIN_HALF_RANGE))
+            .map(|d| ((hi[d] - lo[d]) / 2.0 * (1.0 + MARGIN)).max(MIN_HALF_RANGE))
             .collect();
         Stat { center, scale }
     }
@@ -94,39 +101,55 @@ impl Normalization {
         }
     }
 
-    /// Fit on up to `max_windows` of `indices` (evenly spread), from their unpadded history rows.
+    /// Fit on every tick of the given recordings of `dataset` (the training split): every
+    /// joint state and command a training window can hold, no subsample that might miss a
+    /// stand-up or a kick. The ranges are widened by [`MARGIN`] on each side.
     pub fn fit(
-        windows: &Windows,
-        indices: &[usize],
-        max_windows: usize,
+        dataset: &Dataset,
+        recordings: &[usize],
+        rotation_dims: usize,
     ) -> Result<Normalization, ModelError> {
-        let dims = windows.spec().orientation.dims();
-        let picked = crate::window::spread(indices, max_windows.max(1));
         let (mut js, mut cs) = (Vec::new(), Vec::new());
-        for k in picked {
-            let w = windows.get(k)?;
-            for (step, &pad) in w.pad.iter().enumerate() {
-                if !pad {
-                    js.extend_from_slice(&w.joint_state[step * JOINTS..(step + 1) * JOINTS]);
-                    cs.extend_from_slice(
-                        &w.joint_command_history[step * JOINTS..(step + 1) * JOINTS],
-                    );
-                }
+        for &r in recordings {
+            let ticks = &dataset.recordings()[r].ticks;
+            for (s, c) in ticks.joint_state.iter().zip(&ticks.joint_command) {
+                js.extend(s.iter().map(|&v| v as f32));
+                cs.extend(c.iter().map(|&v| v as f32));
             }
-            cs.extend_from_slice(&w.target);
         }
         if js.is_empty() {
-            return Err(ModelError::Data(
-                "no unpadded history to fit normalisation on".into(),
-            ));
+            return Err(ModelError::Data(format!(
+                "{}: no ticks in the training recordings to fit normalisation on",
+                dataset.path().display()
+            )));
         }
         Ok(Normalization {
             joint_state: Stat::fit(&js, JOINTS),
             command: Stat::fit(&cs, JOINTS),
             // Every orientation form is bounded and already O(1); its spread on flat ground
             // is tiny, so standardising it would turn a stumble into a 50-sigma input.
-            rotation: Stat::identity(dims),
+            rotation: Stat::identity(rotation_dims),
         })
+    }
+
+    /// The fraction of the commands of `recordings` that normalise beyond `clip` (the
+    /// sampler's `x0` clip): what a model with these statistics can never produce there.
+    /// `None` when there are none or the clip is off.
+    pub fn beyond_clip(&self, dataset: &Dataset, recordings: &[usize], clip: f64) -> Option<f64> {
+        if clip <= 0.0 {
+            return None;
+        }
+        let (mut beyond, mut total) = (0usize, 0usize);
+        for &r in recordings {
+            for c in &dataset.recordings()[r].ticks.joint_command {
+                for (j, &v) in c.iter().enumerate() {
+                    let n = (v as f32 - self.command.center[j]) / self.command.scale[j];
+                    beyond += usize::from(n.abs() as f64 > clip);
+                    total += 1;
+                }
+            }
+        }
+        (total > 0).then(|| beyond as f64 / total as f64)
     }
 
     /// Upload a batch, normalised; `images` decides whether frames are sent.

@@ -11,6 +11,7 @@ pub mod distill;
 pub mod infer;
 pub mod inputs;
 pub mod layers;
+pub mod modes;
 pub mod net;
 pub mod player;
 pub mod plot;

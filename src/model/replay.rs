@@ -29,6 +29,8 @@ pub struct ReplayOptions {
     pub output: Option<PathBuf>,
     /// Stop after this many seconds of the recording.
     pub max_seconds: Option<f64>,
+    /// Simulate every inference as taking this long instead of its measured wall time.
+    pub latency_ms: Option<f64>,
     /// Directories of .msg files for bags without definitions.
     pub msg_paths: Vec<PathBuf>,
     pub progress: bool,
@@ -54,6 +56,9 @@ pub struct ReplayReport {
     pub stale_ticks: usize,
     /// Trajectory points whose time had passed when their trajectory arrived.
     pub dropped_points: usize,
+    /// How many executed ticks took each trajectory point (index 0 = the tick the
+    /// prediction started at): where the delay compensation lands.
+    pub executed_points: Vec<usize>,
 }
 
 impl std::fmt::Display for ReplayReport {
@@ -131,6 +136,7 @@ pub fn replay(
     let (mut sq, mut hold_sq, mut executed, mut stale) = (0.0, 0.0, 0usize, 0usize);
     let mut out_times = Vec::new();
     let mut out_commands = Vec::new();
+    let mut executed_points = vec![0usize; m.target];
     for i in 0..n {
         let now = tk.time_ns[i];
         player.clock().set(now);
@@ -151,6 +157,9 @@ pub fn replay(
             }
             executed += 1;
             stale += e.stale as usize;
+            if let Some(c) = executed_points.get_mut(e.index) {
+                *c += 1;
+            }
             out_times.push(now);
             out_commands.push(e.command.map(|v| v as f64));
         }
@@ -175,7 +184,9 @@ pub fn replay(
         if i > 0 && now >= busy_until {
             let began = Instant::now();
             let flat = engine.infer();
-            let ms = began.elapsed().as_secs_f64() * 1e3;
+            let ms = opts
+                .latency_ms
+                .unwrap_or_else(|| began.elapsed().as_secs_f64() * 1e3);
             latencies.push(ms);
             let ready = now + (ms * 1e6) as i64;
             busy_until = ready;
@@ -205,5 +216,6 @@ pub fn replay(
         hold_mse: hold_sq / c,
         stale_ticks: stale,
         dropped_points: player.dropped,
+        executed_points,
     })
 }

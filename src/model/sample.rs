@@ -10,7 +10,7 @@ use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::joints::JOINTS;
 use crate::synth::SplitMix;
-use crate::window::{Batch, Windows};
+use crate::window::{Batch, Window, Windows};
 
 /// Deterministic DDIM with `steps` steps from `noise` (`[B, F, 20]`, normalised units), on
 /// latents encoded once (distillation shares them between teacher and student).
@@ -71,6 +71,19 @@ impl Trained {
         let latents = self.net.encode(&inputs);
         let x = self.denoise(&schedule, latents.as_ref(), noise, self.steps_for(steps));
         self.radians(x)
+    }
+
+    /// `n` samples of one window, each from its own noise: `[n * F * 20]` radians.
+    pub fn samples_of(
+        &self,
+        window: &Window,
+        n: usize,
+        steps: Option<usize>,
+        seed: u64,
+        device: &Device,
+    ) -> Vec<f32> {
+        let copies = vec![window.clone(); n.max(1)];
+        self.sample_batch(&Batch::stack(&copies), steps, seed, device)
     }
 
     /// The model's way from noise to a trajectory: one pass for a student, `steps` DDIM steps

@@ -15,20 +15,59 @@ pub struct NoiseSchedule {
     pub clip: Option<f64>,
     /// What the decoder's output is (see [`Prediction`]).
     pub prediction: Prediction,
+    /// How each diffusion step's error counts in the loss (see [`Weighting`]).
+    pub weighting: Weighting,
+    /// The cap of the min-SNR weightings.
+    pub snr_gamma: f64,
 }
 
-/// How the decoder's output is read. Either way training minimises the MSE on the noise.
+/// How the decoder's output is read, and so what training regresses it on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Prediction {
-    /// The output is the noise itself.
-    Epsilon,
-    /// The output is the clean trajectory `x0`, and the noise is derived from it,
-    /// `(x_t - sqrt(ab) x0) / sqrt(1 - ab)`. Near pure noise an epsilon network can express
-    /// the trajectory only through a ~0.07-sized part of its output, which the first DDIM
-    /// steps then divide by ~0.07; reading the output as `x0` removes that amplification.
+    /// The output is the noise itself (the paper's objective: MSE on the noise).
     #[default]
+    Epsilon,
+    /// The output is the clean trajectory `x0` (MSE on `x0`); the sampler derives the noise
+    /// from it, `(x_t - sqrt(ab) x0) / sqrt(1 - ab)`.
     Sample,
+}
+
+/// Per-step weights of the loss, as functions of the signal-to-noise ratio
+/// `SNR(t) = ab / (1 - ab)`. Since `|eps_hat - eps|^2 = SNR |x0_hat - x0|^2`, a weighting is
+/// written for each prediction so that both name the same objective.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Weighting {
+    /// Unweighted MSE on what the network predicts (the noise or `x0`): DDPM's "simple" loss.
+    #[default]
+    Plain,
+    /// Min-SNR-gamma (Hang et al. 2023): `min(SNR, gamma) / SNR` on the noise,
+    /// `min(SNR, gamma)` on `x0`. Low-noise steps stop dominating; high-noise ones count less.
+    MinSnr,
+    /// Min-SNR-gamma with the truncated-SNR floor of progressive distillation (Salimans & Ho
+    /// 2022): `clamp(SNR, 1, gamma)` on `x0` (`clamp(SNR, 1, gamma) / SNR` on the noise), so
+    /// the high-noise steps, where a sample commits to a mode, keep weight 1 on `x0`.
+    TruncatedMinSnr,
+}
+
+impl Weighting {
+    /// The loss weight of a step with signal-to-noise ratio `snr` under `prediction`, with
+    /// the min-SNR cap `gamma`.
+    pub fn weight(self, prediction: Prediction, snr: f64, gamma: f64) -> f64 {
+        // Each rule as a weight on the x0 error; on the noise error it is divided by SNR.
+        let on_x0 = match self {
+            Weighting::Plain => {
+                return 1.0;
+            }
+            Weighting::MinSnr => snr.min(gamma),
+            Weighting::TruncatedMinSnr => snr.clamp(1.0, gamma.max(1.0)),
+        };
+        match prediction {
+            Prediction::Sample => on_x0,
+            Prediction::Epsilon => on_x0 / snr.max(f64::MIN_POSITIVE),
+        }
+    }
 }
 
 impl NoiseSchedule {
@@ -53,6 +92,8 @@ impl NoiseSchedule {
             alphas_cumprod,
             clip: None,
             prediction: Prediction::Epsilon,
+            weighting: Weighting::Plain,
+            snr_gamma: 5.0,
         }
     }
 
@@ -61,7 +102,15 @@ impl NoiseSchedule {
         let mut s = NoiseSchedule::squared_cosine(m.diffusion_steps);
         s.clip = (m.clip_sample > 0.0).then_some(m.clip_sample);
         s.prediction = m.prediction;
+        s.weighting = m.weighting;
+        s.snr_gamma = m.snr_gamma;
         s
+    }
+
+    /// The signal-to-noise ratio `ab / (1 - ab)` at step `t`.
+    pub fn snr(&self, t: usize) -> f64 {
+        let ab = self.alphas_cumprod[t];
+        ab / (1.0 - ab)
     }
 
     /// The predicted noise, from the decoder's `output` for `x_t` at steps `t`.
@@ -176,14 +225,85 @@ mod tests {
         assert!((0..1000).all(|t| s.beta(t) > 0.0 && s.beta(t) <= 0.999 + 1e-12));
     }
 
+    /// Without the beta clip, the cumulative product telescopes to the closed form
+    /// `f((t + 1) / T) / f(0)`, `f(s) = cos^2((s + 0.008) / 1.008 * pi / 2)`; the clip at
+    /// 0.999 touches only the last step.
     #[test]
-    fn ddim_timesteps_are_leading_spaced() {
+    fn alpha_bar_is_the_squared_cosine_closed_form() {
         let s = NoiseSchedule::squared_cosine(1000);
-        let ts = s.ddim_timesteps(30);
-        assert_eq!(ts.len(), 30);
-        assert_eq!((ts[0], ts[1], ts[29]), (957, 924, 0));
-        assert!(ts.windows(2).all(|w| w[1] < w[0]));
+        let f = |x: f64| {
+            ((x + 0.008) / 1.008 * std::f64::consts::FRAC_PI_2)
+                .cos()
+                .powi(2)
+        };
+        for t in [0usize, 1, 100, 500, 900, 957, 990, 998] {
+            let want = f((t + 1) as f64 / 1000.0) / f(0.0);
+            let got = s.alphas_cumprod[t];
+            assert!(
+                (got - want).abs() <= 1e-12 * want.max(1e-3),
+                "t {t}: {got} vs {want}"
+            );
+        }
+        // Values printed by an independent evaluation of the same closed form (Python).
+        assert!((s.alphas_cumprod[500] - 0.4922851724488026).abs() < 1e-12);
+        assert!((s.alphas_cumprod[957] - 0.004278234189190182).abs() < 1e-14);
+        assert!(
+            (s.beta(999) - 0.999).abs() < 1e-12,
+            "the last beta is clipped"
+        );
+    }
+
+    /// diffusers' DDIMScheduler, `timestep_spacing="leading"`, 30 of 1000 steps:
+    /// `(arange(30) * (1000 // 30))[::-1]`.
+    #[test]
+    fn ddim_timesteps_are_diffusers_leading_list() {
+        let s = NoiseSchedule::squared_cosine(1000);
+        let published = [
+            957, 924, 891, 858, 825, 792, 759, 726, 693, 660, 627, 594, 561, 528, 495, 462, 429,
+            396, 363, 330, 297, 264, 231, 198, 165, 132, 99, 66, 33, 0,
+        ];
+        assert_eq!(s.ddim_timesteps(30), published);
         assert_eq!(s.ddim_timesteps(1), vec![0]);
         assert_eq!(s.ddim_timesteps(5000).len(), 1000);
+    }
+
+    /// One step from 957 to 924 for a fixed model output, against values computed by hand
+    /// (in Python, from the closed-form alpha-bar): with and without the `x0` clip.
+    #[test]
+    fn one_ddim_step_matches_hand_computed_values() {
+        let d = crate::model::cpu();
+        let one = |v: f32| Tensor::<3>::from_data(TensorData::new(vec![v], [1, 1, 1]), &d);
+        let value = |t: Tensor<3>| t.into_data().try_to_vec::<f32>().unwrap()[0] as f64;
+        let mut s = NoiseSchedule::squared_cosine(1000);
+        let free = value(s.ddim_step(one(0.3), one(-0.2), 957, Some(924)));
+        assert!((free - 0.692063191920955).abs() < 1e-5, "{free}");
+        s.clip = Some(1.0);
+        let clipped = value(s.ddim_step(one(0.3), one(-0.2), 957, Some(924)));
+        assert!((clipped - 0.3501090262179844).abs() < 1e-5, "{clipped}");
+        // The last step lands on the (clipped) x0 estimate itself.
+        let last = value(s.ddim_step(one(0.3), one(-0.2), 957, None));
+        assert!((last - 1.0).abs() < 1e-5, "{last}");
+    }
+
+    #[test]
+    fn weightings_agree_between_noise_and_x0() {
+        let (e, x) = (Prediction::Epsilon, Prediction::Sample);
+        for snr in [1e-4, 0.3, 1.0, 4.0, 50.0] {
+            assert_eq!(Weighting::Plain.weight(e, snr, 5.0), 1.0);
+            assert_eq!(Weighting::Plain.weight(x, snr, 5.0), 1.0);
+            // The same objective either way: w_eps * |eps err|^2 = w_x0 * |x0 err|^2.
+            for w in [Weighting::MinSnr, Weighting::TruncatedMinSnr] {
+                let (we, wx) = (w.weight(e, snr, 5.0), w.weight(x, snr, 5.0));
+                assert!(
+                    (we * snr - wx).abs() < 1e-12 * wx.max(1.0),
+                    "{w:?} at {snr}"
+                );
+            }
+        }
+        // Min-SNR-5 on the noise is 1 wherever SNR <= 5, never 1/SNR.
+        assert_eq!(Weighting::MinSnr.weight(e, 1e-4, 5.0), 1.0);
+        assert!((Weighting::MinSnr.weight(e, 50.0, 5.0) - 0.1).abs() < 1e-12);
+        assert_eq!(Weighting::TruncatedMinSnr.weight(x, 1e-4, 5.0), 1.0);
+        assert_eq!(Weighting::TruncatedMinSnr.weight(x, 50.0, 5.0), 5.0);
     }
 }

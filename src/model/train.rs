@@ -1,5 +1,5 @@
 //! DDPM training: AdamW, linear warm-up then cosine learning rate, per-parameter gradient
-//! clipping, optional EMA, validation noise-MSE on held-out recordings, checkpoints that
+//! clipping, optional EMA with warm-up, validation loss on held-out recordings, checkpoints that
 //! `--resume` continues from exactly (batch order and noise are functions of seed and step).
 
 use std::any::Any;
@@ -17,7 +17,8 @@ use super::checkpoint::{load_image_weights, LossPoint, ModelState, Trained, OPTI
 use super::config::Config;
 use super::inputs::{tensor3, Normalization};
 use super::net::SoccerDiffusion;
-use super::schedule::NoiseSchedule;
+use super::sample::SampleScore;
+use super::schedule::{NoiseSchedule, Prediction, Weighting};
 use super::{curve, ModelError};
 use crate::joints::JOINTS;
 use crate::store::dataset::Dataset;
@@ -25,12 +26,9 @@ use crate::store::write_atomic;
 use crate::synth::SplitMix;
 use crate::window::{shuffle, spread, Batch, Windows};
 
-/// Windows sampled to fit the normalisation statistics.
-const NORM_WINDOWS: usize = 4096;
-
 #[derive(Debug, Clone, Default)]
 pub struct TrainOptions {
-    /// Overrides the config's `max_steps`.
+    /// Overrides the config's `max_steps` and `epochs`.
     pub max_steps: Option<usize>,
     pub seed: u64,
     /// Continue from the checkpoint in the output directory.
@@ -46,11 +44,17 @@ pub struct TrainReport {
     pub steps: usize,
     pub train_windows: usize,
     pub validation_windows: usize,
-    /// Validation noise-MSE before the first step and after the last.
+    /// Validation loss (the training objective) before the first step and after the last.
     pub first_validation: Option<f64>,
     pub last_validation: Option<f64>,
     pub last_train: f64,
     pub windows_per_s: f64,
+    /// Sampled trajectories (the saved model's own sampler) against the recorded futures of
+    /// held-out windows, beside the zero-order hold.
+    pub held_out: Option<SampleScore>,
+    /// Fraction of the held-out recordings' commands that normalise beyond the sampler's
+    /// clip: values the model can never produce there.
+    pub held_out_beyond_clip: Option<f64>,
 }
 
 impl std::fmt::Display for TrainReport {
@@ -58,14 +62,32 @@ impl std::fmt::Display for TrainReport {
         let v = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.4}"));
         write!(
             f,
-            "{} steps on {} windows ({} held out): validation noise-MSE {} -> {}, {:.0} windows/s",
+            "{} steps on {} windows ({} held out): validation loss {} -> {}, {:.0} windows/s",
             self.steps,
             self.train_windows,
             self.validation_windows,
             v(self.first_validation),
             v(self.last_validation),
             self.windows_per_s
-        )
+        )?;
+        if let Some(s) = &self.held_out {
+            write!(
+                f,
+                "; held-out sample MSE {:.5} rad^2, zero-order hold {:.5} (ratio {:.3}) on {} windows",
+                s.sample_mse,
+                s.hold_mse,
+                s.sample_mse / s.hold_mse.max(1e-12),
+                s.windows
+            )?;
+        }
+        if let Some(b) = self.held_out_beyond_clip {
+            write!(
+                f,
+                "; {:.3}% of held-out commands beyond the clip",
+                100.0 * b
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -110,8 +132,9 @@ pub fn gaussian(rng: &mut SplitMix, shape: [usize; 3], device: &Device) -> Tenso
     tensor3(v, shape, device)
 }
 
-/// The denoising loss of one batch: MSE between the predicted and the true noise.
-pub fn noise_loss(
+/// The denoising loss of one batch: the network's output against what it predicts (the
+/// noise, or the clean trajectory), per sample weighted by the schedule's [`Weighting`].
+pub fn diffusion_loss(
     net: &SoccerDiffusion,
     norm: &Normalization,
     schedule: &NoiseSchedule,
@@ -124,36 +147,33 @@ pub fn noise_loss(
     let x0 = norm.target(batch, device);
     let [b, f, _] = x0.dims();
     let (t, noise) = draw_noise(rng, b, f, schedule.steps(), device);
-    let xt = schedule.add_noise(x0, noise.clone(), &t);
-    let pred = schedule.noise_from_output(xt.clone(), net.forward(&inputs, xt, &t), &t);
-    let per_sample = (pred - noise)
+    let xt = schedule.add_noise(x0.clone(), noise.clone(), &t);
+    let output = net.forward(&inputs, xt, &t);
+    let truth = match schedule.prediction {
+        Prediction::Epsilon => noise,
+        Prediction::Sample => x0,
+    };
+    let per_sample = (output - truth)
         .powi_scalar(2)
         .mean_dim(2)
         .mean_dim(1)
         .reshape([b]);
-    let w = min_snr_weights(schedule, &t, device);
-    (per_sample * w).mean()
-}
-
-/// Min-SNR-5 loss weights (Hang et al. 2023) for noise prediction: `min(SNR, 5) / SNR`.
-/// Steps with little noise, where the noise is hard to tell and the sample barely depends
-/// on it, stop dominating the gradient; training then learns to use the conditioning
-/// several times faster.
-fn min_snr_weights(schedule: &NoiseSchedule, t: &[usize], device: &Device) -> Tensor<1> {
-    const GAMMA: f64 = 5.0;
+    if schedule.weighting == Weighting::Plain {
+        return per_sample.mean();
+    }
     let w: Vec<f32> = t
         .iter()
         .map(|&t| {
-            let ab = schedule.alphas_cumprod[t];
-            let snr = ab / (1.0 - ab);
-            (snr.clamp(1.0, GAMMA) / snr) as f32
+            schedule
+                .weighting
+                .weight(schedule.prediction, schedule.snr(t), schedule.snr_gamma) as f32
         })
         .collect();
-    let n = w.len();
-    Tensor::from_data(burn::tensor::TensorData::new(w, [n]), device)
+    let w = Tensor::from_data(burn::tensor::TensorData::new(w, [b]), device);
+    (per_sample * w).mean()
 }
 
-/// Mean noise-MSE over fixed validation batches with fixed noise (comparable across steps).
+/// Mean loss over fixed validation batches with fixed noise (comparable across steps).
 pub fn validation_loss(
     net: &SoccerDiffusion,
     norm: &Normalization,
@@ -169,7 +189,7 @@ pub fn validation_loss(
     let total: f64 = batches
         .iter()
         .map(|b| {
-            let l = noise_loss(net, norm, schedule, b, images, &mut rng, device);
+            let l = diffusion_loss(net, norm, schedule, b, images, &mut rng, device);
             l.into_scalar::<f32>() as f64
         })
         .sum();
@@ -198,32 +218,156 @@ pub struct Split {
     pub validation_recordings: Vec<String>,
 }
 
-/// Open `dataset` with the windows `config` needs and split it by recording.
+/// Open `dataset` with the windows `config` needs and split it by recording, by a hash of
+/// their names (a fresh run).
 pub fn split(dataset: &Path, config: &Config, seed: u64) -> Result<Split, ModelError> {
-    let ds = Arc::new(Dataset::open(dataset)?);
-    let windows = Arc::new(Windows::new(ds, config.window_spec())?);
+    let windows = open_windows(dataset, config)?;
     let (tr, va) = windows.split(config.train.validation, seed);
-    let names = |r: &[usize]| -> Vec<String> {
-        r.iter()
-            .map(|&i| windows.dataset().recordings()[i].meta.name.clone())
+    Split::new(dataset, windows, tr, va)
+}
+
+/// The split a model was trained with, by the recording names its state stored, on
+/// `dataset`. `Err` names the stored recordings the dataset lacks and the dataset's
+/// recordings the model has never seen (either would move windows across the split).
+pub fn stored_split(
+    dataset: &Path,
+    config: &Config,
+    state: &ModelState,
+) -> Result<Split, SplitMismatch> {
+    let windows = open_windows(dataset, config).map_err(SplitMismatch::Other)?;
+    let ds = windows.dataset();
+    let find = |names: &[String], missing: &mut Vec<String>| -> Vec<usize> {
+        names
+            .iter()
+            .filter_map(|n| {
+                let i = ds.find(n);
+                if i.is_none() {
+                    missing.push(n.clone());
+                }
+                i
+            })
             .collect()
     };
-    let (train_recordings, validation_recordings) = (names(&tr), names(&va));
-    let train = windows.of_recordings(&tr);
-    let validation = windows.of_recordings(&va);
-    if train.is_empty() {
-        return Err(ModelError::Data(format!(
-            "{}: no training windows (recordings shorter than history + target?)",
-            dataset.display()
-        )));
+    let mut missing = Vec::new();
+    let tr = find(&state.train_recordings, &mut missing);
+    let va = find(&state.validation_recordings, &mut missing);
+    let unseen: Vec<String> = ds
+        .recordings()
+        .iter()
+        .map(|r| r.meta.name.clone())
+        .filter(|n| !state.train_recordings.contains(n) && !state.validation_recordings.contains(n))
+        .collect();
+    let split = Split::new(dataset, windows, tr, va);
+    if missing.is_empty() && unseen.is_empty() {
+        return split.map_err(SplitMismatch::Other);
     }
-    Ok(Split {
-        windows,
-        train,
-        validation,
-        train_recordings,
-        validation_recordings,
-    })
+    let changes = mismatch_text(dataset, &missing, &unseen);
+    match split {
+        Ok(split) => Err(SplitMismatch::Differs {
+            changes,
+            split: Box::new(split),
+        }),
+        Err(e) => Err(SplitMismatch::Other(ModelError::Data(format!(
+            "{changes}; {e}"
+        )))),
+    }
+}
+
+/// "DATASET: lacks recordings ...; has recordings ...".
+fn mismatch_text(dataset: &Path, missing: &[String], unseen: &[String]) -> String {
+    let mut parts = Vec::new();
+    if !missing.is_empty() {
+        parts.push(format!(
+            "lacks recordings the model was trained or validated on: {}",
+            missing.join(", ")
+        ));
+    }
+    if !unseen.is_empty() {
+        parts.push(format!(
+            "has recordings outside the model's split: {}",
+            unseen.join(", ")
+        ));
+    }
+    format!("{}: {}", dataset.display(), parts.join("; "))
+}
+
+/// Why [`stored_split`] could not reproduce a model's split.
+pub enum SplitMismatch {
+    /// The dataset's recordings are not the model's (`changes` names them); `split` is what
+    /// is left of the stored split.
+    Differs {
+        changes: String,
+        split: Box<Split>,
+    },
+    Other(ModelError),
+}
+
+impl SplitMismatch {
+    /// Go on with what is left of the stored split, warning what changed.
+    pub fn keep_the_rest(self) -> Result<Split, ModelError> {
+        match self {
+            SplitMismatch::Differs { changes, split } => {
+                tracing::warn!("{changes}; going on with the model's recordings that are left");
+                Ok(*split)
+            }
+            SplitMismatch::Other(e) => Err(e),
+        }
+    }
+}
+
+impl From<SplitMismatch> for ModelError {
+    fn from(m: SplitMismatch) -> ModelError {
+        match m {
+            SplitMismatch::Differs { changes, .. } => ModelError::Data(format!(
+                "{changes}: resuming would move windows across the train/validation split"
+            )),
+            SplitMismatch::Other(e) => e,
+        }
+    }
+}
+
+fn open_windows(dataset: &Path, config: &Config) -> Result<Arc<Windows>, ModelError> {
+    let ds = Arc::new(Dataset::open(dataset)?);
+    Ok(Arc::new(Windows::new(ds, config.window_spec())?))
+}
+
+impl Split {
+    fn new(
+        dataset: &Path,
+        windows: Arc<Windows>,
+        tr: Vec<usize>,
+        va: Vec<usize>,
+    ) -> Result<Split, ModelError> {
+        let names = |r: &[usize]| -> Vec<String> {
+            r.iter()
+                .map(|&i| windows.dataset().recordings()[i].meta.name.clone())
+                .collect()
+        };
+        let (train_recordings, validation_recordings) = (names(&tr), names(&va));
+        let train = windows.of_recordings(&tr);
+        let validation = windows.of_recordings(&va);
+        if train.is_empty() {
+            return Err(ModelError::Data(format!(
+                "{}: no training windows (recordings shorter than history + target?)",
+                dataset.display()
+            )));
+        }
+        Ok(Split {
+            windows,
+            train,
+            validation,
+            train_recordings,
+            validation_recordings,
+        })
+    }
+
+    /// Indices of the recordings named in `names`.
+    pub fn recordings(&self, names: &[String]) -> Vec<usize> {
+        names
+            .iter()
+            .filter_map(|n| self.windows.dataset().find(n))
+            .collect()
+    }
 }
 
 /// Train a model on `dataset` into `out` (a model directory).
@@ -235,6 +379,7 @@ pub fn train(
 ) -> Result<TrainReport, ModelError> {
     if let Some(m) = opts.max_steps {
         config.train.max_steps = m;
+        config.train.epochs = None;
     }
     let device = super::cpu().autodiff();
     std::fs::create_dir_all(out).map_err(|e| ModelError::io(out, e))?;
@@ -242,6 +387,7 @@ pub fn train(
     let mut trained = if resume {
         let mut t = Trained::load(out, &device)?;
         t.config.train.max_steps = config.train.max_steps;
+        t.config.train.epochs = config.train.epochs;
         // The training weights with their parameter ids, which the optimizer state is
         // keyed by (safetensors keeps names, not ids).
         t.net = load_module(
@@ -265,7 +411,12 @@ pub fn train(
     };
     let config = trained.config.clone();
     let seed = trained.state.seed;
-    let split = split(dataset, &config, seed)?;
+    // A resumed run trains on the recordings it started with, or refuses.
+    let split = if resume {
+        stored_split(dataset, &config, &trained.state)?
+    } else {
+        split(dataset, &config, seed)?
+    };
     if split.validation.is_empty() {
         tracing::warn!(
             "{}: one recording only, so no validation split: validation loss is not reported",
@@ -273,10 +424,12 @@ pub fn train(
         );
     }
     if !resume {
-        let mut spec = config.window_spec();
-        spec.images = false;
-        let plain = Windows::new(split.windows.dataset_arc(), spec)?;
-        trained.norm = Normalization::fit(&plain, &split.train, NORM_WINDOWS)?;
+        let recordings = split.recordings(&split.train_recordings);
+        trained.norm = Normalization::fit(
+            split.windows.dataset(),
+            &recordings,
+            config.model.orientation.dims(),
+        )?;
         trained.state.train_recordings = split.train_recordings.clone();
         trained.state.validation_recordings = split.validation_recordings.clone();
     }
@@ -327,8 +480,8 @@ pub fn train(
         )
     };
     let start = trained.state.step;
-    let total = tc.max_steps;
     let per_epoch = split.train.len().div_ceil(tc.batch_size.max(1));
+    let total = tc.epochs.map_or(tc.max_steps, |e| e * per_epoch);
     let bar = super::progress(opts.progress, total as u64, "train", "steps");
     bar.set_position(start as u64);
     let began = Instant::now();
@@ -348,7 +501,10 @@ pub fn train(
             }
             let batch = batch?;
             let mut rng = SplitMix(seed ^ (step as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
-            let loss = noise_loss(
+            // Dropout draws from the backend's RNG: seeded per step, a resumed run draws
+            // the same masks as an uninterrupted one.
+            device.seed(seed ^ (step as u64 + 1).wrapping_mul(0x94D0_49BB_1331_11EB));
+            let loss = diffusion_loss(
                 &net,
                 &trained.norm,
                 &schedule,
@@ -367,7 +523,7 @@ pub fn train(
             let lr = learning_rate(tc.lr, tc.warmup_steps, total, step);
             net = optim.step(lr, net, grads);
             if let (Some(decay), Some(e)) = (tc.ema, ema.take()) {
-                ema = Some(ema_update(e, &net, decay));
+                ema = Some(ema_update(e, &net, ema_decay(decay, step)));
             }
             step += 1;
             crate::faults::point("train-step");
@@ -416,7 +572,28 @@ pub fn train(
         checkpoint(&trained, &optim, out)?;
     }
     bar.finish_and_clear();
+    let (held_out, held_out_beyond_clip) = if split.validation.is_empty() {
+        (None, None)
+    } else {
+        let score = super::sample::score(
+            &trained,
+            &split.windows,
+            &split.validation,
+            SCORE_WINDOWS,
+            None,
+            &inner,
+        )?;
+        let recordings = split.recordings(&split.validation_recordings);
+        let beyond = trained.norm.beyond_clip(
+            split.windows.dataset(),
+            &recordings,
+            config.model.clip_sample,
+        );
+        (Some(score), beyond)
+    };
     Ok(TrainReport {
+        held_out,
+        held_out_beyond_clip,
         steps: step,
         train_windows: split.train.len(),
         validation_windows: split.validation.len(),
@@ -426,6 +603,9 @@ pub fn train(
         windows_per_s: seen as f64 / began.elapsed().as_secs_f64().max(1e-9),
     })
 }
+
+/// Held-out windows the finished model samples for its report.
+const SCORE_WINDOWS: usize = 256;
 
 /// The training weights in burn's own format, which keeps parameter ids.
 const TRAIN_WEIGHTS: &str = "train.bpk";
@@ -457,7 +637,7 @@ fn checkpoint(trained: &Trained, optim: &ModuleOptimizer, out: &Path) -> Result<
         .into_bytes()
         .map_err(|e| ModelError::checkpoint(&path, e))?;
     write_atomic(&path, &bytes).map_err(|e| ModelError::checkpoint(&path, e))?;
-    let svg = curve::svg(&trained.state.losses, "noise-prediction MSE");
+    let svg = curve::svg(&trained.state.losses, "denoising loss");
     let path = out.join("loss.svg");
     write_atomic(&path, svg.as_bytes()).map_err(|e| ModelError::checkpoint(&path, e))?;
     trained.save(out)
@@ -492,6 +672,18 @@ impl ModuleMapper for Blend {
     }
 }
 
+/// The EMA decay for optimizer step `step` (0-based): diffusers' warm-up
+/// `min(decay, (1 + step) / (10 + step))`, and 0 at the first step, so the average starts at
+/// the first trained weights instead of carrying the random initialisation for thousands of
+/// steps.
+pub fn ema_decay(decay: f64, step: usize) -> f64 {
+    if step == 0 {
+        return 0.0;
+    }
+    let s = step as f64;
+    decay.min((1.0 + s) / (10.0 + s))
+}
+
 /// One EMA update of `ema` towards `net`.
 pub fn ema_update(ema: SoccerDiffusion, net: &SoccerDiffusion, decay: f64) -> SoccerDiffusion {
     let mut collect = Collect(HashMap::new());
@@ -522,6 +714,19 @@ mod tests {
         for (b, o) in w(&blended).iter().zip(w(&net)) {
             assert!((b - (o + 0.25)).abs() < 1e-6, "{b} vs {o} + 0.25");
         }
+    }
+
+    #[test]
+    fn ema_warms_up_as_diffusers_does() {
+        assert_eq!(ema_decay(0.999, 0), 0.0);
+        assert!((ema_decay(0.999, 1) - 2.0 / 11.0).abs() < 1e-12);
+        assert!((ema_decay(0.999, 90) - 91.0 / 100.0).abs() < 1e-12);
+        assert_eq!(ema_decay(0.999, 1_000_000), 0.999);
+        // The first step's weights keep the product of the later decays: ~3.5e-21 after
+        // 1000 steps with the warm-up, where a flat 0.999 would leave 37% (of the random
+        // initialisation, without the zero first decay).
+        let first_share: f64 = (1..1000).map(|s| ema_decay(0.999, s)).product();
+        assert!(first_share < 1e-20, "{first_share}");
     }
 
     #[test]

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{DecodePlan, MsgLibrary, Value};
 use crate::joints::{HEAD_JOINTS, JOINTS};
-pub use motion::{quaternion_from_roll_pitch, Motion, SplitMix};
+pub use motion::{quaternion_from_roll_pitch, Motion, SplitMix, Task};
 
 /// Image width and height of the Bit-Bots Basler camera with binning 4.
 pub const RAW_WIDTH: u32 = 512;
@@ -117,6 +117,16 @@ pub struct FixtureArgs {
     /// Seconds of each standing-still phase (commands constant).
     #[arg(long, default_value_t = motion::STAND_S)]
     pub stand_s: f64,
+    /// What the robot does (and the camera shows).
+    #[arg(long, value_enum, default_value_t = Task::Walk)]
+    pub task: Task,
+    /// Under `--task gestures`, the probability that a gesture goes up.
+    #[arg(long, default_value_t = 0.5)]
+    pub gesture_up: f64,
+    /// Seeds the task's random draws (cue sides, gesture directions) apart from `--seed`,
+    /// which shapes the robot: one robot, other draws.
+    #[arg(long, default_value_t = 0)]
+    pub task_seed: u64,
     /// Recording start, seconds since the epoch.
     #[arg(long, default_value_t = 1_721_483_360)]
     pub start_sec: u64,
@@ -311,7 +321,10 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         }
     }
 
-    let motion = Motion::with_phases(args.seed, args.walk_s, args.stand_s);
+    let motion = Motion::with_phases(args.seed, args.walk_s, args.stand_s)
+        .with_task(args.task)
+        .with_up_share(args.gesture_up)
+        .with_draws(args.task_seed);
     let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
     let mut frame = Vec::new();
     let mut payload_buf = Vec::new();
@@ -541,7 +554,10 @@ fn encode_event(
             )])
         }
         Stream::Camera => {
-            paint_frame(e.k, frame);
+            match args.task {
+                Task::Walk | Task::Gestures => paint_frame(e.k, frame),
+                Task::VisualCue => paint_cue(motion.cue_at(t).1, frame),
+            }
             if args.images == ImageKind::Jpeg {
                 jpeg.clear();
                 let rgb: Vec<u8> = frame
@@ -609,6 +625,19 @@ pub fn game_state_at(t: f64) -> (u64, bool) {
     };
     let penalized = (20.0..25.0).contains(&(t % 60.0));
     (state, penalized)
+}
+
+/// Paints the visual cue (bgr8, 512x384): a dark frame with a bright square in its left or
+/// right half.
+pub fn paint_cue(left: bool, out: &mut Vec<u8>) {
+    let (w, h) = (RAW_WIDTH as usize, RAW_HEIGHT as usize);
+    out.clear();
+    out.resize(w * h * 3, 30);
+    let side = h / 2;
+    let x0 = if left { w / 4 } else { 3 * w / 4 } - side / 2;
+    for y in (h - side) / 2..(h + side) / 2 {
+        out[(y * w + x0) * 3..(y * w + x0 + side) * 3].fill(240);
+    }
 }
 
 /// Paints frame `k` (bgr8, 512x384): gradients that move, so frames differ and compress.

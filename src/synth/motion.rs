@@ -7,12 +7,50 @@ use crate::joints::JOINTS;
 pub const WALK_S: f64 = 4.0;
 pub const STAND_S: f64 = 3.0;
 
+/// What the synthetic robot does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Task {
+    /// Walks and stands in alternating phases.
+    #[default]
+    Walk,
+    /// Stands still; every [`CUE_PERIOD_S`] a bright blob appears in the left or the right
+    /// half of the camera image (at random) and [`CUE_LEAD_S`] later the arms swing up to
+    /// +[`CUE_ARMS_RAD`] (left) or down to -[`CUE_ARMS_RAD`] (right) and back within
+    /// [`CUE_MOVE_S`]: which way is in the image alone, so a model can only predict it by
+    /// seeing.
+    VisualCue,
+    /// Stands still for [`GESTURE_STILL_S`], then the arms make a [`GESTURE_S`] gesture up
+    /// (to +[`CUE_ARMS_RAD`] and back) or down, drawn at random with the motion's
+    /// `up_share` for every cycle and shown nowhere: one history, two futures, each as often
+    /// as its probability. No image tells which comes.
+    Gestures,
+}
+
+/// Seconds of stillness before each gesture, and of the gesture.
+pub const GESTURE_STILL_S: f64 = 1.0;
+pub const GESTURE_S: f64 = 1.0;
+
+/// Seconds between cues, between the cue and the arms' move, and of the move.
+pub const CUE_PERIOD_S: f64 = 0.6;
+pub const CUE_LEAD_S: f64 = 0.3;
+pub const CUE_MOVE_S: f64 = 0.3;
+/// Where the arms go on a cue (radians from their base).
+pub const CUE_ARMS_RAD: f64 = 0.5;
+/// The arm joints (shoulders and elbows) in canonical order.
+pub const ARM_JOINTS: std::ops::Range<usize> = 2..8;
+
 /// A deterministic robot whose signals are functions of time (seconds since start).
 #[derive(Debug, Clone)]
 pub struct Motion {
     /// Seconds of each walking phase and each standing phase.
     pub walk_s: f64,
     pub stand_s: f64,
+    pub task: Task,
+    /// Under [`Task::Gestures`], the probability of a gesture going up.
+    pub up_share: f64,
+    /// Draws each cue's side and each gesture's direction (a hash of it and the cycle's
+    /// number), apart from the seed that shapes the robot.
+    draws: u64,
     base: [f64; JOINTS],
     amplitude: [f64; JOINTS],
     phase: [f64; JOINTS],
@@ -29,6 +67,9 @@ impl Motion {
         let mut m = Motion {
             walk_s: walk_s.max(0.0),
             stand_s: stand_s.max(0.0),
+            task: Task::Walk,
+            up_share: 0.5,
+            draws: seed,
             base: [0.0; JOINTS],
             amplitude: [0.0; JOINTS],
             phase: [0.0; JOINTS],
@@ -41,8 +82,70 @@ impl Motion {
         m
     }
 
+    /// The same robot doing `task`.
+    pub fn with_task(mut self, task: Task) -> Self {
+        self.task = task;
+        self
+    }
+
+    /// The same robot with its task's random draws seeded by `seed`.
+    pub fn with_draws(mut self, seed: u64) -> Self {
+        self.draws = seed;
+        self
+    }
+
+    /// The same robot with gestures going up with probability `p`.
+    pub fn with_up_share(mut self, p: f64) -> Self {
+        self.up_share = p.clamp(0.0, 1.0);
+        self
+    }
+
+    /// A uniform draw in [0, 1) for cycle `n` (a hash of the seed and `n`).
+    fn draw(&self, n: u64) -> f64 {
+        SplitMix(self.draws ^ n.wrapping_mul(0xA076_1D64_78BD_642F)).uniform(0.0, 1.0)
+    }
+
+    /// Whether cue `n` (the one shown from `n * CUE_PERIOD_S`) is on the left.
+    pub fn cue_left(&self, n: u64) -> bool {
+        self.draw(n) < 0.5
+    }
+
+    /// Gesture `n` (starting at `n * (GESTURE_STILL_S + GESTURE_S) + GESTURE_STILL_S`):
+    /// its start in seconds and whether it goes up.
+    pub fn gesture(&self, n: u64) -> (f64, bool) {
+        let start = n as f64 * (GESTURE_STILL_S + GESTURE_S) + GESTURE_STILL_S;
+        (start, self.draw(n) < self.up_share)
+    }
+
+    /// The arms' offset at `t` under [`Task::Gestures`]: half a sine up or down.
+    fn gesturing(&self, t: f64) -> f64 {
+        let n = (t.max(0.0) / (GESTURE_STILL_S + GESTURE_S)).floor() as u64;
+        let (start, up) = self.gesture(n);
+        let u = ((t - start) / GESTURE_S).clamp(0.0, 1.0);
+        let sign = if up { 1.0 } else { -1.0 };
+        sign * CUE_ARMS_RAD * (std::f64::consts::PI * u).sin()
+    }
+
+    /// The cue the camera shows at `t`: its number and whether it is on the left.
+    pub fn cue_at(&self, t: f64) -> (u64, bool) {
+        let n = (t.max(0.0) / CUE_PERIOD_S).floor() as u64;
+        (n, self.cue_left(n))
+    }
+
+    /// The arms' offset from their base at `t` under [`Task::VisualCue`]: half a sine up
+    /// (cue on the left) or down, after the cue's lead.
+    fn arms(&self, t: f64) -> f64 {
+        let (n, left) = self.cue_at(t);
+        let u = ((t - n as f64 * CUE_PERIOD_S - CUE_LEAD_S) / CUE_MOVE_S).clamp(0.0, 1.0);
+        let sign = if left { 1.0 } else { -1.0 };
+        sign * CUE_ARMS_RAD * (std::f64::consts::PI * u).sin()
+    }
+
     /// Time spent walking up to `t`: frozen while standing, so commands hold still.
     pub fn walked(&self, t: f64) -> f64 {
+        if self.task != Task::Walk {
+            return 0.0;
+        }
         let t = t.max(0.0);
         let cycle = self.walk_s + self.stand_s;
         if cycle <= 0.0 || self.stand_s == 0.0 {
@@ -60,6 +163,14 @@ impl Motion {
 
     /// The commanded angle of joint `j` at `t` (radians).
     pub fn command(&self, j: usize, t: f64) -> f64 {
+        let arms = match self.task {
+            Task::Walk => None,
+            Task::VisualCue => Some(self.arms(t)),
+            Task::Gestures => Some(self.gesturing(t)),
+        };
+        if let Some(arms) = arms {
+            return self.base[j] + if ARM_JOINTS.contains(&j) { arms } else { 0.0 };
+        }
         let tau = self.walked(t);
         self.base[j] + self.amplitude[j] * (std::f64::consts::TAU * 1.6 * tau + self.phase[j]).sin()
     }
@@ -134,6 +245,45 @@ mod tests {
         assert!(m.standing(WALK_S + 0.5));
         assert!(!m.standing(WALK_S + STAND_S + 0.5));
         assert_ne!(m.command(5, 1.0), m.command(5, 1.1));
+    }
+
+    #[test]
+    fn a_cue_decides_where_the_arms_go() {
+        let m = Motion::new(5).with_task(Task::VisualCue);
+        let mut sides = [0usize; 2];
+        for n in 1..40u64 {
+            let start = n as f64 * CUE_PERIOD_S;
+            let left = m.cue_left(n);
+            sides[usize::from(left)] += 1;
+            assert_eq!(m.cue_at(start + 0.05), (n, left));
+            // Still until the lead has passed, at the cue's side halfway through the move.
+            let before = m.command(3, start + CUE_LEAD_S - 0.01);
+            assert_eq!(before, m.base[3]);
+            let peak = m.command(3, start + CUE_LEAD_S + CUE_MOVE_S / 2.0) - m.base[3];
+            let goal = if left { CUE_ARMS_RAD } else { -CUE_ARMS_RAD };
+            assert!((peak - goal).abs() < 1e-12, "cue {n}: {peak}");
+            assert_eq!(m.command(12, start + 0.5), m.command(12, 0.0), "legs still");
+        }
+        assert!(sides[0] > 5 && sides[1] > 5, "{sides:?}");
+    }
+
+    #[test]
+    fn gestures_go_up_as_often_as_asked() {
+        for p in [0.5, 0.8] {
+            let m = Motion::new(9).with_task(Task::Gestures).with_up_share(p);
+            let n = 2000;
+            let up = (0..n).filter(|&k| m.gesture(k).1).count() as f64 / n as f64;
+            assert!((up - p).abs() < 0.04, "{up} for {p}");
+            let (start, up) = m.gesture(7);
+            let peak = m.command(4, start + GESTURE_S / 2.0) - m.base[4];
+            assert!((peak - if up { CUE_ARMS_RAD } else { -CUE_ARMS_RAD }).abs() < 1e-12);
+            assert_eq!(m.command(4, start - 0.5), m.base[4], "still before");
+            assert_eq!(
+                m.command(4, start + GESTURE_S + 0.3),
+                m.base[4],
+                "and after"
+            );
+        }
     }
 
     #[test]
