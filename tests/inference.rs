@@ -9,7 +9,7 @@ use std::process::Command;
 use std::sync::Arc;
 
 use burn::module::Module;
-use common::scratch;
+use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
 use soccerdata::model::checkpoint::ModelState;
 use soccerdata::model::infer::{Engine, TickInput};
@@ -31,26 +31,22 @@ fn run(cmd: &mut Command) -> String {
 
 /// Two generated recordings with JPEG frames, imported.
 fn dataset(dir: &Path, images: bool) -> (PathBuf, Vec<PathBuf>) {
-    let mut bags = Vec::new();
-    for k in 1..=2u64 {
-        let mut args = FixtureArgs::new(dir.join(format!("walk{k}.mcap")));
-        args.duration = 20.0;
-        args.walk_s = 2.0 + k as f64;
-        args.images = if images {
-            soccerdata::synth::ImageKind::Jpeg
-        } else {
-            soccerdata::synth::ImageKind::None
-        };
-        args.start_sec += k * 1000;
-        soccerdata::synth::write_fixture(&args).unwrap();
-        bags.push(args.output);
-    }
-    let out = dir.join("ds");
-    run(bin()
-        .args(["import", "--profile", "bit-bots", "-o"])
-        .arg(&out)
-        .args(&bags));
-    (out, bags)
+    let bags: Vec<FixtureArgs> = (1..=2u64)
+        .map(|k| {
+            let mut args = FixtureArgs::new(dir.join(format!("walk{k}.mcap")));
+            args.duration = 20.0;
+            args.walk_s = 2.0 + k as f64;
+            args.images = if images {
+                soccerdata::synth::ImageKind::Jpeg
+            } else {
+                soccerdata::synth::ImageKind::None
+            };
+            args.start_sec += k * 1000;
+            args
+        })
+        .collect();
+    let out = import_fixtures(dir, &bags);
+    (out, bags.into_iter().map(|a| a.output).collect())
 }
 
 /// An untrained model (random weights are as good as any for equivalence) with images.
@@ -178,30 +174,17 @@ fn a_distilled_student_stays_close_to_its_teacher_and_replays_live() {
     assert_eq!(latents(&t), latents(&loaded));
 
     // The student samples in one step from the CLI.
-    let v: serde_json::Value =
-        serde_json::from_str(&run(bin().arg("sample").arg(&student).arg(&ds).args([
-            "--recording",
-            "0",
-            "--index",
-            "300",
-            "--steps",
-            "30",
-            "--json",
-        ])))
-        .unwrap();
+    let sample = |extra: &[&str]| -> serde_json::Value {
+        let mut c = bin();
+        c.arg("sample").arg(&student).arg(&ds);
+        c.args(["--recording", "0", "--index", "300", "--json"])
+            .args(extra);
+        serde_json::from_str(&run(&mut c)).unwrap()
+    };
+    let v = sample(&["--steps", "30"]);
     assert_eq!(v["steps"], 1);
     // Several samples of one window, each from its own noise, grouped into modes.
-    let v: serde_json::Value =
-        serde_json::from_str(&run(bin().arg("sample").arg(&student).arg(&ds).args([
-            "--recording",
-            "0",
-            "--index",
-            "300",
-            "--samples",
-            "8",
-            "--json",
-        ])))
-        .unwrap();
+    let v = sample(&["--samples", "8"]);
     let samples = v["samples"].as_array().unwrap();
     assert_eq!(samples.len(), 8);
     assert_ne!(samples[0], samples[1], "samples share their noise");

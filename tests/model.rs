@@ -12,7 +12,7 @@ use burn::module::Module;
 use burn::nn::attention::{MhaInput, MultiHeadAttentionConfig};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
-use common::scratch;
+use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
 use soccerdata::model::checkpoint::ModelState;
 use soccerdata::model::inputs::{host, tensor3, Normalization};
@@ -174,26 +174,18 @@ fn save_then_load_gives_identical_outputs() {
 /// imported without images.
 fn generated_dataset(name: &str) -> PathBuf {
     let dir = scratch(name);
-    let mut bags = Vec::new();
-    for seed in 1..=3u64 {
-        let mut args = FixtureArgs::new(dir.join(format!("walk{seed}.mcap")));
-        args.duration = 30.0;
-        args.walk_s = 2.0 + seed as f64;
-        args.stand_s = 1.0 + 0.5 * seed as f64;
-        args.images = soccerdata::synth::ImageKind::None;
-        args.start_sec += seed * 1000;
-        soccerdata::synth::write_fixture(&args).unwrap();
-        bags.push(args.output);
-    }
-    let out = dir.join("ds");
-    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
-        .args(["import", "--profile", "bit-bots", "--no-images", "-o"])
-        .arg(&out)
-        .args(&bags)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    out
+    let bags: Vec<FixtureArgs> = (1..=3u64)
+        .map(|seed| {
+            let mut args = FixtureArgs::new(dir.join(format!("walk{seed}.mcap")));
+            args.duration = 30.0;
+            args.walk_s = 2.0 + seed as f64;
+            args.stand_s = 1.0 + 0.5 * seed as f64;
+            args.images = soccerdata::synth::ImageKind::None;
+            args.start_sec += seed * 1000;
+            args
+        })
+        .collect();
+    import_fixtures(&dir, &bags)
 }
 
 fn train_tiny(dataset: &Path, out: &Path, steps: usize) -> soccerdata::model::train::TrainReport {
@@ -547,25 +539,18 @@ fn a_killed_run_resumes_exactly_where_it_stopped() {
 #[test]
 fn the_model_sees_a_visual_cue() {
     let dir = scratch("model-vision");
-    let mut bags = Vec::new();
-    for seed in 1..=3u64 {
-        let mut args = FixtureArgs::new(dir.join(format!("cue{seed}.mcap")));
-        args.duration = 30.0;
-        args.task_seed = seed;
-        args.task = soccerdata::synth::Task::VisualCue;
-        args.images = soccerdata::synth::ImageKind::Jpeg;
-        args.start_sec += seed * 1000;
-        soccerdata::synth::write_fixture(&args).unwrap();
-        bags.push(args.output);
-    }
-    let ds = dir.join("ds");
-    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
-        .args(["import", "--profile", "bit-bots", "-o"])
-        .arg(&ds)
-        .args(&bags)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bags: Vec<FixtureArgs> = (1..=3u64)
+        .map(|seed| {
+            let mut args = FixtureArgs::new(dir.join(format!("cue{seed}.mcap")));
+            args.duration = 30.0;
+            args.task_seed = seed;
+            args.task = soccerdata::synth::Task::VisualCue;
+            args.images = soccerdata::synth::ImageKind::Jpeg;
+            args.start_sec += seed * 1000;
+            args
+        })
+        .collect();
+    let ds = import_fixtures(&dir, &bags);
     let train = |images: bool| {
         let mut config = Config::tiny();
         config.model.use_images = images;

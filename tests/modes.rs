@@ -7,9 +7,8 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use common::scratch;
+use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
 use soccerdata::model::train::TrainOptions;
 use soccerdata::model::{cpu, Config, Trained};
@@ -23,27 +22,19 @@ const ARMS: std::ops::Range<usize> = soccerdata::synth::motion::ARM_JOINTS;
 /// draws of the gestures (one held out).
 fn gesture_dataset(name: &str, p: f64) -> PathBuf {
     let dir = scratch(name);
-    let mut paths = Vec::new();
-    for k in 1..=4u64 {
-        let mut args = FixtureArgs::new(dir.join(format!("gestures{k}.mcap")));
-        args.duration = 60.0;
-        args.task = Task::Gestures;
-        args.gesture_up = p;
-        args.task_seed = k;
-        args.images = ImageKind::None;
-        args.start_sec += k * 1000;
-        soccerdata::synth::write_fixture(&args).unwrap();
-        paths.push(args.output);
-    }
-    let out = dir.join("ds");
-    let o = Command::new(env!("CARGO_BIN_EXE_soccerdata"))
-        .args(["import", "--profile", "bit-bots", "--no-images", "-o"])
-        .arg(&out)
-        .args(&paths)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    out
+    let bags: Vec<FixtureArgs> = (1..=4u64)
+        .map(|k| {
+            let mut args = FixtureArgs::new(dir.join(format!("gestures{k}.mcap")));
+            args.duration = 60.0;
+            args.task = Task::Gestures;
+            args.gesture_up = p;
+            args.task_seed = k;
+            args.images = ImageKind::None;
+            args.start_sec += k * 1000;
+            args
+        })
+        .collect();
+    import_fixtures(&dir, &bags)
 }
 
 /// Mean arm offset of a trajectory's last point from the history's last command.
@@ -172,8 +163,11 @@ fn samples_take_each_gesture_as_often_as_the_data_does() {
         let mut spec = teacher.config.window_spec();
         spec.stride = 1;
         let windows = Windows::new(split.windows.dataset_arc(), spec).unwrap();
-        let held_out = split.recordings(&teacher.state.validation_recordings);
-        let onsets: Vec<Window> = held_out.iter().flat_map(|&r| onsets(&windows, r)).collect();
+        let onsets: Vec<Window> = split
+            .validation_set
+            .iter()
+            .flat_map(|&r| onsets(&windows, r))
+            .collect();
         check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16));
 
         let student_dir = ds.with_file_name("student");

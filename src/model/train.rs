@@ -212,8 +212,12 @@ pub fn fixed_batches(
 /// The training and validation windows of a dataset under a config.
 pub struct Split {
     pub windows: Arc<Windows>,
+    /// Window indices of each side.
     pub train: Vec<usize>,
     pub validation: Vec<usize>,
+    /// Recording indices of each side, and their names (what a model stores).
+    pub train_set: Vec<usize>,
+    pub validation_set: Vec<usize>,
     pub train_recordings: Vec<String>,
     pub validation_recordings: Vec<String>,
 }
@@ -346,6 +350,7 @@ impl Split {
         let (train_recordings, validation_recordings) = (names(&tr), names(&va));
         let train = windows.of_recordings(&tr);
         let validation = windows.of_recordings(&va);
+        let (train_set, validation_set) = (tr, va);
         if train.is_empty() {
             return Err(ModelError::Data(format!(
                 "{}: no training windows (recordings shorter than history + target?)",
@@ -356,17 +361,11 @@ impl Split {
             windows,
             train,
             validation,
+            train_set,
+            validation_set,
             train_recordings,
             validation_recordings,
         })
-    }
-
-    /// Indices of the recordings named in `names`.
-    pub fn recordings(&self, names: &[String]) -> Vec<usize> {
-        names
-            .iter()
-            .filter_map(|n| self.windows.dataset().find(n))
-            .collect()
     }
 }
 
@@ -424,10 +423,9 @@ pub fn train(
         );
     }
     if !resume {
-        let recordings = split.recordings(&split.train_recordings);
         trained.norm = Normalization::fit(
             split.windows.dataset(),
-            &recordings,
+            &split.train_set,
             config.model.orientation.dims(),
         )?;
         trained.state.train_recordings = split.train_recordings.clone();
@@ -583,10 +581,9 @@ pub fn train(
             None,
             &inner,
         )?;
-        let recordings = split.recordings(&split.validation_recordings);
         let beyond = trained.norm.beyond_clip(
             split.windows.dataset(),
-            &recordings,
+            &split.validation_set,
             config.model.clip_sample,
         );
         (Some(score), beyond)

@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde_json::Value as J;
 
@@ -114,4 +114,19 @@ pub fn cli(args: &[&str]) -> String {
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Writes the generated bags and imports them into `dir/ds` through the CLI.
+pub fn import_fixtures(dir: &Path, bags: &[soccerdata::synth::FixtureArgs]) -> PathBuf {
+    let out = dir.join("ds");
+    let mut args: Vec<String> = ["import", "--profile", "bit-bots", "-o"]
+        .map(String::from)
+        .to_vec();
+    args.push(out.display().to_string());
+    for b in bags {
+        soccerdata::synth::write_fixture(b).unwrap();
+        args.push(b.output.display().to_string());
+    }
+    cli(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    out
 }
