@@ -32,7 +32,7 @@
 //!     false,
 //!     &indicatif::MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden()),
 //! );
-//! assert_eq!(outcomes[0].status, "imported");
+//! assert_eq!(outcomes[0].status, batch::ImportStatus::Imported);
 //!
 //! // Serve: a window of 2 s of history, ten frames and a 0.2 s target.
 //! let windows = Windows::new(Arc::new(Dataset::open(&out)?), WindowSpec::default())?;
@@ -43,16 +43,20 @@
 //! ```
 
 pub mod bag;
-pub mod bench;
-#[doc(hidden)]
-pub mod faults;
+mod faults;
+pub mod frame;
+#[cfg(feature = "test-support")]
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod import;
 pub mod joints;
 pub mod model;
+pub mod names;
+pub mod orientation;
 pub mod recording;
 pub mod resample;
+pub mod rng;
+pub mod still;
 pub mod store;
 pub mod synth;
 pub mod tools;

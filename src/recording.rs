@@ -7,6 +7,11 @@ use serde::{Deserialize, Serialize};
 use crate::joints::JOINTS;
 use crate::resample::Anomalies;
 
+/// The grid of joints, commands and IMU (DESIGN §3): one tick every 20 ms.
+pub const TICK_HZ: f64 = 50.0;
+/// The grid of camera frames: one every 100 ms.
+pub const IMAGE_HZ: f64 = 10.0;
+
 /// The simplified game state (SoccerDiffusion's four).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "UPPERCASE")]

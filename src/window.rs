@@ -9,15 +9,15 @@ use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
-use crate::import::frame::{resize, Rgb};
+use crate::frame::{resize, Rgb};
 use crate::joints::JOINTS;
 use crate::recording::GameState;
+use crate::rng::SplitMix;
 use crate::store::dataset::Dataset;
 use crate::store::StoreError;
-use crate::synth::SplitMix;
 
 /// What fills the history before a recording's first tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum Padding {
     /// Zeros for joints, the identity orientation, black frames (SoccerDiffusion's loader).
     Zeros,
@@ -26,9 +26,7 @@ pub enum Padding {
 }
 
 /// How orientation is represented in a window.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum OrientationRep {
     /// (x, y, z, w)
     Quaternion,
@@ -37,6 +35,28 @@ pub enum OrientationRep {
     RollPitch,
     /// (axis x, y, z, sin angle, cos angle): continuous, SoccerDiffusion's 5-D form.
     FiveD,
+}
+
+impl std::str::FromStr for Padding {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let table = [("zeros", Padding::Zeros), ("edge", Padding::Edge)];
+        crate::names::parse("padding", &table, s)
+    }
+}
+
+impl std::str::FromStr for OrientationRep {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        use OrientationRep::*;
+        let table = [
+            ("quaternion", Quaternion),
+            ("axis-angle", AxisAngle),
+            ("roll-pitch", RollPitch),
+            ("five-d", FiveD),
+        ];
+        crate::names::parse("orientation", &table, s)
+    }
 }
 
 impl OrientationRep {
@@ -196,7 +216,7 @@ impl Windows {
             .iter()
             .map(|r| r.meta.name.clone())
             .collect();
-        let stored = crate::store::still::load(dataset.path(), &names)?;
+        let stored = crate::store::still_mask::load(dataset.path(), &names)?;
         let mut masks = Vec::new();
         for (name, m) in names.iter().zip(stored) {
             masks.push(m.ok_or_else(|| {

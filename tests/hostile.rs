@@ -10,7 +10,7 @@ use std::process::Command;
 use common::{scratch, shared};
 use soccerdata::recording::Recording;
 use soccerdata::store::dataset::Dataset;
-use soccerdata::synth::{self, ChunkCompression, FixtureArgs, ImageKind};
+use soccerdata::synth::{self, ChunkCompression, Fixture, ImageKind};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_soccerdata"))
@@ -19,7 +19,7 @@ fn bin() -> Command {
 fn bags(dir: &Path, n: u64) -> Vec<PathBuf> {
     (0..n)
         .map(|i| {
-            let mut a = FixtureArgs::new(dir.join(format!("bag{i}.mcap")));
+            let mut a = Fixture::new(dir.join(format!("bag{i}.mcap")));
             a.duration = 2.0 + i as f64 * 0.5;
             a.images = ImageKind::Jpeg;
             a.seed = 20 + i;
@@ -79,7 +79,7 @@ fn a_killed_import_keeps_whole_recordings_and_a_rerun_completes_it() {
         assert!(import(&bags, &reference, format, None).success());
         let want = content(&reference);
         assert_eq!(want.len(), 3);
-        let mut rng = soccerdata::synth::SplitMix(99);
+        let mut rng = soccerdata::rng::SplitMix(99);
         let mut killed = 0;
         let points = [
             "*",

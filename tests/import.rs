@@ -11,7 +11,7 @@ use soccerdata::bag::{Bag, BagError, Filter, Flow, McapFile, Value};
 use soccerdata::import::{resample_bag, ImportOptions, ImportProfile};
 use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
 use soccerdata::recording::Recording;
-use soccerdata::synth::{self, FixtureArgs, ImageKind};
+use soccerdata::synth::{self, Fixture, ImageKind};
 
 fn bitbots() -> ImportProfile {
     ImportProfile::load("bit-bots").unwrap()
@@ -197,8 +197,8 @@ fn check_causal(path: &Path, rec: &Recording, tf: bool) {
     }
 }
 
-fn generate(dir: &Path, name: &str, edit: impl FnOnce(&mut FixtureArgs)) -> PathBuf {
-    let mut a = FixtureArgs::new(dir.join(name));
+fn generate(dir: &Path, name: &str, edit: impl FnOnce(&mut Fixture)) -> PathBuf {
+    let mut a = Fixture::new(dir.join(name));
     a.duration = 3.0;
     a.images = ImageKind::None;
     edit(&mut a);
@@ -380,7 +380,7 @@ fn import_with_frames(path: &Path, profile: &ImportProfile) -> Vec<(Recording, V
         soccerdata::import::frames(
             &mut import,
             r,
-            soccerdata::import::FrameEncoding::Jpeg(90),
+            soccerdata::frame::FrameEncoding::Jpeg(90),
             |_, b| {
                 frames.push(b.to_vec());
                 Ok(())

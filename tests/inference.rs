@@ -16,7 +16,7 @@ use soccerdata::model::infer::{Engine, TickInput};
 use soccerdata::model::inputs::Normalization;
 use soccerdata::model::{cpu, Config, SoccerDiffusion, Trained};
 use soccerdata::store::dataset::Dataset;
-use soccerdata::synth::FixtureArgs;
+use soccerdata::synth::Fixture;
 use soccerdata::window::{Batch, Windows};
 
 fn bin() -> Command {
@@ -31,9 +31,9 @@ fn run(cmd: &mut Command) -> String {
 
 /// Two generated recordings with JPEG frames, imported.
 fn dataset(dir: &Path, images: bool) -> (PathBuf, Vec<PathBuf>) {
-    let bags: Vec<FixtureArgs> = (1..=2u64)
+    let bags: Vec<Fixture> = (1..=2u64)
         .map(|k| {
-            let mut args = FixtureArgs::new(dir.join(format!("walk{k}.mcap")));
+            let mut args = Fixture::new(dir.join(format!("walk{k}.mcap")));
             args.duration = 20.0;
             args.walk_s = 2.0 + k as f64;
             args.images = if images {
@@ -166,7 +166,7 @@ fn a_distilled_student_stays_close_to_its_teacher_and_replays_live() {
     assert!(loaded.state.distilled);
     // The encoders are the teacher's, unchanged: the same latents.
     let t = Trained::load(&teacher, &cpu()).unwrap();
-    let b = soccerdata::model::bench::synthetic_batch(&t.config, 2, false, 1);
+    let b = soccerdata::model::synthetic::batch(&t.config, 2, false, 1);
     let latents = |m: &Trained| {
         let x = m.norm.inputs(&b, false, &cpu());
         soccerdata::model::inputs::host(m.net.encode(&x).unwrap())

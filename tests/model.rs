@@ -19,7 +19,8 @@ use soccerdata::model::inputs::{host, tensor3, Normalization};
 use soccerdata::model::sample::{ddim_from_latents, mse};
 use soccerdata::model::train::{gaussian, TrainOptions};
 use soccerdata::model::{cpu, Config, NoiseSchedule, SoccerDiffusion, Trained};
-use soccerdata::synth::{FixtureArgs, SplitMix};
+use soccerdata::rng::SplitMix;
+use soccerdata::synth::Fixture;
 
 #[test]
 fn forward_noising_equals_its_closed_form() {
@@ -140,7 +141,7 @@ fn save_then_load_gives_identical_outputs() {
         net,
         state: ModelState::new(0),
     };
-    let batch = soccerdata::model::bench::synthetic_batch(&config, 3, true, 4);
+    let batch = soccerdata::model::synthetic::batch(&config, 3, true, 4);
     let before = trained.sample_batch(&batch, Some(4), 1, &d);
     let dir = scratch("model-save-load");
     trained.save(&dir).unwrap();
@@ -174,9 +175,9 @@ fn save_then_load_gives_identical_outputs() {
 /// imported without images.
 fn generated_dataset(name: &str) -> PathBuf {
     let dir = scratch(name);
-    let bags: Vec<FixtureArgs> = (1..=3u64)
+    let bags: Vec<Fixture> = (1..=3u64)
         .map(|seed| {
-            let mut args = FixtureArgs::new(dir.join(format!("walk{seed}.mcap")));
+            let mut args = Fixture::new(dir.join(format!("walk{seed}.mcap")));
             args.duration = 30.0;
             args.walk_s = 2.0 + seed as f64;
             args.stand_s = 1.0 + 0.5 * seed as f64;
@@ -293,7 +294,7 @@ fn two_mode_batch(
     size: usize,
     config: &Config,
 ) -> (soccerdata::window::Batch, Vec<f32>) {
-    let mut b = soccerdata::model::bench::synthetic_batch(config, size, false, 0);
+    let mut b = soccerdata::model::synthetic::batch(config, size, false, 0);
     b.joint_state.iter_mut().for_each(|v| *v = 0.0);
     b.joint_command_history.iter_mut().for_each(|v| *v = 0.0);
     b.rotation.iter_mut().for_each(|v| *v = 0.0);
@@ -539,9 +540,9 @@ fn a_killed_run_resumes_exactly_where_it_stopped() {
 #[test]
 fn the_model_sees_a_visual_cue() {
     let dir = scratch("model-vision");
-    let bags: Vec<FixtureArgs> = (1..=3u64)
+    let bags: Vec<Fixture> = (1..=3u64)
         .map(|seed| {
-            let mut args = FixtureArgs::new(dir.join(format!("cue{seed}.mcap")));
+            let mut args = Fixture::new(dir.join(format!("cue{seed}.mcap")));
             args.duration = 30.0;
             args.task_seed = seed;
             args.task = soccerdata::synth::Task::VisualCue;

@@ -12,7 +12,7 @@ use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
 use soccerdata::model::train::TrainOptions;
 use soccerdata::model::{cpu, Config, Trained};
-use soccerdata::synth::{FixtureArgs, ImageKind, Task};
+use soccerdata::synth::{Fixture, ImageKind, Task};
 use soccerdata::window::{Window, Windows};
 
 /// Arm joints (shoulders and elbows), where the gestures happen.
@@ -22,9 +22,9 @@ const ARMS: std::ops::Range<usize> = soccerdata::synth::motion::ARM_JOINTS;
 /// draws of the gestures (one held out).
 fn gesture_dataset(name: &str, p: f64) -> PathBuf {
     let dir = scratch(name);
-    let bags: Vec<FixtureArgs> = (1..=4u64)
+    let bags: Vec<Fixture> = (1..=4u64)
         .map(|k| {
-            let mut args = FixtureArgs::new(dir.join(format!("gestures{k}.mcap")));
+            let mut args = Fixture::new(dir.join(format!("gestures{k}.mcap")));
             args.duration = 60.0;
             args.task = Task::Gestures;
             args.gesture_up = p;

@@ -7,13 +7,13 @@ use std::path::Path;
 use std::sync::Arc;
 
 use common::{cli, scratch};
+use soccerdata::still::{still_mask, StillRule};
 use soccerdata::store::dataset::Dataset;
-use soccerdata::synth::{self, FixtureArgs, ImageKind, Motion};
-use soccerdata::tools::still::{still_mask, StillRule};
+use soccerdata::synth::{self, Fixture, ImageKind, Motion};
 use soccerdata::window::{WindowSpec, Windows};
 
-fn bag(dir: &Path, name: &str, seconds: f64, seed: u64) -> FixtureArgs {
-    let mut a = FixtureArgs::new(dir.join(name));
+fn bag(dir: &Path, name: &str, seconds: f64, seed: u64) -> Fixture {
+    let mut a = Fixture::new(dir.join(name));
     a.duration = seconds;
     a.images = ImageKind::None;
     a.seed = seed;

@@ -178,7 +178,7 @@ fn shards_split_a_bag_list_without_overlap() {
     let dir = scratch("stores_shard");
     let mut bags = Vec::new();
     for i in 0..3 {
-        let mut a = soccerdata::synth::FixtureArgs::new(dir.join(format!("b{i}.mcap")));
+        let mut a = soccerdata::synth::Fixture::new(dir.join(format!("b{i}.mcap")));
         a.duration = 1.5;
         a.images = soccerdata::synth::ImageKind::None;
         a.seed = i + 10;

@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 use common::scratch;
 use soccerdata::bag::{Bag, BagError, Filter, Flow, McapFile, Projection};
 use soccerdata::joints::CANONICAL_JOINTS;
-use soccerdata::synth::{self, ChunkCompression, CommandLayout, FixtureArgs, ImageKind, Motion};
+use soccerdata::synth::{self, ChunkCompression, CommandLayout, Fixture, ImageKind, Motion};
 
-fn small(dir: &Path, name: &str) -> FixtureArgs {
-    let mut a = FixtureArgs::new(dir.join(name));
+fn small(dir: &Path, name: &str) -> Fixture {
+    let mut a = Fixture::new(dir.join(name));
     a.duration = 2.0;
     a.images = ImageKind::Jpeg;
     a
@@ -328,7 +328,7 @@ fn indexed_reads_equal_filtered_linear_reads() {
 #[test]
 fn the_embedded_sample_is_what_the_generator_writes() {
     let dir = scratch("synth_sample");
-    let mut args = FixtureArgs::new(dir.join("sample.mcap"));
+    let mut args = Fixture::new(dir.join("sample.mcap"));
     args.duration = 12.0;
     args.images = ImageKind::Jpeg;
     args.compression = ChunkCompression::Zstd;

@@ -84,7 +84,7 @@ fn windows_equal_a_brute_force_reference() {
         };
         let w = Windows::new(ds.clone(), spec.clone()).unwrap();
         assert_eq!(w.len(), n - spec.target + 1);
-        let mut rng = soccerdata::synth::SplitMix(7);
+        let mut rng = soccerdata::rng::SplitMix(7);
         let mut ticks: Vec<usize> = vec![0, 1, 4, 5, 6, 99, 100, 101, n - spec.target];
         ticks.extend((0..40).map(|_| rng.below((n - spec.target + 1) as u64) as usize));
         for i in ticks {

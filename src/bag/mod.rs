@@ -553,3 +553,15 @@ fn plan_from_schema(spec: &ChannelSpec) -> Result<Arc<DecodePlan>, String> {
         .map(Arc::new)
         .map_err(|e| e.to_string())
 }
+
+/// Bytes on disk of a file, or of everything under a directory (a rosbag2 bag, a dataset);
+/// what cannot be read counts 0.
+pub fn disk_size(path: &Path) -> u64 {
+    if path.is_dir() {
+        std::fs::read_dir(path)
+            .map(|d| d.flatten().map(|e| disk_size(&e.path())).sum())
+            .unwrap_or(0)
+    } else {
+        std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
+    }
+}

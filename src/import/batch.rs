@@ -13,12 +13,21 @@ use crate::bag::{Bag, OpenOptions};
 use crate::recording::ImportReport;
 use crate::store::{DatasetWriter, RecordingWriter};
 
+/// What became of one bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ImportStatus {
+    Imported,
+    /// Its content is already in the dataset.
+    Skipped,
+    Failed,
+}
+
 /// What happened to one bag.
 #[derive(Debug, Clone, Serialize)]
 pub struct BagOutcome {
     pub bag: PathBuf,
-    /// `imported`, `skipped` (already in the dataset) or `failed`.
-    pub status: &'static str,
+    pub status: ImportStatus,
     pub recordings: Vec<RecordingOutcome>,
     /// Why it failed, or which recording already holds it.
     pub reason: Option<String>,
@@ -57,7 +66,7 @@ pub fn import_all(
     force: bool,
     progress: &MultiProgress,
 ) -> Vec<BagOutcome> {
-    let total_bytes: u64 = bags.iter().map(|b| dir_size(b)).sum();
+    let total_bytes: u64 = bags.iter().map(|b| crate::bag::disk_size(b)).sum();
     let overall = progress.add(ProgressBar::new(total_bytes));
     overall.set_style(style(
         "{prefix:>8} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec} {msg}",
@@ -81,7 +90,7 @@ pub fn import_all(
                 bar.set_message(bag.display().to_string());
                 let outcome = import_one(bag, profile, options, store, force, &bar);
                 bar.finish_and_clear();
-                overall.inc(dir_size(bag));
+                overall.inc(crate::bag::disk_size(bag));
                 results
                     .lock()
                     .unwrap_or_else(|p| p.into_inner())
@@ -95,21 +104,6 @@ pub fn import_all(
     results.into_iter().map(|(_, o)| o).collect()
 }
 
-fn dir_size(p: &Path) -> u64 {
-    if p.is_dir() {
-        std::fs::read_dir(p)
-            .map(|d| {
-                d.flatten()
-                    .filter_map(|e| e.metadata().ok())
-                    .map(|m| m.len())
-                    .sum()
-            })
-            .unwrap_or(0)
-    } else {
-        std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)
-    }
-}
-
 fn import_one(
     path: &Path,
     profile: &ImportProfile,
@@ -120,7 +114,7 @@ fn import_one(
 ) -> BagOutcome {
     let fail = |e: ImportError| BagOutcome {
         bag: path.to_path_buf(),
-        status: "failed",
+        status: ImportStatus::Failed,
         recordings: Vec::new(),
         reason: Some(e.to_string()),
     };
@@ -138,10 +132,14 @@ fn import_one(
         Err(e) => return fail(e.into()),
     };
     if !force {
-        if let Some(name) = store.imported(&hash) {
+        let known = match store.imported(&hash) {
+            Ok(known) => known,
+            Err(e) => return fail(e.into()),
+        };
+        if let Some(name) = known {
             return BagOutcome {
                 bag: path.to_path_buf(),
-                status: "skipped",
+                status: ImportStatus::Skipped,
                 recordings: Vec::new(),
                 reason: Some(format!(
                     "already imported as {name} (same content; --force re-imports)"
@@ -152,7 +150,7 @@ fn import_one(
     match write_bag(bag, &hash, bytes, profile, options, store, force, bar) {
         Ok(recordings) => BagOutcome {
             bag: path.to_path_buf(),
-            status: "imported",
+            status: ImportStatus::Imported,
             recordings,
             reason: None,
         },

@@ -3,12 +3,10 @@
 use super::extract::{Collected, JointSet, Sample};
 use super::ImportError;
 use crate::joints::{CANONICAL_JOINTS, JOINTS};
-use crate::recording::{Counts, GameState, ImageTicks, ImportReport, Recording, Ticks};
+use crate::recording::{
+    Counts, GameState, ImageTicks, ImportReport, Recording, Ticks, IMAGE_HZ, TICK_HZ,
+};
 use crate::resample::{grid, hold};
-
-/// Rates of the grids (DESIGN §3).
-pub const TICK_HZ: f64 = 50.0;
-pub const IMAGE_HZ: f64 = 10.0;
 
 /// The samples of one segment, sorted by time (stable, so file order breaks ties).
 fn segment_of<T: Copy>(samples: &[Sample<T>], segment: usize) -> Vec<Sample<T>> {

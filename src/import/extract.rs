@@ -5,9 +5,10 @@
 use std::collections::BTreeMap;
 
 use super::profile::{ImportProfile, ImuSourceRule, TimeSource};
-use super::{imu, ImportError, ImportOptions};
+use super::{ImportError, ImportOptions};
 use crate::bag::{Bag, Extracted, Filter, Flow, Message, Projection};
 use crate::joints::{CANONICAL_JOINTS, JOINTS};
+use crate::orientation as imu;
 use crate::recording::GameState;
 use crate::resample::{Admit, Timeline};
 

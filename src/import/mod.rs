@@ -8,8 +8,6 @@
 pub mod batch;
 pub mod build;
 pub mod extract;
-pub mod frame;
-pub mod imu;
 pub mod profile;
 
 use std::path::{Path, PathBuf};
@@ -19,8 +17,8 @@ use rayon::prelude::*;
 pub use profile::ImportProfile;
 
 use crate::bag::{Bag, BagError, Filter, Flow, OpenOptions, Projection};
+use crate::frame::{FrameEncoding, FrameError, RecordedFrame};
 use crate::recording::Recording;
-use frame::{RecordedFrame, Rgb, STORED_SIZE};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
@@ -38,8 +36,14 @@ pub enum ImportError {
     Schema { topic: String, reason: String },
     #[error("recording {recording}: {reason}")]
     NoSync { recording: String, reason: String },
-    #[error("frame: {reason}")]
-    Frame { reason: String },
+    #[error("frame: {0}")]
+    Frame(#[from] FrameError),
+    #[error("recording {recording}: {found} of {expected} frames found in the second pass")]
+    FramesMissing {
+        recording: String,
+        found: u64,
+        expected: usize,
+    },
     #[error("{0}")]
     Store(#[from] crate::store::StoreError),
 }
@@ -200,35 +204,28 @@ fn team_color_name(c: i64) -> Option<&'static str> {
     .copied()
 }
 
-/// How the store wants its frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FrameEncoding {
-    Jpeg(u8),
-    /// 480 x 480 x 3 bytes, row-major RGB.
-    RawRgb,
-}
-
-/// Decodes one recorded frame to the stored size and encoding.
-pub fn convert_frame(
-    frame: &RecordedFrame,
-    encoding: FrameEncoding,
-) -> Result<(Vec<u8>, (u32, u32)), ImportError> {
-    let rgb = frame.to_rgb()?;
-    let size = (rgb.width, rgb.height);
-    let stored: Rgb = frame::resize(&rgb, STORED_SIZE, STORED_SIZE);
-    let bytes = match encoding {
-        FrameEncoding::Jpeg(q) => frame::encode_jpeg(&stored, q)?,
-        FrameEncoding::RawRgb => stored.data,
-    };
-    Ok((bytes, size))
-}
-
 /// The fields pass two reads from camera messages.
 pub const RAW_IMAGE_FIELDS: &[&str] = &["encoding", "width", "height", "step", "data"];
 pub const COMPRESSED_IMAGE_FIELDS: &[&str] = &["format", "data"];
 
+/// The fields an import pulls from each message type (its projections), for benchmarks
+/// that read a bag the way import does.
+pub fn projected_fields(type_name: &str) -> Option<&'static [&'static str]> {
+    use extract::{IMU_FIELDS, JOINT_COMMAND_FIELDS, JOINT_STATE_FIELDS, TF_FIELDS};
+    Some(match crate::bag::normalize_type_name(type_name).as_str() {
+        "sensor_msgs/JointState" => JOINT_STATE_FIELDS,
+        "bitbots_msgs/JointCommand" => JOINT_COMMAND_FIELDS,
+        "sensor_msgs/Imu" => IMU_FIELDS,
+        "tf2_msgs/TFMessage" => TF_FIELDS,
+        "sensor_msgs/Image" => RAW_IMAGE_FIELDS,
+        "sensor_msgs/CompressedImage" => COMPRESSED_IMAGE_FIELDS,
+        "game_controller_hl_interfaces/GameState" => &["game_state", "penalized"],
+        _ => return None,
+    })
+}
+
 /// A stored frame's bytes and the camera size it came from.
-type ConvertedFrame = Result<(Vec<u8>, (u32, u32)), ImportError>;
+type ConvertedFrame = Result<(Vec<u8>, (u32, u32)), FrameError>;
 
 /// Frames converted in parallel, this many at a time (bounds memory: raw 512x384 frames).
 const FRAME_BATCH: usize = 32;
@@ -297,7 +294,7 @@ pub fn frames(
      -> Result<(), ImportError> {
         let converted: Vec<ConvertedFrame> = batch
             .par_iter()
-            .map(|(_, _, f)| convert_frame(f, encoding))
+            .map(|(_, _, f)| encoding.store(f))
             .collect();
         for ((r, f, _), c) in batch.drain(..).zip(converted) {
             let (bytes, size) = c?;
@@ -370,13 +367,10 @@ pub fn frames(
         .filter(|(r, _)| *r == which)
     {
         if expected[r] as usize != rec.frame_ordinals.len() {
-            return Err(ImportError::Frame {
-                reason: format!(
-                    "{}: {} of {} frames found in the second pass",
-                    rec.meta.name,
-                    expected[r],
-                    rec.frame_ordinals.len()
-                ),
+            return Err(ImportError::FramesMissing {
+                recording: rec.meta.name.clone(),
+                found: expected[r] as u64,
+                expected: rec.frame_ordinals.len(),
             });
         }
         if rec.meta.camera_size.is_none() {

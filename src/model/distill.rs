@@ -19,7 +19,7 @@ use super::schedule::NoiseSchedule;
 use super::train::{fixed_batches, gaussian, learning_rate, smooth, stored_split};
 use super::{curve, ModelError};
 use crate::joints::JOINTS;
-use crate::synth::SplitMix;
+use crate::rng::SplitMix;
 use crate::window::{shuffle, Batch};
 
 #[derive(Debug, Clone, Default)]

@@ -11,10 +11,10 @@ use super::inputs::{frame_chw, game_state_index, tensor3};
 use super::net::{FrameInput, Inputs};
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
-use crate::import::frame::{resize, Rgb};
+use crate::frame::{resize, Rgb};
 use crate::joints::JOINTS;
 use crate::recording::GameState;
-use crate::synth::SplitMix;
+use crate::rng::SplitMix;
 
 /// One 50 Hz sample of the robot's state, as the caller has it.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,7 +3,6 @@
 
 use std::path::{Path, PathBuf};
 
-pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod curve;
@@ -19,6 +18,7 @@ pub mod replay;
 pub mod resnet;
 pub mod sample;
 pub mod schedule;
+pub mod synthetic;
 pub mod train;
 
 pub use checkpoint::Trained;

@@ -178,7 +178,7 @@ pub fn modes(flat: &[f32], per: usize) -> Modes {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::SplitMix;
+    use crate::rng::SplitMix;
 
     /// `n` noisy copies of `center`.
     fn around(rng: &mut SplitMix, center: f32, n: usize, per: usize, out: &mut Vec<f32>) {

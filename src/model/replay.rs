@@ -14,9 +14,10 @@ use super::checkpoint::Trained;
 use super::infer::{Engine, TickInput};
 use super::player::{FakeClock, Player, Trajectory};
 use super::{quantile, ModelError};
-use crate::import::frame::STORED_SIZE;
-use crate::import::frame::{resize, Rgb};
-use crate::import::{frames, resample_bag, FrameEncoding, ImportOptions, ImportProfile};
+use crate::frame::FrameEncoding;
+use crate::frame::STORED_SIZE;
+use crate::frame::{resize, Rgb};
+use crate::import::{frames, resample_bag, ImportOptions, ImportProfile};
 use crate::joints::JOINTS;
 use crate::window::TICKS_PER_IMAGE;
 
@@ -121,9 +122,9 @@ pub fn replay(
     let tk = &rec.ticks;
     let mut n = tk.len();
     if let Some(s) = opts.max_seconds {
-        n = n.min((s * crate::import::build::TICK_HZ) as usize);
+        n = n.min((s * crate::recording::TICK_HZ) as usize);
     }
-    let dt = (1e9 / crate::import::build::TICK_HZ) as i64;
+    let dt = (1e9 / crate::recording::TICK_HZ) as i64;
     let mut engine = Engine::new(trained, opts.steps, opts.seed);
     let mut player = Player::new(FakeClock::new(tk.time_ns.first().copied().unwrap_or(0)));
     let bar = super::progress(opts.progress, n as u64, "replay", "ticks");

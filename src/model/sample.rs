@@ -9,7 +9,7 @@ use super::net::SoccerDiffusion;
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::joints::JOINTS;
-use crate::synth::SplitMix;
+use crate::rng::SplitMix;
 use crate::window::{Batch, Window, Windows};
 
 /// Deterministic DDIM with `steps` steps from `noise` (`[B, F, 20]`, normalised units), on

@@ -21,9 +21,9 @@ use super::sample::SampleScore;
 use super::schedule::{NoiseSchedule, Prediction, Weighting};
 use super::{curve, ModelError};
 use crate::joints::JOINTS;
+use crate::rng::SplitMix;
 use crate::store::dataset::Dataset;
 use crate::store::write_atomic;
-use crate::synth::SplitMix;
 use crate::window::{shuffle, spread, Batch, Windows};
 
 #[derive(Debug, Clone, Default)]

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use super::manifest::{Entry, Manifest};
 use super::{parquet, sqlite, Format, StoreError};
-use crate::import::frame::{RecordedFrame, Rgb, STORED_SIZE};
+use crate::frame::{RecordedFrame, Rgb, STORED_SIZE};
 use crate::recording::Recording;
 
 enum Backend {

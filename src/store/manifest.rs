@@ -54,7 +54,7 @@ pub struct Entry {
     pub stats: Stats,
     /// The standing-still mask's rule and counts, once `soccerdata filter` has run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub still: Option<super::still::StillInfo>,
+    pub still: Option<super::still_mask::StillInfo>,
     #[serde(flatten)]
     pub meta: RecordingMeta,
 }
@@ -75,16 +75,16 @@ impl Manifest {
             format: "soccerdata".into(),
             format_version: FORMAT_VERSION,
             rates: Rates {
-                ticks_hz: crate::import::build::TICK_HZ,
-                images_hz: crate::import::build::IMAGE_HZ,
+                ticks_hz: crate::recording::TICK_HZ,
+                images_hz: crate::recording::IMAGE_HZ,
             },
             joints: crate::joints::CANONICAL_JOINTS
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
             frames: FrameFormat {
-                width: crate::import::frame::STORED_SIZE,
-                height: crate::import::frame::STORED_SIZE,
+                width: crate::frame::STORED_SIZE,
+                height: crate::frame::STORED_SIZE,
                 encoding: "jpeg".into(),
                 jpeg_quality,
             },

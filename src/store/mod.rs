@@ -6,7 +6,7 @@ pub mod dataset;
 pub mod manifest;
 pub mod parquet;
 pub mod sqlite;
-pub mod still;
+pub mod still_mask;
 
 use std::path::{Path, PathBuf};
 
@@ -52,13 +52,19 @@ impl StoreError {
 }
 
 /// Which backend a dataset uses.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Format {
     Parquet,
     Sqlite,
+}
+
+impl std::str::FromStr for Format {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let table = [("parquet", Format::Parquet), ("sqlite", Format::Sqlite)];
+        crate::names::parse("format", &table, s)
+    }
 }
 
 impl Format {
@@ -88,7 +94,7 @@ pub trait RecordingWriter {
 /// A dataset open for appending recordings.
 pub trait DatasetWriter: Send + Sync {
     /// The name of a recording already imported from a bag with this content hash.
-    fn imported(&self, source_hash: &str) -> Option<String>;
+    fn imported(&self, source_hash: &str) -> Result<Option<String>, StoreError>;
     /// Starts writing `recording` (its metadata final, frames to follow); `force` replaces
     /// a recording of the same source.
     fn begin(
@@ -97,7 +103,7 @@ pub trait DatasetWriter: Send + Sync {
         force: bool,
     ) -> Result<Box<dyn RecordingWriter + '_>, StoreError>;
     /// How frames must be encoded for this store.
-    fn frame_encoding(&self) -> crate::import::FrameEncoding;
+    fn frame_encoding(&self) -> crate::frame::FrameEncoding;
 }
 
 /// Opens (creating if needed) a dataset for writing.

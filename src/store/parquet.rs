@@ -18,7 +18,7 @@ use parquet::file::properties::WriterProperties;
 
 use super::manifest::{Entry, Manifest, Rows, Stats};
 use super::{sync_dir, DatasetWriter, RecordingWriter, StoreError};
-use crate::import::FrameEncoding;
+use crate::frame::FrameEncoding;
 use crate::joints::{CANONICAL_JOINTS, JOINTS};
 use crate::recording::{GameState, ImageTicks, Recording, Ticks};
 
@@ -187,12 +187,13 @@ impl ParquetWriter {
 }
 
 impl DatasetWriter for ParquetWriter {
-    fn imported(&self, source_hash: &str) -> Option<String> {
-        self.manifest()
+    fn imported(&self, source_hash: &str) -> Result<Option<String>, StoreError> {
+        Ok(self
+            .manifest()
             .recordings
             .iter()
             .find(|e| e.meta.source_hash == source_hash)
-            .map(|e| e.meta.name.clone())
+            .map(|e| e.meta.name.clone()))
     }
 
     fn begin(

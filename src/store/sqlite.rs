@@ -8,7 +8,7 @@ use std::sync::{Mutex, MutexGuard};
 use rusqlite::{params, Connection, OptionalExtension};
 
 use super::{shift_angle, DatasetWriter, RecordingWriter, StoreError};
-use crate::import::FrameEncoding;
+use crate::frame::FrameEncoding;
 use crate::joints::CANONICAL_JOINTS;
 use crate::recording::Recording;
 
@@ -181,7 +181,7 @@ fn delete_recording(conn: &Connection, id: i64) -> rusqlite::Result<()> {
 }
 
 impl DatasetWriter for SqliteWriter {
-    fn imported(&self, source_hash: &str) -> Option<String> {
+    fn imported(&self, source_hash: &str) -> Result<Option<String>, StoreError> {
         self.conn()
             .query_row(
                 "SELECT name FROM soccerdata_recording WHERE source_hash = ?1",
@@ -189,8 +189,7 @@ impl DatasetWriter for SqliteWriter {
                 |r| r.get(0),
             )
             .optional()
-            .ok()
-            .flatten()
+            .map_err(serr(&self.path))
     }
 
     fn begin(
@@ -632,7 +631,7 @@ pub fn load(
                     .joint_command
                     .push(cmd_idx[k].map_or([0.0; crate::joints::JOINTS], |i| commands[i].1));
                 let q = rot_idx[k].map_or([0.0, 0.0, 0.0, 1.0], |i| rotation[i].1);
-                let (q, roll, pitch) = crate::import::imu::yaw_free(q);
+                let (q, roll, pitch) = crate::orientation::yaw_free(q);
                 ticks.orientation.push(q);
                 ticks.roll.push(roll);
                 ticks.pitch.push(pitch);
@@ -663,7 +662,7 @@ pub fn load(
                 image_ticks.frame.push(f);
             }
         } else if let (Some(&first), Some(&last)) = (ticks.time_ns.first(), ticks.time_ns.last()) {
-            let grid = crate::resample::grid(first, last, crate::import::build::IMAGE_HZ);
+            let grid = crate::resample::grid(first, last, crate::recording::IMAGE_HZ);
             for (t, idx) in grid.iter().zip(crate::resample::hold(&frame_times, &grid)) {
                 image_ticks.time_ns.push(*t);
                 image_ticks.source_time_ns.push(idx.map(|i| frame_times[i]));

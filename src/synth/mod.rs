@@ -13,13 +13,14 @@ use std::path::PathBuf;
 use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{DecodePlan, MsgLibrary, Value};
 use crate::joints::{HEAD_JOINTS, JOINTS};
-pub use motion::{quaternion_from_roll_pitch, Motion, SplitMix, Task};
+use crate::rng::SplitMix;
+pub use motion::{quaternion_from_roll_pitch, Motion, Task};
 
 /// Image width and height of the Bit-Bots Basler camera with binning 4.
 pub const RAW_WIDTH: u32 = 512;
 pub const RAW_HEIGHT: u32 = 384;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ImageKind {
     /// `sensor_msgs/Image`, bgr8 512x384, as the robots record.
     Raw,
@@ -28,122 +29,149 @@ pub enum ImageKind {
     None,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandLayout {
     /// RoboCup 2024: header, joint_names, positions, velocities, accelerations, max_currents.
-    #[value(name = "2024")]
     Y2024,
     /// 2025-01: `bool from_hcm` after the header.
-    #[value(name = "2025-01")]
     Y2025,
     /// 2026-04: `max_currents` renamed `max_torques`.
-    #[value(name = "2026-04")]
     Y2026,
     /// HEAD: `kp` and `kd` added.
     Head,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChunkCompression {
     None,
     Zstd,
     Lz4,
 }
 
+impl std::str::FromStr for ImageKind {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let table = [
+            ("raw", ImageKind::Raw),
+            ("jpeg", ImageKind::Jpeg),
+            ("none", ImageKind::None),
+        ];
+        crate::names::parse("image kind", &table, s)
+    }
+}
+
+impl std::str::FromStr for CommandLayout {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let table = [
+            ("2024", CommandLayout::Y2024),
+            ("2025-01", CommandLayout::Y2025),
+            ("2026-04", CommandLayout::Y2026),
+            ("head", CommandLayout::Head),
+        ];
+        crate::names::parse("command layout", &table, s)
+    }
+}
+
+impl std::str::FromStr for ChunkCompression {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let table = [
+            ("none", ChunkCompression::None),
+            ("zstd", ChunkCompression::Zstd),
+            ("lz4", ChunkCompression::Lz4),
+        ];
+        crate::names::parse("chunk compression", &table, s)
+    }
+}
+
 /// Every knob of a generated bag.
-#[derive(Debug, Clone, clap::Args)]
-pub struct FixtureArgs {
+#[derive(Debug, Clone)]
+pub struct Fixture {
     /// Where to write the `.mcap`.
-    #[arg(short, long)]
     pub output: PathBuf,
     /// Recorded seconds.
-    #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
-    #[arg(long, default_value_t = 200.0)]
     pub joint_rate: f64,
-    #[arg(long, default_value_t = 200.0)]
     pub imu_rate: f64,
     /// Rate of body-joint commands (the head's have their own rate when partial).
-    #[arg(long, default_value_t = 100.0)]
     pub command_rate: f64,
-    #[arg(long, default_value_t = 20.0)]
     pub head_command_rate: f64,
-    #[arg(long, default_value_t = 50.0)]
     pub tf_rate: f64,
-    #[arg(long, default_value_t = 10.0)]
     pub camera_rate: f64,
-    #[arg(long, default_value_t = 2.0)]
     pub gamestate_rate: f64,
-    #[arg(long, value_enum, default_value_t = ImageKind::Raw)]
     pub images: ImageKind,
     /// Leave `/imu/data` out (orientation then only in `/tf`).
-    #[arg(long)]
     pub no_imu: bool,
-    #[arg(long, value_enum, default_value_t = CommandLayout::Y2024)]
     pub command_layout: CommandLayout,
     /// Command all 20 joints in every message instead of body and head apart.
-    #[arg(long)]
     pub full_commands: bool,
     /// Command topic name (`/joint_command` on newer robots).
-    #[arg(long, default_value = "/DynamixelController/command")]
     pub command_topic: String,
     /// publish_time = stamp + uniform(0, jitter) microseconds.
-    #[arg(long, default_value_t = 5000)]
     pub jitter_us: u64,
     /// Fraction of messages written one place late (out of order in the file).
-    #[arg(long, default_value_t = 0.0)]
     pub out_of_order: f64,
     /// At this many seconds the clock jumps backwards by `clock_jump_by`.
-    #[arg(long)]
     pub clock_jump_at: Option<f64>,
-    #[arg(long, default_value_t = 5.0)]
     pub clock_jump_by: f64,
     /// Cut the finished file to this many bytes (a crashed recorder).
-    #[arg(long)]
     pub truncate: Option<u64>,
-    #[arg(long, value_enum, default_value_t = ChunkCompression::None)]
     pub compression: ChunkCompression,
     /// Write messages outside chunks (no chunk indexes, no compression).
-    #[arg(long)]
     pub no_chunks: bool,
     /// Uncompressed chunk size in bytes (rosbag2's default is 768 KiB).
-    #[arg(long, default_value_t = 786_432)]
     pub chunk_size: u64,
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Seconds of each walking phase of the synthetic robot.
-    #[arg(long, default_value_t = motion::WALK_S)]
     pub walk_s: f64,
     /// Seconds of each standing-still phase (commands constant).
-    #[arg(long, default_value_t = motion::STAND_S)]
     pub stand_s: f64,
     /// What the robot does (and the camera shows).
-    #[arg(long, value_enum, default_value_t = Task::Walk)]
     pub task: Task,
     /// Under `--task gestures`, the probability that a gesture goes up.
-    #[arg(long, default_value_t = 0.5)]
     pub gesture_up: f64,
     /// Seeds the task's random draws (cue sides, gesture directions) apart from `--seed`,
     /// which shapes the robot: one robot, other draws.
-    #[arg(long, default_value_t = 0)]
     pub task_seed: u64,
     /// Recording start, seconds since the epoch.
-    #[arg(long, default_value_t = 1_721_483_360)]
     pub start_sec: u64,
 }
 
-impl FixtureArgs {
+impl Fixture {
     /// The defaults, writing to `output`.
     pub fn new(output: impl Into<PathBuf>) -> Self {
-        use clap::Parser;
-        #[derive(clap::Parser)]
-        struct Wrap {
-            #[command(flatten)]
-            args: FixtureArgs,
+        Fixture {
+            output: output.into(),
+            duration: 10.0,
+            joint_rate: 200.0,
+            imu_rate: 200.0,
+            command_rate: 100.0,
+            head_command_rate: 20.0,
+            tf_rate: 50.0,
+            camera_rate: 10.0,
+            gamestate_rate: 2.0,
+            images: ImageKind::Raw,
+            no_imu: false,
+            command_layout: CommandLayout::Y2024,
+            full_commands: false,
+            command_topic: "/DynamixelController/command".to_string(),
+            jitter_us: 5000,
+            out_of_order: 0.0,
+            clock_jump_at: None,
+            clock_jump_by: 5.0,
+            truncate: None,
+            compression: ChunkCompression::None,
+            no_chunks: false,
+            chunk_size: 786_432,
+            seed: 1,
+            walk_s: motion::WALK_S,
+            stand_s: motion::STAND_S,
+            task: Task::Walk,
+            gesture_up: 0.5,
+            task_seed: 0,
+            start_sec: 1_721_483_360,
         }
-        let mut args = Wrap::parse_from(["fixture", "--output", "x"]).args;
-        args.output = output.into();
-        args
     }
 
     pub fn start_ns(&self) -> u64 {
@@ -211,7 +239,7 @@ struct Event {
 }
 
 /// Writes the bag `args` describes (to a temporary name, renamed when complete).
-pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> {
+pub fn write_fixture(args: &Fixture) -> Result<FixtureReport, FixtureError> {
     if !(args.duration > 0.0 && args.duration.is_finite()) {
         return Err(FixtureError::Args("--duration must be positive".into()));
     }
@@ -362,7 +390,7 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
 }
 
 /// Every message of the recording, in the order the recorder writes them.
-fn schedule(args: &FixtureArgs) -> Vec<Event> {
+fn schedule(args: &Fixture) -> Vec<Event> {
     let mut rng = SplitMix(args.seed ^ 0x5eed);
     let mut events = Vec::new();
     let start = args.start_ns();
@@ -456,7 +484,7 @@ fn transform<'a>(stamp: u64, parent: &'a str, child: &'a str, z: f64, q: [f64; 4
 
 /// The CDR payload of one event.
 fn encode_event(
-    args: &FixtureArgs,
+    args: &Fixture,
     motion: &Motion,
     plan: &DecodePlan,
     e: &Event,

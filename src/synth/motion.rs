@@ -2,13 +2,14 @@
 //! alternating walking and standing phases, so tests know the truth at any instant.
 
 use crate::joints::JOINTS;
+use crate::rng::SplitMix;
 
 /// Default seconds of walking, then of standing still, repeated.
 pub const WALK_S: f64 = 4.0;
 pub const STAND_S: f64 = 3.0;
 
 /// What the synthetic robot does.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Task {
     /// Walks and stands in alternating phases.
     #[default]
@@ -54,6 +55,18 @@ pub struct Motion {
     base: [f64; JOINTS],
     amplitude: [f64; JOINTS],
     phase: [f64; JOINTS],
+}
+
+impl std::str::FromStr for Task {
+    type Err = crate::names::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let table = [
+            ("walk", Task::Walk),
+            ("visual-cue", Task::VisualCue),
+            ("gestures", Task::Gestures),
+        ];
+        crate::names::parse("task", &table, s)
+    }
 }
 
 impl Motion {
@@ -195,41 +208,6 @@ pub fn quaternion_from_roll_pitch(roll: f64, pitch: f64) -> [f64; 4] {
     let (sr, cr) = (roll / 2.0).sin_cos();
     let (sp, cp) = (pitch / 2.0).sin_cos();
     [sr * cp, cr * sp, -sr * sp, cr * cp]
-}
-
-/// A tiny deterministic generator (SplitMix64): reproducible fixtures need no `rand`.
-#[derive(Debug, Clone)]
-pub struct SplitMix(pub u64);
-
-impl SplitMix {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Standard normal (Box-Muller).
-    pub fn gaussian(&mut self) -> f64 {
-        let u = self.uniform(f64::MIN_POSITIVE, 1.0);
-        let v = self.uniform(0.0, 1.0);
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-
-    /// Uniform integer in [0, n).
-    pub fn below(&mut self, n: u64) -> u64 {
-        if n == 0 {
-            0
-        } else {
-            self.next_u64() % n
-        }
-    }
 }
 
 #[cfg(test)]

@@ -1,16 +1,33 @@
 //! Copying recordings between datasets: `convert` (Parquet <-> SQLite) and `merge` (many
 //! datasets into one), frames re-encoded only where the two stores differ.
 
-use crate::import::frame::{encode_jpeg, Rgb};
-use crate::import::FrameEncoding;
+use crate::frame::{encode_jpeg, FrameEncoding, Rgb};
 use crate::store::dataset::Dataset;
 use crate::store::{DatasetWriter, Format, StoreError};
 
-/// What a copy did, per recording: `copied` or `skipped` (its source already there).
+/// What a copy did to one recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CopyStatus {
+    Copied,
+    /// Its source is already in the target.
+    Skipped,
+}
+
+impl std::fmt::Display for CopyStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            CopyStatus::Copied => "copied",
+            CopyStatus::Skipped => "skipped",
+        })
+    }
+}
+
+/// What a copy did, per recording.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Copied {
     pub name: String,
-    pub status: &'static str,
+    pub status: CopyStatus,
 }
 
 /// Copies every recording of `src` into `dst`.
@@ -27,10 +44,10 @@ pub fn copy_into(
             // A SoccerDiffusion recording: no bag hash; its place in the file identifies it.
             rec.meta.source_hash = format!("soccerdiffusion:{}", rec.meta.name);
         }
-        if !force && dst.imported(&rec.meta.source_hash).is_some() {
+        if !force && dst.imported(&rec.meta.source_hash)?.is_some() {
             out.push(Copied {
                 name: rec.meta.name.clone(),
-                status: "skipped",
+                status: CopyStatus::Skipped,
             });
             continue;
         }
@@ -53,7 +70,7 @@ pub fn copy_into(
         w.commit(&rec)?;
         out.push(Copied {
             name: rec.meta.name.clone(),
-            status: "copied",
+            status: CopyStatus::Copied,
         });
     }
     Ok(out)

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{DecodePlan, MsgLibrary, Value};
-use crate::import::frame::encode_jpeg;
+use crate::frame::encode_jpeg;
 use crate::joints::JOINTS;
 use crate::recording::GameState;
 use crate::store::dataset::Dataset;

@@ -1,8 +1,9 @@
-//! Tools over stored datasets: pictures of windows, export back to MCAP, conversion.
+//! Tools over stored datasets: pictures of windows, export back to MCAP, conversion, the
+//! standing-still filter, statistics.
 
 pub mod convert;
 pub mod export;
+pub mod filter;
 pub mod report;
 pub mod stats;
-pub mod still;
 pub mod window_png;

@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::still::{still_mask, StillRule};
 use crate::recording::{GameState, Recording};
+use crate::still::{still_mask, StillRule};
 use crate::store::dataset::Dataset;
 
 /// Minutes: minimum, mean, standard deviation (sample), maximum, total.

@@ -117,7 +117,7 @@ pub fn cli(args: &[&str]) -> String {
 }
 
 /// Writes the generated bags and imports them into `dir/ds` through the CLI.
-pub fn import_fixtures(dir: &Path, bags: &[soccerdata::synth::FixtureArgs]) -> PathBuf {
+pub fn import_fixtures(dir: &Path, bags: &[soccerdata::synth::Fixture]) -> PathBuf {
     let out = dir.join("ds");
     let mut args: Vec<String> = ["import", "--profile", "bit-bots", "-o"]
         .map(String::from)

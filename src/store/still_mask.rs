@@ -11,7 +11,7 @@ use arrow::record_batch::RecordBatch;
 
 use super::manifest::Manifest;
 use super::{Format, StoreError};
-use crate::tools::still::StillRule;
+use crate::still::StillRule;
 
 const STILL: &str = "still.parquet";
 

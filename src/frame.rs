@@ -1,6 +1,33 @@
 //! Camera frames: any recorded encoding to RGB, area-resized to the stored size, encoded.
+//! The data model's frame types, shared by import (which converts), the stores (which keep
+//! the bytes) and windows (which resize for the network).
 
-use super::ImportError;
+/// Why a frame could not be decoded or encoded.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum FrameError {
+    #[error("CompressedImage ({format}) does not decode: {source}")]
+    Undecodable {
+        format: String,
+        source: image::ImageError,
+    },
+    #[error("image encoding `{0}` is not supported")]
+    UnsupportedEncoding(String),
+    #[error("empty {width}x{height} image")]
+    Empty { width: u32, height: u32 },
+    #[error("{width}x{height} {encoding} image needs step >= {min_step} and {needed} bytes, has step {step} and {len}")]
+    Short {
+        encoding: String,
+        width: u32,
+        height: u32,
+        min_step: usize,
+        needed: usize,
+        step: u32,
+        len: usize,
+    },
+    #[error("JPEG encoding failed: {0}")]
+    Jpeg(#[from] jpeg_encoder::EncodingError),
+}
 
 /// The stored frame size (SoccerDiffusion's): square, 480 x 480.
 pub const STORED_SIZE: u32 = 480;
@@ -27,17 +54,16 @@ pub enum RecordedFrame {
     Compressed { format: String, data: Vec<u8> },
 }
 
-fn bad(reason: String) -> ImportError {
-    ImportError::Frame { reason }
-}
-
 impl RecordedFrame {
     /// Decodes to RGB whatever the encoding.
-    pub fn to_rgb(&self) -> Result<Rgb, ImportError> {
+    pub fn to_rgb(&self) -> Result<Rgb, FrameError> {
         match self {
             RecordedFrame::Compressed { format, data } => {
-                let img = image::load_from_memory(data)
-                    .map_err(|e| bad(format!("CompressedImage ({format}) does not decode: {e}")))?;
+                let img =
+                    image::load_from_memory(data).map_err(|source| FrameError::Undecodable {
+                        format: format.clone(),
+                        source,
+                    })?;
                 let rgb = img.to_rgb8();
                 Ok(Rgb {
                     width: rgb.width(),
@@ -63,25 +89,28 @@ pub fn raw_to_rgb(
     height: u32,
     step: u32,
     data: &[u8],
-) -> Result<Rgb, ImportError> {
+) -> Result<Rgb, FrameError> {
     let (w, h, step) = (width as usize, height as usize, step as usize);
     let bpp = match encoding {
         "rgb8" | "bgr8" => 3,
         "rgba8" | "bgra8" => 4,
         "mono8" | "8UC1" => 1,
         "yuv422" | "uyvy" | "yuv422_yuy2" | "yuyv" => 2,
-        other => return Err(bad(format!("image encoding `{other}` is not supported"))),
+        other => return Err(FrameError::UnsupportedEncoding(other.to_string())),
     };
     if w == 0 || h == 0 {
-        return Err(bad(format!("empty {width}x{height} image")));
+        return Err(FrameError::Empty { width, height });
     }
     if step < w * bpp || data.len() < step * (h - 1) + w * bpp {
-        return Err(bad(format!(
-            "{width}x{height} {encoding} image needs step >= {} and {} bytes, has step {step} and {}",
-            w * bpp,
-            step * (h - 1) + w * bpp,
-            data.len()
-        )));
+        return Err(FrameError::Short {
+            encoding: encoding.to_string(),
+            width,
+            height,
+            min_step: w * bpp,
+            needed: step * (h - 1) + w * bpp,
+            step: step as u32,
+            len: data.len(),
+        });
     }
     let mut out = Vec::with_capacity(w * h * 3);
     for y in 0..h {
@@ -219,7 +248,7 @@ pub fn resize(img: &Rgb, width: u32, height: u32) -> Rgb {
 }
 
 /// JPEG bytes of an RGB image.
-pub fn encode_jpeg(img: &Rgb, quality: u8) -> Result<Vec<u8>, ImportError> {
+pub fn encode_jpeg(img: &Rgb, quality: u8) -> Result<Vec<u8>, FrameError> {
     let mut out = Vec::with_capacity(img.data.len() / 8);
     let mut enc = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
     // 4:2:0 chroma at every quality, as libjpeg, OpenCV and Pillow write by default.
@@ -229,9 +258,31 @@ pub fn encode_jpeg(img: &Rgb, quality: u8) -> Result<Vec<u8>, ImportError> {
         img.width as u16,
         img.height as u16,
         jpeg_encoder::ColorType::Rgb,
-    )
-    .map_err(|e| bad(format!("JPEG encoding failed: {e}")))?;
+    )?;
     Ok(out)
+}
+
+/// How the store wants its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameEncoding {
+    Jpeg(u8),
+    /// 480 x 480 x 3 bytes, row-major RGB.
+    RawRgb,
+}
+
+impl FrameEncoding {
+    /// One recorded frame decoded, resized to the stored size and encoded; with the camera
+    /// size it came from.
+    pub fn store(self, frame: &RecordedFrame) -> Result<(Vec<u8>, (u32, u32)), FrameError> {
+        let rgb = frame.to_rgb()?;
+        let size = (rgb.width, rgb.height);
+        let stored = resize(&rgb, STORED_SIZE, STORED_SIZE);
+        let bytes = match self {
+            FrameEncoding::Jpeg(q) => encode_jpeg(&stored, q)?,
+            FrameEncoding::RawRgb => stored.data,
+        };
+        Ok((bytes, size))
+    }
 }
 
 #[cfg(test)]
@@ -288,7 +339,7 @@ mod tests {
     /// The separable resize equals the plain double sum over both axes' weights.
     #[test]
     fn resize_matches_the_direct_sum() {
-        let mut rng = crate::synth::SplitMix(4);
+        let mut rng = crate::rng::SplitMix(4);
         for &(sw, sh, dw, dh) in &[
             (3, 2, 2, 3),
             (7, 5, 3, 9),

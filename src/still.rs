@@ -104,7 +104,7 @@ mod tests {
 
     #[test]
     fn matches_brute_force() {
-        let mut rng = crate::synth::SplitMix(5);
+        let mut rng = crate::rng::SplitMix(5);
         let mut cmds = vec![[0.0; JOINTS]; 400];
         for (k, row) in cmds.iter_mut().enumerate() {
             for (j, v) in row.iter_mut().enumerate() {

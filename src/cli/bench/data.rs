@@ -1,26 +1,10 @@
-//! Benchmarks behind `soccerdata bench`: figures to report, never assertions.
+//! `soccerdata bench read|import|windows`: the data path's figures, reported, never asserted.
 
 use std::fmt;
 use std::path::Path;
 use std::time::Instant;
 
-use crate::bag::{Bag, BagError, Extracted, Filter, Flow, McapFile, Projection};
-
-/// Fields the fast path pulls per message type: what an import reads.
-pub fn import_fields(type_name: &str) -> Option<&'static [&'static str]> {
-    use crate::import::extract::{IMU_FIELDS, JOINT_COMMAND_FIELDS, JOINT_STATE_FIELDS, TF_FIELDS};
-    use crate::import::{COMPRESSED_IMAGE_FIELDS, RAW_IMAGE_FIELDS};
-    Some(match crate::bag::normalize_type_name(type_name).as_str() {
-        "sensor_msgs/JointState" => JOINT_STATE_FIELDS,
-        "bitbots_msgs/JointCommand" => JOINT_COMMAND_FIELDS,
-        "sensor_msgs/Imu" => IMU_FIELDS,
-        "tf2_msgs/TFMessage" => TF_FIELDS,
-        "sensor_msgs/Image" => RAW_IMAGE_FIELDS,
-        "sensor_msgs/CompressedImage" => COMPRESSED_IMAGE_FIELDS,
-        "game_controller_hl_interfaces/GameState" => &["game_state", "penalized"],
-        _ => return None,
-    })
-}
+use soccerdata::bag::{Bag, BagError, Extracted, Filter, Flow, McapFile, Projection};
 
 /// One measured pass over a bag.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -121,7 +105,7 @@ pub fn read(path: &Path, repeat: u32) -> Result<ReadFigures, BagError> {
         .iter()
         .map(|t| {
             let plan = t.decoder.as_ref().ok()?;
-            Projection::new(plan, import_fields(&t.type_name)?).ok()
+            Projection::new(plan, soccerdata::import::projected_fields(&t.type_name)?).ok()
         })
         .collect();
     let mut outs: Vec<Extracted> = projections
@@ -229,16 +213,6 @@ impl fmt::Display for ImportFigures {
     }
 }
 
-fn tree_size(p: &Path) -> u64 {
-    if p.is_dir() {
-        std::fs::read_dir(p)
-            .map(|d| d.flatten().map(|e| tree_size(&e.path())).sum())
-            .unwrap_or(0)
-    } else {
-        std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)
-    }
-}
-
 /// Runs `soccerdata import` on `bag` per format in a child process (best of `repeat`), next
 /// to a bare scan of the same file.
 pub fn import(
@@ -297,7 +271,7 @@ pub fn import(
                 mb_per_s: bag_mb / seconds,
                 seconds_per_recorded_minute: seconds / (recorded_s / 60.0),
                 peak_rss_mb: rss_kb as f64 / 1024.0,
-                output_mb: tree_size(&out) as f64 / 1e6,
+                output_mb: soccerdata::bag::disk_size(&out) as f64 / 1e6,
             };
             if best_run.as_ref().is_none_or(|b| run.seconds < b.seconds) {
                 best_run = Some(run);
@@ -368,10 +342,13 @@ impl fmt::Display for WindowFigures {
 }
 
 /// Random windows served from `path`, without and with images, on one thread and on all.
-pub fn windows(path: &Path, count: usize) -> Result<WindowFigures, crate::window::WindowError> {
-    use crate::window::{WindowSpec, Windows};
+pub fn windows(
+    path: &Path,
+    count: usize,
+) -> Result<WindowFigures, soccerdata::window::WindowError> {
     use rayon::prelude::*;
-    let ds = std::sync::Arc::new(crate::store::dataset::Dataset::open(path)?);
+    use soccerdata::window::{WindowSpec, Windows};
+    let ds = std::sync::Arc::new(soccerdata::store::dataset::Dataset::open(path)?);
     let minutes: f64 = ds
         .recordings()
         .iter()
@@ -381,7 +358,7 @@ pub fn windows(path: &Path, count: usize) -> Result<WindowFigures, crate::window
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
-        .map_err(|e| crate::window::WindowError::Invalid(e.to_string()))?;
+        .map_err(|e| soccerdata::window::WindowError::Invalid(e.to_string()))?;
     let mut runs = Vec::new();
     let mut total = 0;
     for images in [false, true] {
@@ -398,7 +375,7 @@ pub fn windows(path: &Path, count: usize) -> Result<WindowFigures, crate::window
         } else {
             count
         };
-        let mut rng = crate::synth::SplitMix(11);
+        let mut rng = soccerdata::rng::SplitMix(11);
         let picks: Vec<usize> = (0..n).map(|_| rng.below(w.len() as u64) as usize).collect();
         let label = if images {
             "with 10 images at 224x224"
@@ -408,7 +385,7 @@ pub fn windows(path: &Path, count: usize) -> Result<WindowFigures, crate::window
         let mut time = |name: String,
                         threads: usize,
                         pool: Option<&rayon::ThreadPool>|
-         -> Result<(), crate::window::WindowError> {
+         -> Result<(), soccerdata::window::WindowError> {
             let t = Instant::now();
             let run = || {
                 picks
@@ -443,7 +420,7 @@ pub fn windows(path: &Path, count: usize) -> Result<WindowFigures, crate::window
             time(label.to_string(), all, None)?;
             let t = Instant::now();
             let mut done = 0;
-            one.install(|| -> Result<(), crate::window::WindowError> {
+            one.install(|| -> Result<(), soccerdata::window::WindowError> {
                 for chunk in picks.chunks(64) {
                     done += w.batch(chunk)?.size;
                 }

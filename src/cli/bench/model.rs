@@ -6,44 +6,15 @@ use std::time::Instant;
 
 use burn::optim::{AdamWConfig, GradientsParams};
 
-use super::config::Config;
-use super::inputs::Normalization;
-use super::net::SoccerDiffusion;
-use super::schedule::NoiseSchedule;
-use super::train::diffusion_loss;
-use super::ModelError;
-use crate::joints::JOINTS;
-use crate::recording::GameState;
-use crate::synth::SplitMix;
-use crate::window::Batch;
-
-/// A batch of the config's shapes filled with noise; every frame distinct (no sharing).
-pub fn synthetic_batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
-    let m = &config.model;
-    let mut rng = SplitMix(seed);
-    let mut noise =
-        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gaussian() as f32 * 0.3).collect() };
-    let h = m.history;
-    let side = m.image_size as usize;
-    let frames = if images { size * m.image_history } else { 0 };
-    Batch {
-        size,
-        joint_state: noise(size * h * JOINTS),
-        joint_command_history: noise(size * h * JOINTS),
-        rotation: noise(size * h * m.orientation.dims()),
-        pad: vec![false; size * h],
-        game_state: vec![GameState::Playing; size],
-        images: (0..frames * side * side * 3)
-            .map(|i| (i * 31 % 251) as u8)
-            .collect(),
-        image_times_ns: (0..size * m.image_history)
-            .map(|i| Some(i as i64))
-            .collect(),
-        target: noise(size * m.target * JOINTS),
-        tick_time_ns: vec![0; size],
-        positions: (0..size).map(|i| (i, 0)).collect(),
-    }
-}
+use soccerdata::joints::JOINTS;
+use soccerdata::model::config::Config;
+use soccerdata::model::inputs::Normalization;
+use soccerdata::model::net::SoccerDiffusion;
+use soccerdata::model::schedule::NoiseSchedule;
+use soccerdata::model::train::diffusion_loss;
+use soccerdata::model::ModelError;
+use soccerdata::recording::GameState;
+use soccerdata::rng::SplitMix;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TrainFigures {
@@ -87,13 +58,13 @@ pub fn train(
         config.model.use_images = i;
     }
     let images = config.model.use_images;
-    let device = super::cpu().autodiff();
+    let device = soccerdata::model::cpu().autodiff();
     device.seed(0);
     let mut net = SoccerDiffusion::new(&config.model, &device);
     let norm = Normalization::identity(config.model.orientation.dims());
     let schedule = NoiseSchedule::for_model(&config.model);
     let mut optim = AdamWConfig::new().init();
-    let b = synthetic_batch(&config, batch, images, 1);
+    let b = soccerdata::model::synthetic::batch(&config, batch, images, 1);
     let mut rng = SplitMix(2);
     let mut began = Instant::now();
     for i in 0..=steps {
@@ -182,14 +153,14 @@ pub fn infer(
     images: Option<bool>,
     repeats: usize,
 ) -> Result<InferFigures, ModelError> {
-    use super::checkpoint::{ModelState, Trained};
-    use super::infer::{Engine, TickInput};
+    use soccerdata::model::checkpoint::{ModelState, Trained};
+    use soccerdata::model::infer::{Engine, TickInput};
     let mut config = config.clone();
     if let Some(i) = images {
         config.model.use_images = i;
     }
     let m = config.model.clone();
-    let device = super::cpu();
+    let device = soccerdata::model::cpu();
     device.seed(0);
     let make = |distilled: bool| {
         let mut state = ModelState::new(0);
@@ -216,7 +187,7 @@ pub fn infer(
         if m.use_images {
             let side = m.image_size;
             for k in 0..m.image_history {
-                let frame = crate::import::frame::Rgb {
+                let frame = soccerdata::frame::Rgb {
                     width: side,
                     height: side,
                     data: (0..side * side * 3)
@@ -237,15 +208,16 @@ pub fn infer(
     // The decoder alone, from fixed latents.
     let trained = student.model();
     let schedule = NoiseSchedule::for_model(&m);
-    let b = synthetic_batch(&config, 1, m.use_images, 4);
+    let b = soccerdata::model::synthetic::batch(&config, 1, m.use_images, 4);
     let inputs = trained.norm.inputs(&b, m.use_images, &device);
     let latents = trained.net.encode(&inputs);
     let mut rng = SplitMix(5);
     let mut dec: Vec<f64> = (0..repeats.max(1))
         .map(|_| {
-            let noise = super::train::gaussian(&mut rng, [1, m.target, JOINTS], &device);
+            let noise =
+                soccerdata::model::train::gaussian(&mut rng, [1, m.target, JOINTS], &device);
             timed(|| {
-                let out = super::sample::one_step(
+                let out = soccerdata::model::sample::one_step(
                     &trained.net,
                     &schedule,
                     latents.as_ref(),
@@ -266,11 +238,12 @@ pub fn infer(
         images: m.use_images,
         threads: rayon::current_num_threads(),
         repeats,
-        student_ms_p50: super::quantile(&mut lat, 0.5),
-        student_ms_p99: super::quantile(&mut lat, 0.99),
-        decoder_ms_p50: super::quantile(&mut dec, 0.5),
-        frame_encode_ms_p50: (!encodes.is_empty()).then(|| super::quantile(&mut encodes, 0.5)),
+        student_ms_p50: soccerdata::model::quantile(&mut lat, 0.5),
+        student_ms_p99: soccerdata::model::quantile(&mut lat, 0.99),
+        decoder_ms_p50: soccerdata::model::quantile(&mut dec, 0.5),
+        frame_encode_ms_p50: (!encodes.is_empty())
+            .then(|| soccerdata::model::quantile(&mut encodes, 0.5)),
         teacher_steps: teacher.steps(),
-        teacher_ms_p50: super::quantile(&mut tea, 0.5),
+        teacher_ms_p50: soccerdata::model::quantile(&mut tea, 0.5),
     })
 }

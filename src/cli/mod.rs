@@ -1,0 +1,134 @@
+//! The `soccerdata` command line: one module per command, each an `Args` struct and a
+//! `run(args) -> Result<ExitCode>`; parsing and output only, the work is in the library.
+
+mod bench;
+mod cat;
+mod convert;
+mod distill;
+mod export;
+mod filter;
+mod fixture;
+mod import;
+mod info;
+mod merge;
+mod replay;
+mod sample;
+mod stats;
+mod train;
+mod window;
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use soccerdata::store::dataset::Dataset;
+
+#[derive(Parser)]
+#[command(
+    name = "soccerdata",
+    version,
+    about = "ROS 2 robot-soccer recordings: read, import, train"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Topics, types, counts, rates, time range and compression of a bag.
+    Info(info::Args),
+    /// Every message decoded, one line each, in file order.
+    Cat(cat::Args),
+    /// Imports bags into a dataset: causally resampled, Parquet shards or SQLite.
+    Import(import::Args),
+    /// One training window (and optionally a picture of it).
+    Window(window::Args),
+    /// The paper's Table 1 for a dataset, per team and event, per recording; an HTML report.
+    Stats(stats::Args),
+    /// Finds standing-still windows, reports them and stores the mask in the dataset.
+    Filter(filter::Args),
+    /// Copies a dataset into the other backend.
+    Convert(convert::Args),
+    /// Merges datasets (e.g. the shards of `import --shard`) into one.
+    Merge(merge::Args),
+    /// Writes one recording back to a ROS 2 MCAP.
+    Export(export::Args),
+    /// Writes a deterministic Bit-Bots-shaped bag (for tests, benchmarks and the sample).
+    Fixture(fixture::Args),
+    /// Trains the diffusion policy on a dataset (DDPM, AdamW, checkpoints in MODEL_DIR).
+    Train(train::Args),
+    /// A sampled trajectory for one window, next to the recorded target.
+    Sample(sample::Args),
+    /// Distills a trained model into a one-step student (encoders frozen, decoder trained
+    /// to reproduce the teacher's deterministic DDIM from the same noise).
+    Distill(distill::Args),
+    /// Runs a model over a recorded bag as if live: latency per step and the error of the
+    /// executed (delay-compensated) commands against the recorded ones.
+    Replay(replay::Args),
+    /// Benchmarks (figures on stdout, never asserted).
+    Bench(bench::Args),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Info(a) => info::run(a),
+        Command::Cat(a) => cat::run(a),
+        Command::Import(a) => import::run(a),
+        Command::Window(a) => window::run(a),
+        Command::Stats(a) => stats::run(a),
+        Command::Filter(a) => filter::run(a),
+        Command::Convert(a) => convert::run(a),
+        Command::Merge(a) => merge::run(a),
+        Command::Export(a) => export::run(a),
+        Command::Fixture(a) => fixture::run(a),
+        Command::Train(a) => train::run(a),
+        Command::Sample(a) => sample::run(a),
+        Command::Distill(a) => distill::run(a),
+        Command::Replay(a) => replay::run(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}
+
+/// A result on stdout: JSON for scripts, else its summary.
+fn report<T: serde::Serialize + std::fmt::Display>(json: bool, r: &T) -> Result<ExitCode> {
+    if json {
+        println!("{}", serde_json::to_string(r)?);
+    } else {
+        println!("{r}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn open_dataset(path: &Path) -> Result<Dataset> {
+    Dataset::open(path).with_context(|| format!("opening dataset {}", path.display()))
+}
+
+/// A recording by name, or by its position in the dataset.
+fn find_recording(ds: &Dataset, name: &str) -> Result<usize> {
+    if let Some(i) = ds.find(name) {
+        return Ok(i);
+    }
+    match name.parse::<usize>() {
+        Ok(i) if i < ds.recordings().len() => Ok(i),
+        _ => {
+            let names: Vec<&str> = ds
+                .recordings()
+                .iter()
+                .map(|r| r.meta.name.as_str())
+                .collect();
+            anyhow::bail!(
+                "{}: no recording {name} (has: {})",
+                ds.path().display(),
+                names.join(", ")
+            )
+        }
+    }
+}
+
+/// Rows of `width` values, as the JSON outputs print matrices (time-major).
+fn rows(v: &[f32], width: usize) -> Vec<Vec<f32>> {
+    v.chunks(width).map(<[f32]>::to_vec).collect()
+}

@@ -1,0 +1,93 @@
+//! `soccerdata sample`: a sampled trajectory for one window, next to the recorded target.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
+use soccerdata::model::sample::{mse, wrap_angle};
+use soccerdata::model::{cpu, modes, plot, Trained};
+use soccerdata::window::Windows;
+
+use super::rows;
+
+#[derive(clap::Args)]
+pub struct Args {
+    model: PathBuf,
+    dataset: PathBuf,
+    #[arg(long)]
+    recording: String,
+    /// The tick of "now" (every tick is a window here: stride 1, still windows kept).
+    #[arg(long)]
+    index: usize,
+    /// DDIM steps (default: the model's; a distilled model always uses one).
+    #[arg(long)]
+    steps: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Draw this many samples of the window, each from its own noise, and report how
+    /// they group into modes (`samples` and `modes` in the JSON).
+    #[arg(long, default_value_t = 1)]
+    samples: usize,
+    /// One JSON object (trajectory, target, steps, mse, samples, modes); without it, a
+    /// summary.
+    #[arg(long)]
+    json: bool,
+    /// Also plot trajectory and target per joint.
+    #[arg(long)]
+    png: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> Result<ExitCode> {
+    let device = cpu();
+    let trained = Trained::load(&args.model, &device)
+        .with_context(|| format!("loading model {}", args.model.display()))?;
+    let ds = Arc::new(super::open_dataset(&args.dataset)?);
+    let r = super::find_recording(&ds, &args.recording)?;
+    let mut spec = trained.config.window_spec();
+    spec.stride = 1;
+    spec.skip_still = false;
+    let windows = Windows::new(ds.clone(), spec)?;
+    let w = windows.window(r, args.index)?;
+    let drawn = trained.samples_of(&w, args.samples, args.steps, args.seed, &device);
+    let per = trained.config.model.target * JOINTS;
+    let trajectory = drawn[..per.min(drawn.len())].to_vec();
+    let target: Vec<f32> = w.target.iter().map(|&a| wrap_angle(a)).collect();
+    let error = mse(&trajectory, &target);
+    let steps = trained.steps_for(args.steps);
+    let modes = (args.samples > 1).then(|| modes::modes(&drawn, per));
+    if args.json {
+        let mut out = serde_json::json!({
+            "recording": ds.recordings()[r].meta.name,
+            "index": args.index,
+            "tick_time_ns": w.tick_time_ns,
+            "steps": steps,
+            "joint_names": CANONICAL_JOINTS,
+            "trajectory": rows(&trajectory, JOINTS),
+            "target": rows(&target, JOINTS),
+            "mse": error,
+        });
+        if let Some(modes) = &modes {
+            out["samples"] = drawn.chunks(per).map(|s| rows(s, JOINTS)).collect();
+            out["modes"] = serde_json::to_value(modes)?;
+        }
+        println!("{}", serde_json::to_string(&out)?);
+    } else {
+        println!(
+            "{} tick {}: {} x {JOINTS} trajectory in {steps} steps, mse {error:.5} rad^2 against the recorded target",
+            ds.recordings()[r].meta.name,
+            args.index,
+            trained.config.model.target
+        );
+    }
+    if let Some(modes) = &modes {
+        eprintln!("{} samples: {modes}", args.samples);
+    }
+    if let Some(png) = args.png {
+        plot::trajectories(&trajectory, &target)
+            .save(&png)
+            .with_context(|| format!("writing {}", png.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

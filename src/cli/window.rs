@@ -1,0 +1,93 @@
+//! `soccerdata window`: one training window, as the model would see it.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
+use soccerdata::window::{OrientationRep, Padding, WindowSpec, Windows};
+
+use super::rows;
+
+#[derive(clap::Args)]
+pub struct Args {
+    dataset: PathBuf,
+    /// Recording name (or its position in the dataset).
+    #[arg(long)]
+    recording: String,
+    /// Window index (the tick of "now" is index x stride).
+    #[arg(long)]
+    index: usize,
+    /// The whole window as one JSON object; without it, a summary.
+    #[arg(long)]
+    json: bool,
+    /// Also write a picture of the window.
+    #[arg(long)]
+    png: Option<PathBuf>,
+    #[arg(long, default_value_t = 100)]
+    history: usize,
+    #[arg(long, default_value_t = 10)]
+    target: usize,
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    /// zeros or edge.
+    #[arg(long, default_value = "zeros")]
+    padding: Padding,
+    /// quaternion, axis-angle, roll-pitch or five-d.
+    #[arg(long, default_value = "quaternion")]
+    orientation: OrientationRep,
+}
+
+pub fn run(args: Args) -> Result<ExitCode> {
+    let spec = WindowSpec {
+        history: args.history,
+        target: args.target,
+        stride: args.stride,
+        padding: args.padding,
+        orientation: args.orientation,
+        images: args.png.is_some(),
+        ..Default::default()
+    };
+    let ds = Arc::new(super::open_dataset(&args.dataset)?);
+    let r = super::find_recording(&ds, &args.recording)?;
+    let windows = Windows::new(ds.clone(), spec.clone())?;
+    let tick = args.index * spec.stride;
+    let w = windows.window(r, tick)?;
+    let name = &ds.recordings()[r].meta.name;
+    if args.json {
+        let out = serde_json::json!({
+            "recording": name,
+            "index": args.index,
+            "tick": tick,
+            "tick_time_ns": w.tick_time_ns,
+            "joint_names": CANONICAL_JOINTS,
+            "joint_state": rows(&w.joint_state, JOINTS),
+            "joint_command_history": rows(&w.joint_command_history, JOINTS),
+            "rotation": rows(&w.rotation, spec.orientation.dims()),
+            "game_state": w.game_state.as_str(),
+            "image_times_ns": w.image_times_ns,
+            "target": rows(&w.target, JOINTS),
+            "pad": w.pad,
+        });
+        println!("{}", serde_json::to_string(&out)?);
+    } else {
+        let padded = w.pad.iter().filter(|p| **p).count();
+        println!(
+            "{name} window {} (tick {tick}, {} ns): {} history steps ({padded} padded), \
+             {} target steps, {} frames, game state {}",
+            args.index,
+            w.tick_time_ns,
+            spec.history,
+            spec.target,
+            w.image_times_ns.len(),
+            w.game_state.as_str()
+        );
+    }
+    if let Some(png) = args.png {
+        soccerdata::tools::window_png::render(&w, &spec)
+            .save(&png)
+            .with_context(|| format!("writing {}", png.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,36 @@
+//! Batches of a config's shapes filled with noise: for benchmarks and for tests that need a
+//! batch without a dataset.
+
+use super::config::Config;
+use crate::joints::JOINTS;
+use crate::recording::GameState;
+use crate::rng::SplitMix;
+use crate::window::Batch;
+
+/// A batch of the config's shapes filled with noise; every frame distinct (no sharing).
+pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
+    let m = &config.model;
+    let mut rng = SplitMix(seed);
+    let mut noise =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gaussian() as f32 * 0.3).collect() };
+    let h = m.history;
+    let side = m.image_size as usize;
+    let frames = if images { size * m.image_history } else { 0 };
+    Batch {
+        size,
+        joint_state: noise(size * h * JOINTS),
+        joint_command_history: noise(size * h * JOINTS),
+        rotation: noise(size * h * m.orientation.dims()),
+        pad: vec![false; size * h],
+        game_state: vec![GameState::Playing; size],
+        images: (0..frames * side * side * 3)
+            .map(|i| (i * 31 % 251) as u8)
+            .collect(),
+        image_times_ns: (0..size * m.image_history)
+            .map(|i| Some(i as i64))
+            .collect(),
+        target: noise(size * m.target * JOINTS),
+        tick_time_ns: vec![0; size],
+        positions: (0..size).map(|i| (i, 0)).collect(),
+    }
+}
