@@ -13,6 +13,7 @@ mod msgdef;
 mod msglib;
 mod rosbag2;
 pub mod values;
+mod writer;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,6 +27,7 @@ pub use msgdef::{
 };
 pub use msglib::MsgLibrary;
 pub use rosbag2::Metadata;
+pub use writer::{BagWriter, TopicId, WriteError, WriterOptions};
 
 /// A channel as its file declares it (MCAP channel + schema, or a `.db3` topics row).
 #[derive(Debug, Clone, PartialEq, Eq)]

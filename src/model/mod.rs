@@ -76,6 +76,13 @@ pub enum ModelError {
     Window(#[from] WindowError),
     #[error(transparent)]
     Store(#[from] StoreError),
+    #[error("{bag}: {source}")]
+    Import {
+        bag: PathBuf,
+        source: crate::import::ImportError,
+    },
+    #[error(transparent)]
+    Write(#[from] crate::bag::WriteError),
 }
 
 impl ModelError {

@@ -14,9 +14,9 @@ use super::checkpoint::Trained;
 use super::infer::{Engine, TickInput};
 use super::player::{FakeClock, Player, Trajectory};
 use super::{quantile, ModelError};
-use crate::frame::FrameEncoding;
-use crate::frame::STORED_SIZE;
-use crate::frame::{resize, Rgb};
+use crate::bag::values::{floats, header, joint_names};
+use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
+use crate::frame::{resize, FrameEncoding, Rgb, STORED_SIZE};
 use crate::import::{frames, resample_bag, ImportOptions, ImportProfile};
 use crate::joints::JOINTS;
 use crate::window::TICKS_PER_IMAGE;
@@ -94,8 +94,11 @@ pub fn replay(
         msg_paths: opts.msg_paths.clone(),
         ..ImportOptions::default()
     };
-    let mut import = resample_bag(bag, profile, &options)
-        .map_err(|e| ModelError::Data(format!("{}: {e}", bag.display())))?;
+    let import_err = |source| ModelError::Import {
+        bag: bag.to_path_buf(),
+        source,
+    };
+    let mut import = resample_bag(bag, profile, &options).map_err(import_err)?;
     if import.recordings.len() > 1 {
         tracing::warn!(
             "{}: {} segments (clock jumps); replaying the first",
@@ -116,7 +119,7 @@ pub fn replay(
             pixels.push(resize(&full, side, side));
             Ok(())
         })
-        .map_err(|e| ModelError::Data(format!("{}: {e}", bag.display())))?;
+        .map_err(import_err)?;
     }
     let rec = &import.recordings[0];
     let tk = &rec.ticks;
@@ -198,8 +201,7 @@ pub fn replay(
     }
     bar.finish_and_clear();
     if let Some(out) = &opts.output {
-        crate::tools::export::write_commands(out, "/replay/command", &out_times, &out_commands)
-            .map_err(|e| ModelError::checkpoint(out, e))?;
+        write_commands(out, &out_times, &out_commands)?;
     }
     let inferences = latencies.len();
     let c = (executed * JOINTS).max(1) as f64;
@@ -219,4 +221,32 @@ pub fn replay(
         dropped_points: player.dropped,
         executed_points,
     })
+}
+
+/// The executed commands as Bit-Bots `JointCommand`s on `/replay/command`, one per tick,
+/// for viewing beside the original bag.
+fn write_commands(
+    out: &Path,
+    times_ns: &[i64],
+    commands: &[[f64; JOINTS]],
+) -> Result<(), WriteError> {
+    let lib = MsgLibrary::with_paths(&[]);
+    let mut w = BagWriter::create(out, &WriterOptions::new("soccerdata-replay"))?;
+    let topic = w.add_topic(
+        &lib,
+        "/replay/command",
+        "bitbots_msgs/msg/JointCommand",
+        &Default::default(),
+    )?;
+    for (&t, c) in times_ns.iter().zip(commands) {
+        let t = t.max(0) as u64;
+        let v = Value::Struct(vec![
+            ("header", header(t, "")),
+            ("joint_names", joint_names(0..JOINTS)),
+            ("positions", floats(*c)),
+        ]);
+        w.write(topic, t, t, &v)?;
+    }
+    w.finish()?;
+    Ok(())
 }
