@@ -6,7 +6,7 @@
 //! ```
 //! use std::sync::Arc;
 //! use soccerdata::bag::{Bag, BagError, Filter, Flow};
-//! use soccerdata::import::{batch, ImportOptions, ImportProfile};
+//! use soccerdata::import::{self, ImportOptions, ImportProfile, ImportStatus};
 //! use soccerdata::store::{self, dataset::Dataset, Format};
 //! use soccerdata::window::{WindowSpec, Windows};
 //!
@@ -24,7 +24,7 @@
 //! let out = std::env::temp_dir().join(format!("soccerdata-doc-{}", std::process::id()));
 //! let profile = ImportProfile::load("bit-bots")?;
 //! let dataset = store::create(&out, Format::Parquet, 90)?;
-//! let outcomes = batch::import_all(
+//! let outcomes = import::import_all(
 //!     &["fixtures/sample.mcap".into()],
 //!     &profile,
 //!     &ImportOptions::default(),
@@ -32,7 +32,7 @@
 //!     false,
 //!     &indicatif::MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden()),
 //! );
-//! assert_eq!(outcomes[0].status, batch::ImportStatus::Imported);
+//! assert_eq!(outcomes[0].status, ImportStatus::Imported);
 //!
 //! // Serve: a window of 2 s of history, ten frames and a 0.2 s target.
 //! let windows = Windows::new(Arc::new(Dataset::open(&out)?), WindowSpec::default())?;

@@ -13,7 +13,7 @@ use crate::frame::{resize, Rgb};
 use crate::joints::JOINTS;
 use crate::recording::GameState;
 use crate::rng::SplitMix;
-use crate::store::dataset::Dataset;
+use crate::store::Dataset;
 use crate::store::StoreError;
 
 /// What fills the history before a recording's first tick.
@@ -155,7 +155,7 @@ pub struct Window {
     /// `history x 20`
     pub joint_command_history: Vec<f32>,
     /// `history x dims`
-    pub rotation: Vec<f32>,
+    pub orientation: Vec<f32>,
     /// Per history step: true where the step lies before the recording (padding).
     pub pad: Vec<bool>,
     pub game_state: GameState,
@@ -171,7 +171,7 @@ pub struct Window {
 struct Columns {
     state: Vec<f32>,
     command: Vec<f32>,
-    rotation: Vec<f32>,
+    orientation: Vec<f32>,
     ticks: usize,
 }
 
@@ -248,7 +248,7 @@ impl Windows {
             let mut c = Columns {
                 state: Vec::with_capacity(t.len() * JOINTS),
                 command: Vec::with_capacity(t.len() * JOINTS),
-                rotation: vec![0.0; t.len() * dims],
+                orientation: vec![0.0; t.len() * dims],
                 ticks: t.len(),
             };
             for k in 0..t.len() {
@@ -259,7 +259,7 @@ impl Windows {
                     t.orientation[k],
                     t.roll[k],
                     t.pitch[k],
-                    &mut c.rotation[k * dims..(k + 1) * dims],
+                    &mut c.orientation[k * dims..(k + 1) * dims],
                 );
             }
             if t.len() >= spec.target {
@@ -377,7 +377,7 @@ impl Windows {
             tick_time_ns: rec.ticks.time_ns[tick],
             joint_state: vec![0.0; h * JOINTS],
             joint_command_history: vec![0.0; h * JOINTS],
-            rotation: vec![0.0; h * dims],
+            orientation: vec![0.0; h * dims],
             pad: vec![false; h],
             game_state: if tick == 0 {
                 GameState::Unknown
@@ -394,19 +394,21 @@ impl Windows {
         w.joint_state[padded * JOINTS..].copy_from_slice(&c.state[first * JOINTS..tick * JOINTS]);
         w.joint_command_history[padded * JOINTS..]
             .copy_from_slice(&c.command[first * JOINTS..tick * JOINTS]);
-        w.rotation[padded * dims..].copy_from_slice(&c.rotation[first * dims..tick * dims]);
+        w.orientation[padded * dims..].copy_from_slice(&c.orientation[first * dims..tick * dims]);
         let mut identity = vec![0f32; dims];
         spec.orientation
             .encode([0.0, 0.0, 0.0, 1.0], 0.0, 0.0, &mut identity);
         for p in 0..padded {
             w.pad[p] = true;
             match spec.padding {
-                Padding::Zeros => w.rotation[p * dims..(p + 1) * dims].copy_from_slice(&identity),
+                Padding::Zeros => {
+                    w.orientation[p * dims..(p + 1) * dims].copy_from_slice(&identity)
+                }
                 Padding::Edge => {
                     w.joint_state[p * JOINTS..(p + 1) * JOINTS].copy_from_slice(&c.state[..JOINTS]);
                     w.joint_command_history[p * JOINTS..(p + 1) * JOINTS]
                         .copy_from_slice(&c.command[..JOINTS]);
-                    w.rotation[p * dims..(p + 1) * dims].copy_from_slice(&c.rotation[..dims]);
+                    w.orientation[p * dims..(p + 1) * dims].copy_from_slice(&c.orientation[..dims]);
                 }
             }
         }
@@ -542,7 +544,7 @@ pub struct Batch {
     pub joint_state: Vec<f32>,
     pub joint_command_history: Vec<f32>,
     /// `[size, history, dims]`
-    pub rotation: Vec<f32>,
+    pub orientation: Vec<f32>,
     /// `[size, history]`
     pub pad: Vec<bool>,
     /// `[size]`
@@ -564,7 +566,7 @@ impl Batch {
             size: windows.len(),
             joint_state: Vec::new(),
             joint_command_history: Vec::new(),
-            rotation: Vec::new(),
+            orientation: Vec::new(),
             pad: Vec::new(),
             game_state: Vec::new(),
             images: Vec::new(),
@@ -577,7 +579,7 @@ impl Batch {
             b.joint_state.extend_from_slice(&w.joint_state);
             b.joint_command_history
                 .extend_from_slice(&w.joint_command_history);
-            b.rotation.extend_from_slice(&w.rotation);
+            b.orientation.extend_from_slice(&w.orientation);
             b.pad.extend_from_slice(&w.pad);
             b.game_state.push(w.game_state);
             b.images.extend_from_slice(&w.images);

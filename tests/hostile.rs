@@ -9,7 +9,7 @@ use std::process::Command;
 
 use common::{scratch, shared};
 use soccerdata::recording::Recording;
-use soccerdata::store::dataset::Dataset;
+use soccerdata::store::Dataset;
 use soccerdata::synth::{self, ChunkCompression, Fixture, ImageKind};
 
 fn bin() -> Command {

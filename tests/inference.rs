@@ -11,11 +11,11 @@ use std::sync::Arc;
 use burn::module::Module;
 use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
-use soccerdata::model::checkpoint::ModelState;
-use soccerdata::model::infer::{Engine, TickInput};
-use soccerdata::model::inputs::Normalization;
+use soccerdata::model::ModelState;
+use soccerdata::model::Normalization;
 use soccerdata::model::{cpu, Config, SoccerDiffusion, Trained};
-use soccerdata::store::dataset::Dataset;
+use soccerdata::model::{Engine, TickInput};
+use soccerdata::store::Dataset;
 use soccerdata::synth::Fixture;
 use soccerdata::window::{Batch, Windows};
 
@@ -166,10 +166,10 @@ fn a_distilled_student_stays_close_to_its_teacher_and_replays_live() {
     assert!(loaded.state.distilled);
     // The encoders are the teacher's, unchanged: the same latents.
     let t = Trained::load(&teacher, &cpu()).unwrap();
-    let b = soccerdata::model::synthetic::batch(&t.config, 2, false, 1);
+    let b = soccerdata::model::synthetic_batch(&t.config, 2, false, 1);
     let latents = |m: &Trained| {
         let x = m.norm.inputs(&b, false, &cpu());
-        soccerdata::model::inputs::host(m.net.encode(&x).unwrap())
+        soccerdata::model::host(m.net.encode(&x).unwrap())
     };
     assert_eq!(latents(&t), latents(&loaded));
 

@@ -14,11 +14,11 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
 use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
-use soccerdata::model::checkpoint::ModelState;
-use soccerdata::model::inputs::{host, tensor3, Normalization};
-use soccerdata::model::sample::{ddim_from_latents, mse};
-use soccerdata::model::train::{gaussian, TrainOptions};
+use soccerdata::model::ModelState;
 use soccerdata::model::{cpu, Config, NoiseSchedule, SoccerDiffusion, Trained};
+use soccerdata::model::{ddim_from_latents, mse};
+use soccerdata::model::{gaussian, TrainOptions};
+use soccerdata::model::{host, tensor3, Normalization};
 use soccerdata::rng::SplitMix;
 use soccerdata::synth::Fixture;
 
@@ -141,7 +141,7 @@ fn save_then_load_gives_identical_outputs() {
         net,
         state: ModelState::new(0),
     };
-    let batch = soccerdata::model::synthetic::batch(&config, 3, true, 4);
+    let batch = soccerdata::model::synthetic_batch(&config, 3, true, 4);
     let before = trained.sample_batch(&batch, Some(4), 1, &d);
     let dir = scratch("model-save-load");
     trained.save(&dir).unwrap();
@@ -189,7 +189,7 @@ fn generated_dataset(name: &str) -> PathBuf {
     import_fixtures(&dir, &bags)
 }
 
-fn train_tiny(dataset: &Path, out: &Path, steps: usize) -> soccerdata::model::train::TrainReport {
+fn train_tiny(dataset: &Path, out: &Path, steps: usize) -> soccerdata::model::TrainReport {
     let mut config = Config::tiny();
     config.train.eval_every = steps;
     let opts = TrainOptions {
@@ -197,7 +197,7 @@ fn train_tiny(dataset: &Path, out: &Path, steps: usize) -> soccerdata::model::tr
         seed: 1,
         ..Default::default()
     };
-    soccerdata::model::train::train(dataset, config, out, &opts).unwrap()
+    soccerdata::model::train(dataset, config, out, &opts).unwrap()
 }
 
 #[test]
@@ -216,8 +216,8 @@ fn tiny_learns_generated_walking_and_beats_a_zero_order_hold() {
     assert!(last < 0.3 * first, "validation noise-MSE {first} -> {last}");
 
     let trained = Trained::load(&out, &cpu()).unwrap();
-    let split = soccerdata::model::train::split(&ds, &trained.config, trained.state.seed).unwrap();
-    let score = soccerdata::model::sample::score(
+    let split = soccerdata::model::split(&ds, &trained.config, trained.state.seed).unwrap();
+    let score = soccerdata::model::score(
         &trained,
         &split.windows,
         &split.validation,
@@ -251,7 +251,7 @@ fn tiny_learns_generated_walking_and_beats_a_zero_order_hold() {
         resume: true,
         ..Default::default()
     };
-    let resumed = soccerdata::model::train::train(&ds, config, &out, &opts).unwrap();
+    let resumed = soccerdata::model::train(&ds, config, &out, &opts).unwrap();
     assert_eq!(resumed.steps, 650);
     let state: ModelState =
         serde_json::from_str(&std::fs::read_to_string(out.join("state.json")).unwrap()).unwrap();
@@ -294,10 +294,10 @@ fn two_mode_batch(
     size: usize,
     config: &Config,
 ) -> (soccerdata::window::Batch, Vec<f32>) {
-    let mut b = soccerdata::model::synthetic::batch(config, size, false, 0);
+    let mut b = soccerdata::model::synthetic_batch(config, size, false, 0);
     b.joint_state.iter_mut().for_each(|v| *v = 0.0);
     b.joint_command_history.iter_mut().for_each(|v| *v = 0.0);
-    b.rotation.iter_mut().for_each(|v| *v = 0.0);
+    b.orientation.iter_mut().for_each(|v| *v = 0.0);
     let signs: Vec<f32> = (0..size)
         .map(|_| if rng.below(2) == 0 { 1.0 } else { -1.0 })
         .collect();
@@ -345,7 +345,7 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
     let f = config.model.target;
     for _ in 0..400 {
         let (b, _) = two_mode_batch(&mut rng, 64, &config);
-        let loss = soccerdata::model::train::diffusion_loss(
+        let loss = soccerdata::model::diffusion_loss(
             &diffusion, &norm, &schedule, &b, false, &mut rng, &d,
         );
         if std::env::var("DBG").is_ok() {
@@ -414,7 +414,7 @@ fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
     let config = small_config();
     // A "pretrained" ResNet-18 written as torchvision names it (downsample.0 / downsample.1,
     // norms as weight/bias, no prefix).
-    let source = soccerdata::model::resnet::ResNet18::new(&d);
+    let source = soccerdata::model::ResNet18::new(&d);
     let file = scratch("image-weights").join("resnet18.safetensors");
     let mut store = SafetensorsStore::from_file(&file)
         .with_to_adapter(BurnToPyTorchAdapter)
@@ -427,7 +427,7 @@ fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
         );
     source.save_into(&mut store).unwrap();
     let mut net = SoccerDiffusion::new(&config.model, &d);
-    let applied = soccerdata::model::checkpoint::load_image_weights(&mut net, &file).unwrap();
+    let applied = soccerdata::model::load_image_weights(&mut net, &file).unwrap();
     assert!(applied >= 100, "{applied} tensors applied");
     let x = Tensor::<4>::from_data(
         TensorData::new(
@@ -461,7 +461,7 @@ fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
         .init(&d)
         .save_into(&mut store)
         .unwrap();
-    let err = soccerdata::model::checkpoint::load_image_weights(&mut net, &empty).unwrap_err();
+    let err = soccerdata::model::load_image_weights(&mut net, &empty).unwrap_err();
     assert!(err.to_string().contains("other.safetensors"), "{err}");
 }
 
@@ -564,11 +564,11 @@ fn the_model_sees_a_visual_cue() {
             ..Default::default()
         };
         let out = dir.join(if images { "seeing" } else { "blind" });
-        soccerdata::model::train::train(&ds, config, &out, &opts).unwrap();
+        soccerdata::model::train(&ds, config, &out, &opts).unwrap();
         Trained::load(&out, &cpu()).unwrap()
     };
     let (seeing, blind) = (train(true), train(false));
-    let split = soccerdata::model::train::split(&ds, &seeing.config, seeing.state.seed).unwrap();
+    let split = soccerdata::model::split(&ds, &seeing.config, seeing.state.seed).unwrap();
     // The windows where only the image can tell what comes.
     let h = seeing.config.model.history;
     let decided_by_the_cue: Vec<usize> = split
@@ -586,8 +586,7 @@ fn the_model_sees_a_visual_cue() {
         })
         .collect();
     let score = |m: &Trained| {
-        soccerdata::model::sample::score(m, &split.windows, &decided_by_the_cue, 64, None, &cpu())
-            .unwrap()
+        soccerdata::model::score(m, &split.windows, &decided_by_the_cue, 64, None, &cpu()).unwrap()
     };
     let (s, b) = (score(&seeing), score(&blind));
     eprintln!(

@@ -10,13 +10,13 @@ use std::path::{Path, PathBuf};
 
 use common::{import_fixtures, scratch};
 use soccerdata::joints::JOINTS;
-use soccerdata::model::train::TrainOptions;
+use soccerdata::model::TrainOptions;
 use soccerdata::model::{cpu, Config, Trained};
 use soccerdata::synth::{Fixture, ImageKind, Task};
 use soccerdata::window::{Window, Windows};
 
 /// Arm joints (shoulders and elbows), where the gestures happen.
-const ARMS: std::ops::Range<usize> = soccerdata::synth::motion::ARM_JOINTS;
+const ARMS: std::ops::Range<usize> = soccerdata::synth::ARM_JOINTS;
 
 /// Four 60 s recordings of one robot gesturing up with probability `p`, each with its own
 /// draws of the gestures (one held out).
@@ -130,7 +130,7 @@ fn train(ds: &Path, out: &Path) -> Trained {
         seed: 1,
         ..Default::default()
     };
-    let report = soccerdata::model::train::train(ds, config, out, &opts).unwrap();
+    let report = soccerdata::model::train(ds, config, out, &opts).unwrap();
     eprintln!("{report}");
     Trained::load(out, &cpu()).unwrap()
 }
@@ -158,8 +158,7 @@ fn samples_take_each_gesture_as_often_as_the_data_does() {
         let ds = gesture_dataset(&format!("modes-{p}"), p);
         let teacher_dir = ds.with_file_name("teacher");
         let teacher = train(&ds, &teacher_dir);
-        let split =
-            soccerdata::model::train::split(&ds, &teacher.config, teacher.state.seed).unwrap();
+        let split = soccerdata::model::split(&ds, &teacher.config, teacher.state.seed).unwrap();
         let mut spec = teacher.config.window_spec();
         spec.stride = 1;
         let windows = Windows::new(split.windows.dataset_arc(), spec).unwrap();
@@ -171,13 +170,12 @@ fn samples_take_each_gesture_as_often_as_the_data_does() {
         check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16));
 
         let student_dir = ds.with_file_name("student");
-        let opts = soccerdata::model::distill::DistillOptions {
+        let opts = soccerdata::model::DistillOptions {
             max_steps: Some(steps("MODES_DISTILL_STEPS", 1000)),
             seed: 3,
             ..Default::default()
         };
-        let report =
-            soccerdata::model::distill::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
+        let report = soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
         eprintln!("{report}");
         let student = Trained::load(&student_dir, &cpu()).unwrap();
         check("student", p, &shares(&student, &onsets, 16));

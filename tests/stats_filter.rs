@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use common::{cli, scratch};
 use soccerdata::still::{still_mask, StillRule};
-use soccerdata::store::dataset::Dataset;
+use soccerdata::store::Dataset;
 use soccerdata::synth::{self, Fixture, ImageKind, Motion};
 use soccerdata::window::{WindowSpec, Windows};
 

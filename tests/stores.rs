@@ -8,8 +8,8 @@ use std::process::Command;
 
 use common::{scratch, shared};
 use soccerdata::import::{resample_bag, ImportOptions, ImportProfile};
-use soccerdata::store::manifest::Manifest;
-use soccerdata::store::{parquet, shift_angle};
+use soccerdata::store::Manifest;
+use soccerdata::store::{shift_angle, Dataset};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_soccerdata"))
@@ -100,7 +100,8 @@ fn parquet_reads_back_what_import_resampled() {
     let m = Manifest::load(&ds).unwrap();
     assert_eq!(m.recordings.len(), 1);
     let e = &m.recordings[0];
-    let stored = parquet::load(&ds, e).unwrap();
+    let dataset = Dataset::open(&ds).unwrap();
+    let stored = &dataset.recordings()[0];
     let rec = resample_bag(
         &sample(),
         &ImportProfile::load("bit-bots").unwrap(),
@@ -114,9 +115,9 @@ fn parquet_reads_back_what_import_resampled() {
     assert_eq!(stored.frame_times_ns, rec.frame_times_ns);
     assert_eq!(e.rows.ticks as usize, rec.ticks.len());
     assert_eq!(e.rows.frames as usize, rec.frame_times_ns.len());
-    let frames = parquet::load_frames(&ds, e).unwrap();
-    assert_eq!(frames.len(), rec.frame_times_ns.len());
-    let img = image::load_from_memory(&frames[0]).unwrap();
+    let frame = dataset.frame_bytes(0, 0).unwrap();
+    assert!(dataset.frame_bytes(0, e.rows.frames as u32 - 1).is_ok());
+    let img = image::load_from_memory(&frame).unwrap();
     assert_eq!((img.width(), img.height()), (480, 480));
 }
 

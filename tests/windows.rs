@@ -10,7 +10,7 @@ use std::sync::Arc;
 use common::{scratch, shared};
 use soccerdata::joints::JOINTS;
 use soccerdata::recording::Recording;
-use soccerdata::store::dataset::Dataset;
+use soccerdata::store::Dataset;
 use soccerdata::window::{OrientationRep, Padding, WindowSpec, Windows};
 
 fn sample() -> PathBuf {
@@ -123,10 +123,10 @@ fn orientation_representations_agree() {
         .window(0, 250)
         .unwrap()
     };
-    let q = at(OrientationRep::Quaternion).rotation;
-    let aa = at(OrientationRep::AxisAngle).rotation;
-    let rp = at(OrientationRep::RollPitch).rotation;
-    let five = at(OrientationRep::FiveD).rotation;
+    let q = at(OrientationRep::Quaternion).orientation;
+    let aa = at(OrientationRep::AxisAngle).orientation;
+    let rp = at(OrientationRep::RollPitch).orientation;
+    let five = at(OrientationRep::FiveD).orientation;
     for h in 0..100 {
         let (x, y, z, w) = (q[h * 4], q[h * 4 + 1], q[h * 4 + 2], q[h * 4 + 3]);
         let angle = (aa[h * 3].powi(2) + aa[h * 3 + 1].powi(2) + aa[h * 3 + 2].powi(2)).sqrt();
@@ -166,7 +166,7 @@ fn parquet_and_sqlite_serve_the_same_windows() {
         {
             assert!((p - q).abs() < 1e-6, "{p} vs {q}");
         }
-        for (p, q) in x.rotation.iter().zip(&y.rotation) {
+        for (p, q) in x.orientation.iter().zip(&y.orientation) {
             assert!((p - q).abs() < 1e-6);
         }
         let mad: f64 = x
@@ -198,7 +198,7 @@ fn export_then_import_gives_the_same_ticks() {
     import(&sample(), &first, "parquet");
     let ds = Dataset::open(&first).unwrap();
     let mcap = dir.join("exported.mcap");
-    soccerdata::tools::export::export(&ds, 0, &mcap).unwrap();
+    soccerdata::tools::export(&ds, 0, &mcap).unwrap();
     // Standard decoding of the exported file: every message decodes from its own schema,
     // with ours and with the independent Python readers.
     let bag = soccerdata::bag::Bag::open(&mcap).unwrap();
@@ -273,11 +273,11 @@ fn convert_both_ways_keeps_the_ticks() {
     let src = Dataset::open(&pq).unwrap();
     let sq = dir.join("c.sqlite");
     let w = soccerdata::store::create(&sq, soccerdata::store::Format::Sqlite, 90).unwrap();
-    soccerdata::tools::convert::copy_into(&src, w.as_ref(), false).unwrap();
+    soccerdata::tools::copy_into(&src, w.as_ref(), false).unwrap();
     drop(w);
     let back = dir.join("back");
     let w = soccerdata::store::create(&back, soccerdata::store::Format::Parquet, 90).unwrap();
-    soccerdata::tools::convert::copy_into(&Dataset::open(&sq).unwrap(), w.as_ref(), false).unwrap();
+    soccerdata::tools::copy_into(&Dataset::open(&sq).unwrap(), w.as_ref(), false).unwrap();
     drop(w);
     let (a, b) = (
         &src.recordings()[0],

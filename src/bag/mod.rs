@@ -12,7 +12,7 @@ mod mcap_file;
 mod msgdef;
 mod msglib;
 mod rosbag2;
-pub mod values;
+pub(crate) mod values;
 mod writer;
 
 use std::collections::BTreeMap;

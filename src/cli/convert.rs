@@ -20,7 +20,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let src = super::open_dataset(&args.dataset)?;
     let dst = store::create(&args.output, args.to, 90)
         .with_context(|| format!("creating {}", args.output.display()))?;
-    let copied = soccerdata::tools::convert::copy_into(&src, dst.as_ref(), false)?;
+    let copied = soccerdata::tools::copy_into(&src, dst.as_ref(), false)?;
     println!("{}", serde_json::to_string(&copied)?);
     Ok(ExitCode::SUCCESS)
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use soccerdata::model::distill::{distill, DistillOptions};
+use soccerdata::model::{distill, DistillOptions};
 
 #[derive(clap::Args)]
 pub struct Args {

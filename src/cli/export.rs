@@ -17,7 +17,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<ExitCode> {
     let ds = super::open_dataset(&args.dataset)?;
     let r = super::find_recording(&ds, &args.recording)?;
-    let n = soccerdata::tools::export::export(&ds, r, &args.output)
+    let n = soccerdata::tools::export(&ds, r, &args.output)
         .with_context(|| format!("exporting to {}", args.output.display()))?;
     println!("wrote {n} messages to {}", args.output.display());
     Ok(ExitCode::SUCCESS)

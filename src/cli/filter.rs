@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use soccerdata::still::StillRule;
-use soccerdata::tools::filter;
+use soccerdata::tools::{filter, min_still_ticks};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,9 +29,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
         threshold: args.threshold,
         history: args.history,
         target: args.target,
-        min_still: filter::min_still_ticks(args.min_still),
+        min_still: min_still_ticks(args.min_still),
     };
-    let report = filter::filter(&args.dataset, &rule)
+    let report = filter(&args.dataset, &rule)
         .with_context(|| format!("filtering {}", args.dataset.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -5,8 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use soccerdata::import::batch::{self, BagOutcome, ImportStatus};
-use soccerdata::import::{ImportOptions, ImportProfile};
+use soccerdata::import::{self, BagOutcome, ImportOptions, ImportProfile, ImportStatus};
 use soccerdata::store::{self, Format};
 
 #[derive(clap::Args)]
@@ -70,13 +69,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
         location: args.location,
     };
     let bags = match args.shard {
-        Some((k, n)) => batch::shard(&args.bags, k, n),
+        Some((k, n)) => import::shard(&args.bags, k, n),
         None => args.bags,
     };
     let dataset = store::create(&args.output, args.format, args.jpeg_quality)
         .with_context(|| format!("opening dataset {}", args.output.display()))?;
     let progress = indicatif::MultiProgress::new();
-    let outcomes = batch::import_all(
+    let outcomes = import::import_all(
         &bags,
         &profile,
         &options,

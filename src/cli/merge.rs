@@ -22,7 +22,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         .with_context(|| format!("creating {}", args.output.display()))?;
     for d in &args.datasets {
         let src = super::open_dataset(d)?;
-        for c in soccerdata::tools::convert::copy_into(&src, dst.as_ref(), false)? {
+        for c in soccerdata::tools::copy_into(&src, dst.as_ref(), false)? {
             println!("{} {} from {}", c.status, c.name, d.display());
         }
     }

@@ -22,7 +22,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use soccerdata::store::dataset::Dataset;
+use soccerdata::store::Dataset;
 
 #[derive(Parser)]
 #[command(

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use soccerdata::import::ImportProfile;
-use soccerdata::model::replay::{replay, ReplayOptions};
+use soccerdata::model::{replay, ReplayOptions};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
-use soccerdata::model::sample::{mse, wrap_angle};
-use soccerdata::model::{cpu, modes, plot, Trained};
+use soccerdata::model::{cpu, modes, trajectories, Trained};
+use soccerdata::model::{mse, wrap_angle};
 use soccerdata::window::Windows;
 
 use super::rows;
@@ -56,7 +56,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let target: Vec<f32> = w.target.iter().map(|&a| wrap_angle(a)).collect();
     let error = mse(&trajectory, &target);
     let steps = trained.steps_for(args.steps);
-    let modes = (args.samples > 1).then(|| modes::modes(&drawn, per));
+    let grouped = (args.samples > 1).then(|| modes(&drawn, per));
     if args.json {
         let mut out = serde_json::json!({
             "recording": ds.recordings()[r].meta.name,
@@ -68,7 +68,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
             "target": rows(&target, JOINTS),
             "mse": error,
         });
-        if let Some(modes) = &modes {
+        if let Some(modes) = &grouped {
             out["samples"] = drawn.chunks(per).map(|s| rows(s, JOINTS)).collect();
             out["modes"] = serde_json::to_value(modes)?;
         }
@@ -81,11 +81,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
             trained.config.model.target
         );
     }
-    if let Some(modes) = &modes {
+    if let Some(modes) = &grouped {
         eprintln!("{} samples: {modes}", args.samples);
     }
     if let Some(png) = args.png {
-        plot::trajectories(&trajectory, &target)
+        trajectories(&trajectory, &target)
             .save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
     }

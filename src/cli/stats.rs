@@ -17,7 +17,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<ExitCode> {
     let ds = super::open_dataset(&args.dataset)?;
-    let stats = soccerdata::tools::stats::compute(&ds);
+    let stats = soccerdata::tools::stats(&ds);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {
@@ -39,7 +39,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         }
     }
     if let Some(path) = args.html {
-        let page = soccerdata::tools::report::html(&ds, &stats);
+        let page = soccerdata::tools::html_report(&ds, &stats);
         soccerdata::store::write_atomic(&path, page.as_bytes())?;
         eprintln!("wrote {}", path.display());
     }

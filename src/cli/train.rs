@@ -4,8 +4,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use soccerdata::model::train::{train, TrainOptions};
 use soccerdata::model::Config;
+use soccerdata::model::{train, TrainOptions};
 
 #[derive(clap::Args)]
 pub struct Args {

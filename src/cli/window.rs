@@ -64,7 +64,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
             "joint_names": CANONICAL_JOINTS,
             "joint_state": rows(&w.joint_state, JOINTS),
             "joint_command_history": rows(&w.joint_command_history, JOINTS),
-            "rotation": rows(&w.rotation, spec.orientation.dims()),
+            "rotation": rows(&w.orientation, spec.orientation.dims()),
             "game_state": w.game_state.as_str(),
             "image_times_ns": w.image_times_ns,
             "target": rows(&w.target, JOINTS),
@@ -85,7 +85,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         );
     }
     if let Some(png) = args.png {
-        soccerdata::tools::window_png::render(&w, &spec)
+        soccerdata::tools::window_picture(&w, &spec)
             .save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
     }

@@ -5,16 +5,17 @@
 //! ([`frames`]) reads only the camera frames the image grid keeps and converts them in
 //! parallel, streaming them to the store.
 
-pub mod batch;
-pub mod build;
-pub mod extract;
-pub mod profile;
+mod batch;
+pub(crate) mod build;
+pub(crate) mod extract;
+mod profile;
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-pub use profile::ImportProfile;
+pub use batch::{import_all, shard, BagOutcome, ImportStatus, RecordingOutcome};
+pub use profile::{GameStateRule, ImportProfile, ImuRule, ImuSourceRule, TimeSource, Topics};
 
 use crate::bag::{Bag, BagError, Filter, Flow, OpenOptions, Projection};
 use crate::frame::{FrameEncoding, FrameError, RecordedFrame};

@@ -11,7 +11,7 @@ use super::net::{FrameInput, Inputs};
 use super::ModelError;
 use crate::joints::JOINTS;
 use crate::recording::GameState;
-use crate::store::dataset::Dataset;
+use crate::store::Dataset;
 use crate::window::Batch;
 
 /// ImageNet channel statistics, as torchvision's ResNet expects.
@@ -161,7 +161,7 @@ impl Normalization {
         self.joint_state.apply(&mut js);
         let mut cs = b.joint_command_history.clone();
         self.command.apply(&mut cs);
-        let mut rs = b.rotation.clone();
+        let mut rs = b.orientation.clone();
         self.rotation.apply(&mut rs);
         let gs: Vec<i64> = b.game_state.iter().map(|&g| game_state_index(g)).collect();
         Inputs {

@@ -3,28 +3,46 @@
 
 use std::path::{Path, PathBuf};
 
-pub mod checkpoint;
-pub mod config;
-pub mod curve;
-pub mod distill;
-pub mod infer;
-pub mod inputs;
-pub mod layers;
-pub mod modes;
-pub mod net;
-pub mod player;
-pub mod plot;
-pub mod replay;
-pub mod resnet;
-pub mod sample;
-pub mod schedule;
-pub mod synthetic;
-pub mod train;
+mod checkpoint;
+mod config;
+mod curve;
+mod distill;
+mod infer;
+mod inputs;
+mod layers;
+mod modes;
+mod net;
+mod player;
+mod plot;
+mod replay;
+mod resnet;
+mod sample;
+mod schedule;
+mod synthetic;
+mod train;
 
-pub use checkpoint::Trained;
+// Configure, train, distill, sample, replay.
+pub use checkpoint::{load_image_weights, LossPoint, ModelState, Trained};
 pub use config::{Config, ModelConfig, TrainConfig};
+pub use distill::{distill, DistillOptions, DistillReport};
+pub use modes::{modes, Mode, Modes};
+pub use replay::{replay, ReplayOptions, ReplayReport};
+pub use sample::{mse, score, wrap_angle, SampleScore};
+pub use train::{split, train, Split, TrainOptions, TrainReport};
+// Run the policy live: the engine and the delay-compensating player.
+pub use infer::{Engine, TickInput};
+pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
+// The network and the diffusion, for benchmarks and for checking against other
+// implementations.
+pub use inputs::{host, tensor3, Normalization};
 pub use net::SoccerDiffusion;
-pub use schedule::NoiseSchedule;
+pub use resnet::ResNet18;
+pub use sample::{ddim_from_latents, one_step};
+pub use schedule::{NoiseSchedule, Prediction, Weighting};
+pub use synthetic::batch as synthetic_batch;
+pub use train::{diffusion_loss, gaussian};
+// Pictures.
+pub use plot::trajectories;
 
 use crate::store::StoreError;
 use crate::window::WindowError;

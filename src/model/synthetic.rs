@@ -20,7 +20,7 @@ pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
         size,
         joint_state: noise(size * h * JOINTS),
         joint_command_history: noise(size * h * JOINTS),
-        rotation: noise(size * h * m.orientation.dims()),
+        orientation: noise(size * h * m.orientation.dims()),
         pad: vec![false; size * h],
         game_state: vec![GameState::Playing; size],
         images: (0..frames * side * side * 3)

@@ -22,8 +22,8 @@ use super::schedule::{NoiseSchedule, Prediction, Weighting};
 use super::{curve, ModelError};
 use crate::joints::JOINTS;
 use crate::rng::SplitMix;
-use crate::store::dataset::Dataset;
 use crate::store::write_atomic;
+use crate::store::Dataset;
 use crate::window::{shuffle, spread, Batch, Windows};
 
 #[derive(Debug, Clone, Default)]

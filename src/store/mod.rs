@@ -2,11 +2,15 @@
 //! SoccerDiffusion schema. Both write one recording atomically: an interrupted import
 //! leaves every earlier recording intact and no partial one visible.
 
-pub mod dataset;
-pub mod manifest;
-pub mod parquet;
-pub mod sqlite;
-pub mod still_mask;
+mod dataset;
+mod manifest;
+mod parquet;
+mod sqlite;
+pub(crate) mod still_mask;
+
+pub use dataset::Dataset;
+pub use manifest::{Entry, FrameFormat, Manifest, Rates, Rows, Stats, FORMAT_VERSION, MANIFEST};
+pub use still_mask::StillInfo;
 
 use std::path::{Path, PathBuf};
 

@@ -457,17 +457,6 @@ pub fn load(dataset: &Path, entry: &Entry) -> Result<Recording, StoreError> {
     })
 }
 
-/// Reads every frame's JPEG bytes, in frame order.
-pub fn load_frames(dataset: &Path, entry: &Entry) -> Result<Vec<Vec<u8>>, StoreError> {
-    let path = dataset.join(&entry.path).join(FRAMES);
-    let mut out = Vec::new();
-    for b in batches(&path)? {
-        let j = column::<BinaryArray>(&b, "jpeg", &path)?;
-        out.extend((0..b.num_rows()).map(|i| j.value(i).to_vec()));
-    }
-    Ok(out)
-}
-
 /// Frames per row group in `frames.parquet` (frame `f` is in row group `f / FRAMES_PER_GROUP`).
 pub const FRAMES_PER_GROUP: usize = FRAME_ROW_GROUP;
 

@@ -2,7 +2,7 @@
 //! crate: the test and benchmark input we control, with knobs for every nastiness a real
 //! recorder produces (jitter, reordering, clock jumps, truncation, partial command sets).
 
-pub mod motion;
+mod motion;
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -14,7 +14,10 @@ use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{DecodePlan, MsgLibrary, Value};
 use crate::joints::{HEAD_JOINTS, JOINTS};
 use crate::rng::SplitMix;
-pub use motion::{quaternion_from_roll_pitch, Motion, Task};
+pub use motion::{
+    quaternion_from_roll_pitch, Motion, Task, ARM_JOINTS, CUE_ARMS_RAD, CUE_LEAD_S, CUE_MOVE_S,
+    CUE_PERIOD_S, GESTURE_S, GESTURE_STILL_S, STAND_S, WALK_S,
+};
 
 /// Image width and height of the Bit-Bots Basler camera with binning 4.
 pub const RAW_WIDTH: u32 = 512;

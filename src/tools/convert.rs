@@ -2,7 +2,7 @@
 //! datasets into one), frames re-encoded only where the two stores differ.
 
 use crate::frame::{encode_jpeg, FrameEncoding, Rgb};
-use crate::store::dataset::Dataset;
+use crate::store::Dataset;
 use crate::store::{DatasetWriter, Format, StoreError};
 
 /// What a copy did to one recording.

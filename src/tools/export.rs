@@ -11,7 +11,7 @@ use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::encode_jpeg;
 use crate::joints::JOINTS;
 use crate::recording::GameState;
-use crate::store::dataset::Dataset;
+use crate::store::Dataset;
 use crate::store::Format;
 
 #[derive(Debug, thiserror::Error)]

@@ -8,8 +8,8 @@ use serde::Serialize;
 
 use crate::recording::TICK_HZ;
 use crate::still::{still_mask, StillRule};
-use crate::store::dataset::Dataset;
 use crate::store::still_mask;
+use crate::store::Dataset;
 use crate::store::StoreError;
 
 /// The still windows of one recording.

@@ -1,9 +1,16 @@
 //! Tools over stored datasets: pictures of windows, export back to MCAP, conversion, the
 //! standing-still filter, statistics.
 
-pub mod convert;
-pub mod export;
-pub mod filter;
-pub mod report;
-pub mod stats;
-pub mod window_png;
+mod convert;
+mod export;
+mod filter;
+mod report;
+mod stats;
+mod window_png;
+
+pub use convert::{copy_into, Copied, CopyStatus};
+pub use export::{export, ExportError};
+pub use filter::{filter, min_still_ticks, FilterReport, RecordingStill};
+pub use report::html_report;
+pub use stats::{event, stats, Durations, RecordingRow, Samples, Stats, Table};
+pub use window_png::window_picture;

@@ -4,7 +4,7 @@ use std::fmt::Write;
 
 use super::stats::{Stats, Table};
 use crate::joints::{CANONICAL_JOINTS, JOINTS};
-use crate::store::dataset::Dataset;
+use crate::store::Dataset;
 
 const COLORS: [&str; 4] = ["#2ca02c", "#1f77b4", "#d62728", "#7f7f7f"];
 const STATES: [&str; 4] = ["PLAYING", "POSITIONING", "STOPPED", "UNKNOWN"];
@@ -134,7 +134,7 @@ fn table_html(title: &str, t: &Table) -> String {
 }
 
 /// The report for `ds` as one HTML document.
-pub fn html(ds: &Dataset, stats: &Stats) -> String {
+pub fn html_report(ds: &Dataset, stats: &Stats) -> String {
     let mut rows = table_html("dataset", &stats.dataset);
     for (k, t) in &stats.by_team {
         rows.push_str(&table_html(&format!("team {k}"), t));

@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use crate::recording::{GameState, Recording};
 use crate::still::{still_mask, StillRule};
-use crate::store::dataset::Dataset;
+use crate::store::Dataset;
 
 /// Minutes: minimum, mean, standard deviation (sample), maximum, total.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
@@ -123,7 +123,7 @@ pub fn event(r: &Recording) -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-pub fn compute(ds: &Dataset) -> Stats {
+pub fn stats(ds: &Dataset) -> Stats {
     let recs = ds.recordings();
     let mut by_team: BTreeMap<String, Vec<&Recording>> = BTreeMap::new();
     let mut by_event: BTreeMap<String, Vec<&Recording>> = BTreeMap::new();

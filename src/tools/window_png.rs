@@ -38,7 +38,7 @@ fn line(img: &mut image::RgbImage, (x0, y0): (i64, i64), (x1, y1): (i64, i64), c
 }
 
 /// Renders `w` (taken under `spec`) as an RGB picture.
-pub fn render(w: &Window, spec: &WindowSpec) -> image::RgbImage {
+pub fn window_picture(w: &Window, spec: &WindowSpec) -> image::RgbImage {
     let k = spec.image_history as u32;
     let rows = (JOINTS as u32).div_ceil(COLS);
     let width = (k * THUMB).max(COLS * PLOT_W);

@@ -348,7 +348,7 @@ pub fn windows(
 ) -> Result<WindowFigures, soccerdata::window::WindowError> {
     use rayon::prelude::*;
     use soccerdata::window::{WindowSpec, Windows};
-    let ds = std::sync::Arc::new(soccerdata::store::dataset::Dataset::open(path)?);
+    let ds = std::sync::Arc::new(soccerdata::store::Dataset::open(path)?);
     let minutes: f64 = ds
         .recordings()
         .iter()

@@ -7,12 +7,12 @@ use std::time::Instant;
 use burn::optim::{AdamWConfig, GradientsParams};
 
 use soccerdata::joints::JOINTS;
-use soccerdata::model::config::Config;
-use soccerdata::model::inputs::Normalization;
-use soccerdata::model::net::SoccerDiffusion;
-use soccerdata::model::schedule::NoiseSchedule;
-use soccerdata::model::train::diffusion_loss;
+use soccerdata::model::diffusion_loss;
+use soccerdata::model::Config;
 use soccerdata::model::ModelError;
+use soccerdata::model::NoiseSchedule;
+use soccerdata::model::Normalization;
+use soccerdata::model::SoccerDiffusion;
 use soccerdata::recording::GameState;
 use soccerdata::rng::SplitMix;
 
@@ -64,7 +64,7 @@ pub fn train(
     let norm = Normalization::identity(config.model.orientation.dims());
     let schedule = NoiseSchedule::for_model(&config.model);
     let mut optim = AdamWConfig::new().init();
-    let b = soccerdata::model::synthetic::batch(&config, batch, images, 1);
+    let b = soccerdata::model::synthetic_batch(&config, batch, images, 1);
     let mut rng = SplitMix(2);
     let mut began = Instant::now();
     for i in 0..=steps {
@@ -153,8 +153,8 @@ pub fn infer(
     images: Option<bool>,
     repeats: usize,
 ) -> Result<InferFigures, ModelError> {
-    use soccerdata::model::checkpoint::{ModelState, Trained};
-    use soccerdata::model::infer::{Engine, TickInput};
+    use soccerdata::model::{Engine, TickInput};
+    use soccerdata::model::{ModelState, Trained};
     let mut config = config.clone();
     if let Some(i) = images {
         config.model.use_images = i;
@@ -208,16 +208,15 @@ pub fn infer(
     // The decoder alone, from fixed latents.
     let trained = student.model();
     let schedule = NoiseSchedule::for_model(&m);
-    let b = soccerdata::model::synthetic::batch(&config, 1, m.use_images, 4);
+    let b = soccerdata::model::synthetic_batch(&config, 1, m.use_images, 4);
     let inputs = trained.norm.inputs(&b, m.use_images, &device);
     let latents = trained.net.encode(&inputs);
     let mut rng = SplitMix(5);
     let mut dec: Vec<f64> = (0..repeats.max(1))
         .map(|_| {
-            let noise =
-                soccerdata::model::train::gaussian(&mut rng, [1, m.target, JOINTS], &device);
+            let noise = soccerdata::model::gaussian(&mut rng, [1, m.target, JOINTS], &device);
             timed(|| {
-                let out = soccerdata::model::sample::one_step(
+                let out = soccerdata::model::one_step(
                     &trained.net,
                     &schedule,
                     latents.as_ref(),
