@@ -42,6 +42,41 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+//!
+//! # The public API, layer by layer
+//!
+//! Data flows one way and so do the dependencies (`docs/architecture.md`; checked by
+//! `tests/architecture.rs`):
+//!
+//! - **Data model**, shared by all: [`joints`] (the canonical 20 joints), [`recording`]
+//!   ([`Recording`](recording::Recording), its 50 Hz [`Ticks`](recording::Ticks), the grid
+//!   rates), [`frame`] (camera frames: decode, resize, JPEG, [`FrameEncoding`](frame::FrameEncoding)),
+//!   [`orientation`] (quaternions to roll and pitch), [`resample`] (grids and the causal
+//!   hold), [`still`] (the standing-still rule), [`rng`], [`names`].
+//! - [`bag`]: [`Bag::open`](bag::Bag::open) and [`Bag::read`](bag::Bag::read) for MCAP,
+//!   `.db3` and rosbag2 directories; [`Projection`](bag::Projection)s for the fields an
+//!   import needs; [`BagWriter`](bag::BagWriter) for ROS 2 MCAP output.
+//! - [`store`]: [`store::create`] gives a [`DatasetWriter`](store::DatasetWriter) (Parquet
+//!   or SQLite); [`Dataset::open`](store::Dataset::open) reads either, and SoccerDiffusion's
+//!   own databases.
+//! - [`import`]: [`ImportProfile`](import::ImportProfile)s, [`import_all`](import::import_all)
+//!   (bags into a store), [`resample_bag`](import::resample_bag) and
+//!   [`frames`](import::frames) for one bag in memory.
+//! - [`window`]: [`Windows`](window::Windows) serves a [`Window`](window::Window) or a
+//!   shuffled [`Batch`](window::Batch) stream from a dataset.
+//! - [`synth`]: [`write_fixture`](synth::write_fixture) writes a generated bag.
+//! - [`tools`]: [`stats`](tools::stats), [`html_report`](tools::html_report),
+//!   [`filter`](tools::filter), [`export`](tools::export), [`copy_into`](tools::copy_into),
+//!   [`window_picture`](tools::window_picture).
+//! - [`model`]: [`Config`](model::Config), [`train`](model::train),
+//!   [`distill`](model::distill), [`Trained`](model::Trained) (load, sample),
+//!   [`Engine`](model::Engine) and [`Player`](model::Player) for live control,
+//!   [`replay`](model::replay); the network and the schedule for checking against other
+//!   implementations.
+//!
+//! Every error is a typed enum carrying the file it is about; the `soccerdata` binary adds
+//! context and prints the chain.
+
 pub mod bag;
 mod faults;
 pub mod frame;

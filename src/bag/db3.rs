@@ -50,14 +50,7 @@ impl Db3File {
                     reason: format!("sqlite file without a rosbag2 topics table: {e}"),
                 })?;
             let rows = st
-                .query_map([], |r| {
-                    Ok((
-                        r.get::<_, i64>(0)?,
-                        r.get::<_, String>(1)?,
-                        r.get::<_, String>(2)?,
-                        r.get::<_, String>(3)?,
-                    ))
-                })
+                .query_map([], |r| <(i64, String, String, String)>::try_from(r))
                 .map_err(sql)?;
             for row in rows {
                 let (id, topic, type_name, format) = row.map_err(sql)?;

@@ -155,9 +155,9 @@ impl Trained {
 /// into the image backbone. Returns how many tensors were applied.
 pub fn load_image_weights(net: &mut SoccerDiffusion, path: &Path) -> Result<usize, ModelError> {
     if net.images.is_none() {
-        return Err(ModelError::Config(
-            "--image-weights given but the config has use_images = false".into(),
-        ));
+        return Err(ModelError::NoImageBackbone {
+            path: path.to_path_buf(),
+        });
     }
     let remap = KeyRemapper::from_patterns(vec![
         (r"^(conv1|bn1|layer[1-4])\.", "images.backbone.$1."),

@@ -234,12 +234,15 @@ impl Config {
         }
         let path = Path::new(name_or_path);
         if !path.exists() {
-            return Err(ModelError::Config(format!(
-                "{name_or_path}: neither a preset (tiny, default, paper) nor a config file"
-            )));
+            return Err(ModelError::UnknownConfig {
+                given: name_or_path.to_string(),
+            });
         }
         let text = std::fs::read_to_string(path).map_err(|e| ModelError::io(path, e))?;
-        Config::from_json(&text).map_err(|e| ModelError::Config(format!("{}: {e}", path.display())))
+        Config::from_json(&text).map_err(|reason| ModelError::BadConfig {
+            path: path.to_path_buf(),
+            reason,
+        })
     }
 
     /// Parse a config, filling what it leaves out from its `base` preset.

@@ -73,10 +73,7 @@ pub fn distill(
     let device = inner.clone().autodiff();
     let teacher = Trained::load(teacher_dir, &inner)?;
     if teacher.state.distilled {
-        return Err(ModelError::Config(format!(
-            "{} is already a distilled one-step model",
-            teacher_dir.display()
-        )));
+        return Err(ModelError::AlreadyDistilled(teacher_dir.to_path_buf()));
     }
     let config = teacher.config.clone();
     let tc = &config.train;
@@ -131,9 +128,11 @@ pub fn distill(
             let loss = (pred - target.autodiff()).powi_scalar(2).mean();
             let value = loss.clone().into_scalar::<f32>() as f64;
             if !value.is_finite() {
-                return Err(ModelError::Data(format!(
-                    "distillation loss became {value} at step {step}"
-                )));
+                return Err(ModelError::Diverged {
+                    what: "distillation",
+                    value,
+                    step,
+                });
             }
             let grads = GradientsParams::from_grads(loss.backward(), &student);
             let lr = learning_rate(tc.lr, tc.warmup_steps.min(total / 10), total, step);

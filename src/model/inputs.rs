@@ -103,7 +103,7 @@ impl Normalization {
 
     /// Fit on every tick of the given recordings of `dataset` (the training split): every
     /// joint state and command a training window can hold, no subsample that might miss a
-    /// stand-up or a kick. The ranges are widened by [`MARGIN`] on each side.
+    /// stand-up or a kick. The ranges are widened by `MARGIN` (10%) on each side.
     pub fn fit(
         dataset: &Dataset,
         recordings: &[usize],
@@ -118,10 +118,9 @@ impl Normalization {
             }
         }
         if js.is_empty() {
-            return Err(ModelError::Data(format!(
-                "{}: no ticks in the training recordings to fit normalisation on",
-                dataset.path().display()
-            )));
+            return Err(ModelError::NoTicks {
+                dataset: dataset.path().to_path_buf(),
+            });
         }
         Ok(Normalization {
             joint_state: Stat::fit(&js, JOINTS),

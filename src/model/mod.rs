@@ -84,8 +84,24 @@ pub enum ModelError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("config: {0}")]
-    Config(String),
+    #[error("{given}: neither a preset (tiny, default, paper) nor a config file")]
+    UnknownConfig { given: String },
+    #[error("{path}: {reason}")]
+    BadConfig { path: PathBuf, reason: String },
+    #[error("{0} is already a distilled one-step model")]
+    AlreadyDistilled(PathBuf),
+    #[error("{path}: image weights given but the config has use_images = false")]
+    NoImageBackbone { path: PathBuf },
+    #[error("{dataset}: no ticks in the training recordings to fit normalisation on")]
+    NoTicks { dataset: PathBuf },
+    #[error("{dataset}: no training windows (recordings shorter than history + target?)")]
+    NoTrainingWindows { dataset: PathBuf },
+    #[error("{what} loss became {value} at step {step}")]
+    Diverged {
+        what: &'static str,
+        value: f64,
+        step: usize,
+    },
     #[error("{0}")]
     Data(String),
     #[error("{path}: {message}")]

@@ -109,7 +109,7 @@ const MIN_SHARE: f64 = 0.1;
 
 /// Group `n` samples (`per` values each, radians) into up to three modes: the largest `k`
 /// whose centres all lie at least four times their spreads apart, each holding at least
-/// [`MIN_SHARE`] of the samples. A sample farther from its centre than a third of the way
+/// `MIN_SHARE` of the samples. A sample farther from its centre than a third of the way
 /// to the nearest other centre counts as between.
 pub fn modes(flat: &[f32], per: usize) -> Modes {
     let samples: Vec<&[f32]> = flat.chunks_exact(per.max(1)).collect();
