@@ -91,6 +91,7 @@ pub mod orientation;
 pub mod recording;
 pub mod resample;
 pub mod rng;
+mod sqlite_file;
 pub mod still;
 pub mod store;
 pub mod synth;

@@ -11,6 +11,8 @@ use crate::resample::Anomalies;
 pub const TICK_HZ: f64 = 50.0;
 /// The grid of camera frames: one every 100 ms.
 pub const IMAGE_HZ: f64 = 10.0;
+/// Ticks per image tick (5).
+pub const TICKS_PER_IMAGE: i64 = (TICK_HZ / IMAGE_HZ) as i64;
 
 /// The simplified game state (SoccerDiffusion's four).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use crate::frame::{resize, Rgb};
 use crate::joints::JOINTS;
-use crate::recording::GameState;
+use crate::recording::{GameState, TICKS_PER_IMAGE};
 use crate::rng::SplitMix;
 use crate::store::Dataset;
 use crate::store::StoreError;
@@ -139,9 +139,6 @@ impl Default for WindowSpec {
         }
     }
 }
-
-/// Ticks per image tick (50 Hz / 10 Hz).
-pub const TICKS_PER_IMAGE: i64 = 5;
 
 /// One window as contiguous arrays (time-major).
 #[derive(Debug, Clone, PartialEq)]

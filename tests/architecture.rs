@@ -14,6 +14,7 @@ const DATA_MODEL: &[&str] = &[
     "recording",
     "resample",
     "rng",
+    "sqlite_file",
     "still",
 ];
 

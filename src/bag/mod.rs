@@ -43,33 +43,33 @@ pub struct ChannelSpec {
 
 impl ChannelSpec {
     fn from_mcap(ch: &mcap::Channel<'_>) -> Self {
-        let (type_name, schema_encoding, schema) = match &ch.schema {
-            Some(s) => (s.name.clone(), s.encoding.clone(), Arc::from(&s.data[..])),
-            None => (String::new(), String::new(), Arc::from(&[][..])),
-        };
-        ChannelSpec {
-            topic: ch.topic.clone(),
-            type_name,
-            message_encoding: ch.message_encoding.clone(),
-            schema_encoding,
-            schema,
-        }
+        let schema = ch
+            .schema
+            .as_ref()
+            .map(|s| (&s.name, &s.encoding, &s.data[..]));
+        Self::new(&ch.topic, &ch.message_encoding, schema)
     }
 
     fn from_records(
         ch: &mcap::records::Channel,
         schema: Option<&(String, String, Vec<u8>)>,
     ) -> Self {
-        let (type_name, schema_encoding, data) = match schema {
-            Some((n, e, d)) => (n.clone(), e.clone(), Arc::from(&d[..])),
+        let schema = schema.map(|(n, e, d)| (n, e, &d[..]));
+        Self::new(&ch.topic, &ch.message_encoding, schema)
+    }
+
+    /// A channel and its schema (name, encoding, text), if it has one.
+    fn new(topic: &str, message_encoding: &str, schema: Option<(&String, &String, &[u8])>) -> Self {
+        let (type_name, schema_encoding, schema) = match schema {
+            Some((n, e, d)) => (n.clone(), e.clone(), Arc::from(d)),
             None => (String::new(), String::new(), Arc::from(&[][..])),
         };
         ChannelSpec {
-            topic: ch.topic.clone(),
+            topic: topic.to_string(),
             type_name,
-            message_encoding: ch.message_encoding.clone(),
+            message_encoding: message_encoding.to_string(),
             schema_encoding,
-            schema: data,
+            schema,
         }
     }
 }
@@ -504,19 +504,11 @@ fn open_storage(file: &Path) -> Result<Storage, BagError> {
     if ext == "db3" {
         return Ok(Storage::Db3(Box::new(db3::Db3File::open(file)?)));
     }
-    let mut head = [0u8; 16];
-    let n = {
-        use std::io::Read;
-        let mut f = std::fs::File::open(file).map_err(|source| BagError::Io {
-            path: file.to_path_buf(),
-            source,
-        })?;
-        f.read(&mut head).map_err(|source| BagError::Io {
-            path: file.to_path_buf(),
-            source,
-        })?
-    };
-    if head[..n].starts_with(b"SQLite format 3\0") {
+    let sqlite = crate::sqlite_file::is_sqlite(file).map_err(|source| BagError::Io {
+        path: file.to_path_buf(),
+        source,
+    })?;
+    if sqlite {
         return Ok(Storage::Db3(Box::new(db3::Db3File::open(file)?)));
     }
     Ok(Storage::Mcap(Box::new(McapFile::open(file)?)))

@@ -19,7 +19,7 @@ use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::{resize, FrameEncoding, Rgb, STORED_SIZE};
 use crate::import::{frames, resample_bag, ImportOptions, ImportProfile};
 use crate::joints::JOINTS;
-use crate::window::TICKS_PER_IMAGE;
+use crate::recording::TICKS_PER_IMAGE;
 
 #[derive(Debug, Clone, Default)]
 pub struct ReplayOptions {

@@ -77,12 +77,8 @@ impl Format {
         if path.join(manifest::MANIFEST).is_file() {
             return Some(Format::Parquet);
         }
-        let mut head = [0u8; 16];
-        let n = std::fs::File::open(path)
-            .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
-            .ok()?;
-        head[..n]
-            .starts_with(b"SQLite format 3\0")
+        crate::sqlite_file::is_sqlite(path)
+            .ok()?
             .then_some(Format::Sqlite)
     }
 }

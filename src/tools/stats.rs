@@ -60,7 +60,7 @@ pub struct Stats {
 }
 
 fn minutes(r: &Recording) -> f64 {
-    r.ticks.len() as f64 / 50.0 / 60.0
+    r.ticks.len() as f64 / crate::recording::TICK_HZ / 60.0
 }
 
 fn samples(r: &Recording) -> Samples {

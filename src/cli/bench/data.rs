@@ -352,7 +352,7 @@ pub fn windows(
     let minutes: f64 = ds
         .recordings()
         .iter()
-        .map(|r| r.ticks.len() as f64 / 50.0 / 60.0)
+        .map(|r| r.ticks.len() as f64 / soccerdata::recording::TICK_HZ / 60.0)
         .sum();
     let all = rayon::current_num_threads();
     let one = rayon::ThreadPoolBuilder::new()
