@@ -227,262 +227,437 @@ pub fn collect_with_progress(
     options: &ImportOptions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<Collected, ImportError> {
+    let topics = Topics::choose(bag, profile, options)?;
+    let mut pass = PassOne::new(topics, profile, options)?;
+    let mut names: Vec<String> = pass.c.topics.values().cloned().collect();
+    names.dedup();
     let mut read = 0u64;
-    let time = profile.time_source;
-    let mut c = Collected::default();
-    let js_topic = require(bag, "joint states", &profile.topics.joint_states)?;
-    let cmd_topic = require(bag, "joint commands", &profile.topics.joint_commands)?;
-    let imu_topic = match profile.imu.source {
-        ImuSourceRule::Tf => None,
-        ImuSourceRule::Imu => Some(require(bag, "IMU", &profile.topics.imu)?),
-        ImuSourceRule::Auto => pick(bag, &profile.topics.imu),
-    };
-    let tf_topic = match imu_topic {
-        Some(_) => None,
-        None => Some(
-            pick(bag, &profile.topics.tf).ok_or_else(|| ImportError::MissingTopic {
-                path: bag.path().to_path_buf(),
-                what: "IMU or tf".into(),
-                candidates: [profile.topics.imu.clone(), profile.topics.tf.clone()].concat(),
-            })?,
-        ),
-    };
-    let image_topic = if options.images {
-        pick(bag, &profile.topics.images)
-    } else {
-        None
-    };
-    let game_topic = pick(bag, &profile.topics.game_state);
-
-    let mut js = Reader::new(js_topic, JOINT_STATE_FIELDS, time)?;
-    let mut cmd = Reader::new(cmd_topic, JOINT_COMMAND_FIELDS, time)?;
-    let mut orient = match (imu_topic, tf_topic) {
-        (Some(t), _) => {
-            c.imu_source = format!("imu {}", t.name);
-            Reader::new(t, IMU_FIELDS, time)?
-        }
-        (None, Some(t)) => {
-            c.imu_source = format!("tf {} -> {}", profile.imu.tf_parent, profile.imu.tf_child);
-            let mut fields = TF_FIELDS.to_vec();
-            if time == TimeSource::HeaderStamp {
-                fields.extend([
-                    "transforms.header.stamp.sec",
-                    "transforms.header.stamp.nanosec",
-                ]);
-            }
-            Reader::new(t, &fields, time)?
-        }
-        (None, None) => unreachable!("require() found one"),
-    };
-    let mut image = match image_topic {
-        Some(t) => {
-            let fields: &[&str] = if t.type_name.ends_with("CompressedImage") {
-                &[]
-            } else {
-                &["width", "height"]
-            };
-            let r = if fields.is_empty() && time != TimeSource::HeaderStamp {
-                None
-            } else {
-                Some(Reader::new(t, fields, time)?)
-            };
-            c.image_topic = Some(t.name.clone());
-            c.image_type = Some(t.type_name.clone());
-            Some(r)
-        }
-        None => None,
-    };
-    let mut game = match game_topic {
-        Some(t) => {
-            let mut fields = vec![profile.game_state.field.as_str()];
-            if let Some(p) = &profile.game_state.penalized_field {
-                fields.push(p);
-            }
-            let with_color: Vec<&str> = fields.iter().copied().chain(["team_color"]).collect();
-            Some(Reader::new(t, &with_color, time).or_else(|_| Reader::new(t, &fields, time))?)
-        }
-        None => None,
-    };
-    for (role, t) in [
-        ("joint_states", Some(js_topic)),
-        ("joint_commands", Some(cmd_topic)),
-        ("imu", imu_topic),
-        ("tf", tf_topic),
-        ("images", image_topic),
-        ("game_state", game_topic),
-    ] {
-        if let Some(t) = t {
-            c.topics.insert(role.to_string(), t.name.clone());
-        }
-    }
-
-    let mut topics: Vec<String> = c.topics.values().cloned().collect();
-    topics.dedup();
-    let mut timeline = Timeline::new(options.reorder_window_ns, options.split_jump_ns);
-    let (mut js_names, mut cmd_names) = (NameCache::default(), NameCache::default());
-    let mut unknown = Vec::new();
-    let mut image_ordinal = 0u64;
-    let (parent, child) = (
-        profile.imu.tf_parent.as_bytes(),
-        profile.imu.tf_child.as_bytes(),
-    );
-    let mut result = Ok(());
     bag.read(
         &Filter {
-            topics: Some(topics),
+            topics: Some(names),
             ..Filter::default()
         },
-        |m| -> Result<Flow, crate::bag::BagError> {
+        |m| -> Result<Flow, ImportError> {
             read += 1;
             if read % 1024 == 0 {
                 progress(read);
             }
-            let step = (|| -> Result<(), ImportError> {
-                let name = m.topic.name.as_str();
-                if name == js_topic.name {
-                    js.read(&m)?;
-                    let t = js.time(&m, time);
-                    let Admit::Keep(segment) = timeline.admit(t, true) else {
-                        c.drop_one("late joint state");
-                        return Ok(());
-                    };
-                    let index = js_names.map(profile, js.out.texts(0, m.data), &mut unknown);
-                    let value = joint_set(index, js.out.floats(1));
-                    c.joint_states.push(Sample { t, segment, value });
-                } else if name == cmd_topic.name {
-                    cmd.read(&m)?;
-                    let t = cmd.time(&m, time);
-                    let Admit::Keep(segment) = timeline.admit(t, true) else {
-                        c.drop_one("late joint command");
-                        return Ok(());
-                    };
-                    let index = cmd_names.map(profile, cmd.out.texts(0, m.data), &mut unknown);
-                    let value = joint_set(index, cmd.out.floats(1));
-                    c.joint_commands.push(Sample { t, segment, value });
-                } else if imu_topic.is_some_and(|t| t.name == name) {
-                    orient.read(&m)?;
-                    let t = orient.time(&m, time);
-                    let Admit::Keep(segment) = timeline.admit(t, true) else {
-                        c.drop_one("late IMU");
-                        return Ok(());
-                    };
-                    let f = |i: usize| orient.out.floats(i).first().copied().unwrap_or(0.0);
-                    let (q, roll, pitch) = imu::yaw_free([f(0), f(1), f(2), f(3)]);
-                    c.orientation.push(Sample {
-                        t,
-                        segment,
-                        value: Orientation { q, roll, pitch },
-                    });
-                } else if tf_topic.is_some_and(|t| t.name == name) {
-                    orient.read(&m)?;
-                    let frames: Vec<&[u8]> = orient.out.texts(0, m.data).collect();
-                    let children: Vec<&[u8]> = orient.out.texts(1, m.data).collect();
-                    for (i, (f, ch)) in frames.iter().zip(&children).enumerate() {
-                        let q = [
-                            orient.out.floats(2)[i],
-                            orient.out.floats(3)[i],
-                            orient.out.floats(4)[i],
-                            orient.out.floats(5)[i],
-                        ];
-                        // The transform as named, or its inverse if recorded the other way round.
-                        let q = if *f == parent && *ch == child {
-                            q
-                        } else if *f == child && *ch == parent {
-                            imu::conjugate(q)
-                        } else {
-                            continue;
-                        };
-                        let t = if time == TimeSource::HeaderStamp {
-                            orient.out.ints(6)[i] * 1_000_000_000 + orient.out.ints(7)[i]
-                        } else {
-                            orient.time(&m, time)
-                        };
-                        let Admit::Keep(segment) = timeline.admit(t, true) else {
-                            c.drop_one("late tf");
-                            return Ok(());
-                        };
-                        let (q, roll, pitch) = imu::from_footprint_transform(q);
-                        c.orientation.push(Sample {
-                            t,
-                            segment,
-                            value: Orientation { q, roll, pitch },
-                        });
-                    }
-                } else if image_topic.is_some_and(|t| t.name == name) {
-                    let ordinal = image_ordinal;
-                    image_ordinal += 1;
-                    let t = match image.as_mut().and_then(|r| r.as_mut()) {
-                        Some(r) => {
-                            r.read(&m)?;
-                            if c.camera_size.is_none() && r.out.ints(0).len() == 1 {
-                                c.camera_size =
-                                    Some((r.out.ints(0)[0] as u32, r.out.ints(1)[0] as u32));
-                            }
-                            r.time(&m, time)
-                        }
-                        None => match time {
-                            TimeSource::LogTime => m.log_time as i64,
-                            _ => m.publish_time as i64,
-                        },
-                    };
-                    let Admit::Keep(segment) = timeline.admit(t, false) else {
-                        c.drop_one("late image");
-                        return Ok(());
-                    };
-                    c.images.push(Sample {
-                        t,
-                        segment,
-                        value: ordinal,
-                    });
-                } else if let Some(g) = game
-                    .as_mut()
-                    .filter(|_| game_topic.is_some_and(|t| t.name == name))
-                {
-                    g.read(&m)?;
-                    let t = g.time(&m, time);
-                    let Admit::Keep(segment) = timeline.admit(t, false) else {
-                        c.drop_one("late game state");
-                        return Ok(());
-                    };
-                    let state = g.out.ints(0).first().copied().unwrap_or(-1);
-                    let penalized = profile.game_state.penalized_field.is_some()
-                        && g.out.ints(1).first().is_some_and(|p| *p != 0);
-                    let rule = &profile.game_state;
-                    let value = if penalized || rule.stopped.contains(&state) {
-                        GameState::Stopped
-                    } else if rule.playing.contains(&state) {
-                        GameState::Playing
-                    } else if rule.positioning.contains(&state) {
-                        GameState::Positioning
-                    } else {
-                        GameState::Unknown
-                    };
-                    let color_slot = if rule.penalized_field.is_some() { 2 } else { 1 };
-                    if let Some(color) = g.out.ints(color_slot).first() {
-                        c.team_color = Some(*color);
-                    }
-                    c.game_state.push(Sample { t, segment, value });
-                }
-                Ok(())
-            })();
-            match step {
-                Ok(()) => Ok(Flow::Continue),
-                Err(e) => {
-                    result = Err(e);
-                    Ok(Flow::Stop)
-                }
-            }
+            pass.visit(&m)?;
+            Ok(Flow::Continue)
         },
     )?;
-    result?;
-    if !unknown.is_empty() {
-        c.warnings.push(format!(
-            "joint names not in profile {}: {} (ignored; canonical: {})",
-            profile.name,
-            unknown.join(", "),
-            CANONICAL_JOINTS.join(" ")
-        ));
+    Ok(pass.finish())
+}
+
+/// The topics pass one reads, by role.
+struct Topics<'b> {
+    joint_states: &'b crate::bag::Topic,
+    joint_commands: &'b crate::bag::Topic,
+    imu: Option<&'b crate::bag::Topic>,
+    /// Only when there is no IMU topic: orientation then comes from `/tf`.
+    tf: Option<&'b crate::bag::Topic>,
+    images: Option<&'b crate::bag::Topic>,
+    game_state: Option<&'b crate::bag::Topic>,
+}
+
+impl<'b> Topics<'b> {
+    /// Picks each role's topic from the profile's candidates; fails when a required one is
+    /// missing.
+    fn choose(
+        bag: &'b Bag,
+        profile: &ImportProfile,
+        options: &ImportOptions,
+    ) -> Result<Self, ImportError> {
+        let joint_states = require(bag, "joint states", &profile.topics.joint_states)?;
+        let joint_commands = require(bag, "joint commands", &profile.topics.joint_commands)?;
+        let imu = match profile.imu.source {
+            ImuSourceRule::Tf => None,
+            ImuSourceRule::Imu => Some(require(bag, "IMU", &profile.topics.imu)?),
+            ImuSourceRule::Auto => pick(bag, &profile.topics.imu),
+        };
+        let tf =
+            match imu {
+                Some(_) => None,
+                None => Some(pick(bag, &profile.topics.tf).ok_or_else(|| {
+                    ImportError::MissingTopic {
+                        path: bag.path().to_path_buf(),
+                        what: "IMU or tf".into(),
+                        candidates: [profile.topics.imu.clone(), profile.topics.tf.clone()]
+                            .concat(),
+                    }
+                })?),
+            };
+        let images = if options.images {
+            pick(bag, &profile.topics.images)
+        } else {
+            None
+        };
+        let game_state = pick(bag, &profile.topics.game_state);
+        Ok(Topics {
+            joint_states,
+            joint_commands,
+            imu,
+            tf,
+            images,
+            game_state,
+        })
     }
-    c.timeline = Some(timeline);
-    Ok(c)
+
+    /// Each role with its topic, under the names [`Collected::topics`] uses.
+    fn roles(&self) -> [(&'static str, Option<&'b crate::bag::Topic>); 6] {
+        [
+            ("joint_states", Some(self.joint_states)),
+            ("joint_commands", Some(self.joint_commands)),
+            ("imu", self.imu),
+            ("tf", self.tf),
+            ("images", self.images),
+            ("game_state", self.game_state),
+        ]
+    }
+}
+
+/// True when `topic` is the bag topic named `name`.
+fn is_topic(topic: Option<&crate::bag::Topic>, name: &str) -> bool {
+    topic.is_some_and(|t| t.name == name)
+}
+
+/// A joint stream (states or commands): both are name and value lists, read the same way.
+struct JointStream {
+    reader: Reader,
+    names: NameCache,
+    /// Why a sample is dropped when it arrives too late for the timeline.
+    late: &'static str,
+    samples: Vec<Sample<JointSet>>,
+}
+
+impl JointStream {
+    fn new(
+        topic: &crate::bag::Topic,
+        fields: &[&str],
+        time: TimeSource,
+        late: &'static str,
+    ) -> Result<Self, ImportError> {
+        Ok(JointStream {
+            reader: Reader::new(topic, fields, time)?,
+            names: NameCache::default(),
+            late,
+            samples: Vec::new(),
+        })
+    }
+}
+
+/// Pass one's state: a reader per stream, the shared timeline, and what was collected.
+struct PassOne<'b, 'p> {
+    profile: &'p ImportProfile,
+    time: TimeSource,
+    topics: Topics<'b>,
+    joint_states: JointStream,
+    joint_commands: JointStream,
+    /// The IMU's or tf's reader, whichever is the orientation source.
+    orient: Reader,
+    /// `None` when the image topic's times need no fields (compressed, not header-stamped).
+    image: Option<Reader>,
+    game: Option<Reader>,
+    timeline: Timeline,
+    /// Joint names the profile does not know, in the order first seen.
+    unknown: Vec<String>,
+    image_ordinal: u64,
+    c: Collected,
+}
+
+impl<'b, 'p> PassOne<'b, 'p> {
+    /// Compiles the projections of every chosen topic.
+    fn new(
+        topics: Topics<'b>,
+        profile: &'p ImportProfile,
+        options: &ImportOptions,
+    ) -> Result<Self, ImportError> {
+        let time = profile.time_source;
+        let mut c = Collected::default();
+        let joint_states = JointStream::new(
+            topics.joint_states,
+            JOINT_STATE_FIELDS,
+            time,
+            "late joint state",
+        )?;
+        let joint_commands = JointStream::new(
+            topics.joint_commands,
+            JOINT_COMMAND_FIELDS,
+            time,
+            "late joint command",
+        )?;
+        let orient = Self::orientation_reader(&topics, profile, &mut c)?;
+        let image = match topics.images {
+            Some(t) => {
+                c.image_topic = Some(t.name.clone());
+                c.image_type = Some(t.type_name.clone());
+                Self::image_reader(t, time)?
+            }
+            None => None,
+        };
+        let game = match topics.game_state {
+            Some(t) => Some(Self::game_reader(t, profile)?),
+            None => None,
+        };
+        for (role, t) in topics.roles() {
+            if let Some(t) = t {
+                c.topics.insert(role.to_string(), t.name.clone());
+            }
+        }
+        Ok(PassOne {
+            profile,
+            time,
+            topics,
+            joint_states,
+            joint_commands,
+            orient,
+            image,
+            game,
+            timeline: Timeline::new(options.reorder_window_ns, options.split_jump_ns),
+            unknown: Vec::new(),
+            image_ordinal: 0,
+            c,
+        })
+    }
+
+    /// The IMU's reader, or else tf's (with per-transform stamps when header-stamped);
+    /// records which one in `c.imu_source`.
+    fn orientation_reader(
+        topics: &Topics<'_>,
+        profile: &ImportProfile,
+        c: &mut Collected,
+    ) -> Result<Reader, ImportError> {
+        let time = profile.time_source;
+        match (topics.imu, topics.tf) {
+            (Some(t), _) => {
+                c.imu_source = format!("imu {}", t.name);
+                Reader::new(t, IMU_FIELDS, time)
+            }
+            (None, Some(t)) => {
+                c.imu_source = format!("tf {} -> {}", profile.imu.tf_parent, profile.imu.tf_child);
+                let mut fields = TF_FIELDS.to_vec();
+                if time == TimeSource::HeaderStamp {
+                    fields.extend([
+                        "transforms.header.stamp.sec",
+                        "transforms.header.stamp.nanosec",
+                    ]);
+                }
+                Reader::new(t, &fields, time)
+            }
+            (None, None) => unreachable!("require() found one"),
+        }
+    }
+
+    /// The camera's size fields (raw images) and stamp; `None` when nothing is needed.
+    fn image_reader(
+        t: &crate::bag::Topic,
+        time: TimeSource,
+    ) -> Result<Option<Reader>, ImportError> {
+        let fields: &[&str] = if t.type_name.ends_with("CompressedImage") {
+            &[]
+        } else {
+            &["width", "height"]
+        };
+        if fields.is_empty() && time != TimeSource::HeaderStamp {
+            Ok(None)
+        } else {
+            Ok(Some(Reader::new(t, fields, time)?))
+        }
+    }
+
+    /// The profile's state (and penalty) fields, with `team_color` when the type has it.
+    fn game_reader(t: &crate::bag::Topic, profile: &ImportProfile) -> Result<Reader, ImportError> {
+        let time = profile.time_source;
+        let mut fields = vec![profile.game_state.field.as_str()];
+        if let Some(p) = &profile.game_state.penalized_field {
+            fields.push(p);
+        }
+        let with_color: Vec<&str> = fields.iter().copied().chain(["team_color"]).collect();
+        Reader::new(t, &with_color, time).or_else(|_| Reader::new(t, &fields, time))
+    }
+
+    /// Hands one message to its stream.
+    fn visit(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
+        let name = m.topic.name.as_str();
+        if name == self.topics.joint_states.name {
+            self.joints(m, false)
+        } else if name == self.topics.joint_commands.name {
+            self.joints(m, true)
+        } else if is_topic(self.topics.imu, name) {
+            self.imu(m)
+        } else if is_topic(self.topics.tf, name) {
+            self.tf(m)
+        } else if is_topic(self.topics.images, name) {
+            self.image(m)
+        } else if is_topic(self.topics.game_state, name) {
+            self.game_state(m)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// A joint-state (or, with `commands`, joint-command) message.
+    fn joints(&mut self, m: &Message<'_>, commands: bool) -> Result<(), ImportError> {
+        let s = if commands {
+            &mut self.joint_commands
+        } else {
+            &mut self.joint_states
+        };
+        s.reader.read(m)?;
+        let t = s.reader.time(m, self.time);
+        let Admit::Keep(segment) = self.timeline.admit(t, true) else {
+            self.c.drop_one(s.late);
+            return Ok(());
+        };
+        let index = s.names.map(
+            self.profile,
+            s.reader.out.texts(0, m.data),
+            &mut self.unknown,
+        );
+        let value = joint_set(index, s.reader.out.floats(1));
+        s.samples.push(Sample { t, segment, value });
+        Ok(())
+    }
+
+    fn imu(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
+        let orient = &mut self.orient;
+        orient.read(m)?;
+        let t = orient.time(m, self.time);
+        let Admit::Keep(segment) = self.timeline.admit(t, true) else {
+            self.c.drop_one("late IMU");
+            return Ok(());
+        };
+        let f = |i: usize| orient.out.floats(i).first().copied().unwrap_or(0.0);
+        let (q, roll, pitch) = imu::yaw_free([f(0), f(1), f(2), f(3)]);
+        self.c.orientation.push(Sample {
+            t,
+            segment,
+            value: Orientation { q, roll, pitch },
+        });
+        Ok(())
+    }
+
+    /// A tf message: the profile's parent -> child transform, in either direction, per
+    /// transform of the message.
+    fn tf(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
+        let (parent, child) = (
+            self.profile.imu.tf_parent.as_bytes(),
+            self.profile.imu.tf_child.as_bytes(),
+        );
+        let orient = &mut self.orient;
+        orient.read(m)?;
+        let frames: Vec<&[u8]> = orient.out.texts(0, m.data).collect();
+        let children: Vec<&[u8]> = orient.out.texts(1, m.data).collect();
+        for (i, (f, ch)) in frames.iter().zip(&children).enumerate() {
+            let q = [
+                orient.out.floats(2)[i],
+                orient.out.floats(3)[i],
+                orient.out.floats(4)[i],
+                orient.out.floats(5)[i],
+            ];
+            // The transform as named, or its inverse if recorded the other way round.
+            let q = if *f == parent && *ch == child {
+                q
+            } else if *f == child && *ch == parent {
+                imu::conjugate(q)
+            } else {
+                continue;
+            };
+            let t = if self.time == TimeSource::HeaderStamp {
+                orient.out.ints(6)[i] * 1_000_000_000 + orient.out.ints(7)[i]
+            } else {
+                orient.time(m, self.time)
+            };
+            let Admit::Keep(segment) = self.timeline.admit(t, true) else {
+                self.c.drop_one("late tf");
+                return Ok(());
+            };
+            let (q, roll, pitch) = imu::from_footprint_transform(q);
+            self.c.orientation.push(Sample {
+                t,
+                segment,
+                value: Orientation { q, roll, pitch },
+            });
+        }
+        Ok(())
+    }
+
+    /// A camera frame: only its time, ordinal and (once) the camera size.
+    fn image(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
+        let ordinal = self.image_ordinal;
+        self.image_ordinal += 1;
+        let t = match self.image.as_mut() {
+            Some(r) => {
+                r.read(m)?;
+                if self.c.camera_size.is_none() && r.out.ints(0).len() == 1 {
+                    self.c.camera_size = Some((r.out.ints(0)[0] as u32, r.out.ints(1)[0] as u32));
+                }
+                r.time(m, self.time)
+            }
+            None => match self.time {
+                TimeSource::LogTime => m.log_time as i64,
+                _ => m.publish_time as i64,
+            },
+        };
+        let Admit::Keep(segment) = self.timeline.admit(t, false) else {
+            self.c.drop_one("late image");
+            return Ok(());
+        };
+        self.c.images.push(Sample {
+            t,
+            segment,
+            value: ordinal,
+        });
+        Ok(())
+    }
+
+    /// A game-controller message, classified by the profile's rule; remembers the team
+    /// colour when the message has one.
+    fn game_state(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
+        let Some(g) = self.game.as_mut() else {
+            return Ok(());
+        };
+        g.read(m)?;
+        let t = g.time(m, self.time);
+        let Admit::Keep(segment) = self.timeline.admit(t, false) else {
+            self.c.drop_one("late game state");
+            return Ok(());
+        };
+        let rule = &self.profile.game_state;
+        let state = g.out.ints(0).first().copied().unwrap_or(-1);
+        let penalized =
+            rule.penalized_field.is_some() && g.out.ints(1).first().is_some_and(|p| *p != 0);
+        let value = if penalized || rule.stopped.contains(&state) {
+            GameState::Stopped
+        } else if rule.playing.contains(&state) {
+            GameState::Playing
+        } else if rule.positioning.contains(&state) {
+            GameState::Positioning
+        } else {
+            GameState::Unknown
+        };
+        let color_slot = if rule.penalized_field.is_some() { 2 } else { 1 };
+        if let Some(color) = g.out.ints(color_slot).first() {
+            self.c.team_color = Some(*color);
+        }
+        self.c.game_state.push(Sample { t, segment, value });
+        Ok(())
+    }
+
+    /// What was collected, with a warning naming the joints the profile did not know.
+    fn finish(self) -> Collected {
+        let mut c = self.c;
+        c.joint_states = self.joint_states.samples;
+        c.joint_commands = self.joint_commands.samples;
+        if !self.unknown.is_empty() {
+            c.warnings.push(format!(
+                "joint names not in profile {}: {} (ignored; canonical: {})",
+                self.profile.name,
+                self.unknown.join(", "),
+                CANONICAL_JOINTS.join(" ")
+            ));
+        }
+        c.timeline = Some(self.timeline);
+        c
+    }
 }
