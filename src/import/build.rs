@@ -1,6 +1,6 @@
 //! From collected samples to resampled recordings: one per segment of the bag.
 
-use super::extract::{Collected, JointSet, Sample};
+use super::extract::{Collected, JointSet, Orientation, Sample};
 use super::ImportError;
 use crate::joints::{CANONICAL_JOINTS, JOINTS};
 use crate::recording::{Counts, GameState, ImageTicks, ImportReport, Recording, Ticks};
@@ -76,75 +76,134 @@ fn build_segment(
         recording: name.clone(),
         reason,
     };
-    let js = segment_of(&c.joint_states, segment);
-    let cmd = segment_of(&c.joint_commands, segment);
-    let orient = segment_of(&c.orientation, segment);
-    let images = segment_of(&c.images, segment);
-    let game = segment_of(&c.game_state, segment);
-
-    let js_joints = per_joint(&js);
-    let cmd_joints = per_joint(&cmd);
-    let first_js = js.first().ok_or_else(|| fail("no joint state".into()))?.t;
-    let mut first_cmd = i64::MIN;
-    let mut last_cmd = i64::MAX;
-    for (j, (times, _)) in cmd_joints.iter().enumerate() {
-        let (Some(first), Some(last)) = (times.first(), times.last()) else {
-            return Err(fail(format!(
-                "no command for joint {}",
-                CANONICAL_JOINTS[j]
-            )));
-        };
-        first_cmd = first_cmd.max(*first);
-        last_cmd = last_cmd.min(*last);
-    }
-    let first_or = orient
-        .first()
-        .ok_or_else(|| fail("no orientation".into()))?
-        .t;
-    let t0 = first_js.max(first_cmd).max(first_or);
-    // The grid ends where the first synchronized stream ends: nothing is held past its data.
-    let t_last = js
-        .last()
-        .map_or(t0, |s| s.t)
-        .min(last_cmd)
-        .min(orient.last().map_or(t0, |s| s.t));
+    let s = SegmentSamples::of(c, segment);
+    let js_joints = per_joint(&s.js);
+    let cmd_joints = per_joint(&s.cmd);
+    let (t0, t_last) = synchronized_span(&s, &cmd_joints).map_err(fail)?;
     let tick_ns = grid(t0, t_last, TICK_HZ);
     if tick_ns.is_empty() {
         return Err(fail("the synchronized streams do not overlap".into()));
     }
     let mut warnings = c.warnings.clone();
-    for (j, (times, _)) in js_joints.iter().enumerate() {
-        if times.first().is_none_or(|&t| t > t0) {
-            warnings.push(format!(
-                "joint {} has no state at the origin (0 until its first)",
-                CANONICAL_JOINTS[j]
-            ));
+    warnings.extend(late_joint_warnings(&js_joints, t0));
+    let ticks = resample_ticks(&s, &js_joints, &cmd_joints, tick_ns);
+    let (image_ticks, frames) = image_grid(&s.images, t0, t_last);
+    let report = ImportReport {
+        warnings,
+        ..report(c, &s, &ticks, frames.len(), t0, segment, segments)
+    };
+    let mut rec = Recording {
+        ticks,
+        images: image_ticks,
+        frame_times_ns: frames.iter().map(|&i| s.images[i].t).collect(),
+        frame_ordinals: frames.iter().map(|&i| s.images[i].value).collect(),
+        ..Recording::default()
+    };
+    rec.meta.name = name;
+    rec.meta.t0_ns = t0;
+    rec.meta.topics = c.topics.clone();
+    rec.meta.camera_size = c.camera_size;
+    rec.meta.report = report;
+    Ok(rec)
+}
+
+/// One segment's samples of every stream, each sorted by time.
+struct SegmentSamples {
+    js: Vec<Sample<JointSet>>,
+    cmd: Vec<Sample<JointSet>>,
+    orient: Vec<Sample<Orientation>>,
+    images: Vec<Sample<u64>>,
+    game: Vec<Sample<GameState>>,
+}
+
+impl SegmentSamples {
+    fn of(c: &Collected, segment: usize) -> Self {
+        SegmentSamples {
+            js: segment_of(&c.joint_states, segment),
+            cmd: segment_of(&c.joint_commands, segment),
+            orient: segment_of(&c.orientation, segment),
+            images: segment_of(&c.images, segment),
+            game: segment_of(&c.game_state, segment),
         }
     }
+}
 
-    let or_times: Vec<i64> = orient.iter().map(|s| s.t).collect();
+/// The origin (when every synchronized stream, and every commanded joint, has started) and
+/// the end of the tick grid; the reason when a synchronized modality is missing.
+fn synchronized_span(
+    s: &SegmentSamples,
+    cmd_joints: &[(Vec<i64>, Vec<f64>)],
+) -> Result<(i64, i64), String> {
+    let first_js = s.js.first().ok_or("no joint state")?.t;
+    let mut first_cmd = i64::MIN;
+    let mut last_cmd = i64::MAX;
+    for (j, (times, _)) in cmd_joints.iter().enumerate() {
+        let (Some(first), Some(last)) = (times.first(), times.last()) else {
+            return Err(format!("no command for joint {}", CANONICAL_JOINTS[j]));
+        };
+        first_cmd = first_cmd.max(*first);
+        last_cmd = last_cmd.min(*last);
+    }
+    let first_or = s.orient.first().ok_or("no orientation")?.t;
+    let t0 = first_js.max(first_cmd).max(first_or);
+    // The grid ends where the first synchronized stream ends: nothing is held past its data.
+    let t_last =
+        s.js.last()
+            .map_or(t0, |x| x.t)
+            .min(last_cmd)
+            .min(s.orient.last().map_or(t0, |x| x.t));
+    Ok((t0, t_last))
+}
+
+/// A warning per joint with no state at the origin (held at 0 until its first).
+fn late_joint_warnings(js_joints: &[(Vec<i64>, Vec<f64>)], t0: i64) -> Vec<String> {
+    js_joints
+        .iter()
+        .enumerate()
+        .filter(|(_, (times, _))| times.first().is_none_or(|&t| t > t0))
+        .map(|(j, _)| {
+            format!(
+                "joint {} has no state at the origin (0 until its first)",
+                CANONICAL_JOINTS[j]
+            )
+        })
+        .collect()
+}
+
+/// The 50 Hz streams held onto the tick grid.
+fn resample_ticks(
+    s: &SegmentSamples,
+    js_joints: &[(Vec<i64>, Vec<f64>)],
+    cmd_joints: &[(Vec<i64>, Vec<f64>)],
+    tick_ns: Vec<i64>,
+) -> Ticks {
+    let or_times: Vec<i64> = s.orient.iter().map(|x| x.t).collect();
     let or_idx = hold(&or_times, &tick_ns);
-    let game_times: Vec<i64> = game.iter().map(|s| s.t).collect();
+    let game_times: Vec<i64> = s.game.iter().map(|x| x.t).collect();
     let game_idx = hold(&game_times, &tick_ns);
     let mut ticks = Ticks {
-        joint_state: hold_joints(&js_joints, &tick_ns),
-        joint_command: hold_joints(&cmd_joints, &tick_ns),
+        joint_state: hold_joints(js_joints, &tick_ns),
+        joint_command: hold_joints(cmd_joints, &tick_ns),
         ..Ticks::default()
     };
     for (k, _) in tick_ns.iter().enumerate() {
         let o = or_idx[k]
-            .map(|i| orient[i].value)
+            .map(|i| s.orient[i].value)
             .expect("t0 is after the first orientation");
         ticks.orientation.push(o.q);
         ticks.roll.push(o.roll);
         ticks.pitch.push(o.pitch);
         ticks
             .game_state
-            .push(game_idx[k].map_or(GameState::Unknown, |i| game[i].value));
+            .push(game_idx[k].map_or(GameState::Unknown, |i| s.game[i].value));
     }
     ticks.time_ns = tick_ns;
+    ticks
+}
 
-    // Images: every fifth tick; each holds the last frame at or before it, stored once.
+/// Images: every fifth tick; each holds the last frame at or before it, stored once. Returns
+/// the image grid and, per unique frame kept, its index into `images`.
+fn image_grid(images: &[Sample<u64>], t0: i64, t_last: i64) -> (ImageTicks, Vec<usize>) {
     let image_ns = grid(t0, t_last, IMAGE_HZ);
     let frame_times: Vec<i64> = images.iter().map(|s| s.t).collect();
     let frame_idx = hold(&frame_times, &image_ns);
@@ -166,23 +225,36 @@ fn build_segment(
             }
         }
     }
+    (image_ticks, frames)
+}
+
+/// The segment's import report (its warnings left empty, for the caller to fill in).
+fn report(
+    c: &Collected,
+    s: &SegmentSamples,
+    ticks: &Ticks,
+    frames: usize,
+    t0: i64,
+    segment: usize,
+    segments: usize,
+) -> ImportReport {
     let mut anomalies = timeline_anomalies(c);
     anomalies.duplicate_times =
-        duplicates(&js) + duplicates(&cmd) + duplicates(&orient) + duplicates(&images);
+        duplicates(&s.js) + duplicates(&s.cmd) + duplicates(&s.orient) + duplicates(&s.images);
     let n = ticks.len() as u64;
-    let report = ImportReport {
+    ImportReport {
         input: Counts {
-            joint_states: js.len() as u64,
-            joint_commands: cmd.len() as u64,
-            orientation: orient.len() as u64,
-            images: images.len() as u64,
-            game_state: game.len() as u64,
+            joint_states: s.js.len() as u64,
+            joint_commands: s.cmd.len() as u64,
+            orientation: s.orient.len() as u64,
+            images: s.images.len() as u64,
+            game_state: s.game.len() as u64,
         },
         stored: Counts {
             joint_states: n,
             joint_commands: n,
             orientation: n,
-            images: frames.len() as u64,
+            images: frames as u64,
             game_state: n,
         },
         dropped: c.dropped.clone(),
@@ -191,21 +263,8 @@ fn build_segment(
         duration_s: (ticks.time_ns[ticks.len() - 1] - t0) as f64 / 1e9,
         segment,
         segments,
-        warnings,
-    };
-    let mut rec = Recording {
-        ticks,
-        images: image_ticks,
-        frame_times_ns: frames.iter().map(|&i| images[i].t).collect(),
-        frame_ordinals: frames.iter().map(|&i| images[i].value).collect(),
-        ..Recording::default()
-    };
-    rec.meta.name = name;
-    rec.meta.t0_ns = t0;
-    rec.meta.topics = c.topics.clone();
-    rec.meta.camera_size = c.camera_size;
-    rec.meta.report = report;
-    Ok(rec)
+        warnings: Vec::new(),
+    }
 }
 
 fn timeline_anomalies(c: &Collected) -> crate::resample::Anomalies {

@@ -249,108 +249,26 @@ pub fn frames(
     else {
         return Ok(());
     };
-    // (ordinal, recording, frame), by ordinal
-    let mut wanted: Vec<(u64, usize, u32)> = import.recordings[which]
-        .frame_ordinals
-        .iter()
-        .enumerate()
-        .map(|(f, &o)| (o, which, f as u32))
-        .collect();
+    let wanted = wanted_frames(&import.recordings[which], which);
     if wanted.is_empty() {
         return Ok(());
     }
-    wanted.sort();
-    let t = import
-        .bag
-        .topic(&topic)
-        .ok_or_else(|| ImportError::Schema {
-            topic: topic.clone(),
-            reason: "vanished".into(),
-        })?;
-    let plan = t.decoder.as_ref().map_err(|e| ImportError::Schema {
-        topic: topic.clone(),
-        reason: e.clone(),
-    })?;
-    let compressed = t.type_name.ends_with("CompressedImage");
-    let fields = if compressed {
-        COMPRESSED_IMAGE_FIELDS
-    } else {
-        RAW_IMAGE_FIELDS
-    };
-    let projection = Projection::new(plan, fields).map_err(|e| ImportError::Schema {
-        topic: topic.clone(),
-        reason: e.to_string(),
-    })?;
-    let mut out = projection.output();
+    let mut reader = FrameReader::new(&import.bag, &topic)?;
+    let mut order = InOrder::new(import.recordings.len(), encoding);
     let mut ordinal = 0u64;
     let mut next = 0usize;
-    let mut batch: Vec<(usize, u32, RecordedFrame)> = Vec::with_capacity(FRAME_BATCH);
-    // Per recording: converted frames waiting for their predecessors (reordered frames).
-    let mut pending: Vec<std::collections::BTreeMap<u32, Vec<u8>>> =
-        vec![Default::default(); import.recordings.len()];
-    let mut expected: Vec<u32> = vec![0; import.recordings.len()];
-    let mut camera_size = None;
-    let mut flush = |batch: &mut Vec<(usize, u32, RecordedFrame)>,
-                     pending: &mut Vec<std::collections::BTreeMap<u32, Vec<u8>>>,
-                     expected: &mut Vec<u32>,
-                     camera_size: &mut Option<(u32, u32)>|
-     -> Result<(), ImportError> {
-        let converted: Vec<ConvertedFrame> = batch
-            .par_iter()
-            .map(|(_, _, f)| convert_frame(f, encoding))
-            .collect();
-        for ((r, f, _), c) in batch.drain(..).zip(converted) {
-            let (bytes, size) = c?;
-            camera_size.get_or_insert(size);
-            pending[r].insert(f, bytes);
-            while let Some(bytes) = pending[r].remove(&expected[r]) {
-                sink(expected[r], &bytes)?;
-                expected[r] += 1;
-            }
-        }
-        Ok(())
-    };
-    let mut failure = None;
     import.bag.read(
         &Filter::topics([topic.clone()]),
-        |m| -> Result<Flow, BagError> {
+        |m| -> Result<Flow, ImportError> {
             let this = ordinal;
             ordinal += 1;
             while next < wanted.len() && wanted[next].0 == this {
                 let (_, r, f) = wanted[next];
                 next += 1;
-                if let Err(e) = projection.extract(m.data, &mut out) {
-                    failure = Some(ImportError::Bag(m.error(e)));
-                    return Ok(Flow::Stop);
-                }
-                let text = |i: usize| {
-                    out.texts(i, m.data)
-                        .next()
-                        .map(|b| String::from_utf8_lossy(b).into_owned())
-                        .unwrap_or_default()
-                };
-                let frame = if compressed {
-                    RecordedFrame::Compressed {
-                        format: text(0),
-                        data: out.blobs(1, m.data).next().unwrap_or(&[]).to_vec(),
-                    }
-                } else {
-                    let int = |i: usize| out.ints(i).first().copied().unwrap_or(0) as u32;
-                    RecordedFrame::Raw {
-                        encoding: text(0),
-                        width: int(1),
-                        height: int(2),
-                        step: int(3),
-                        data: out.blobs(4, m.data).next().unwrap_or(&[]).to_vec(),
-                    }
-                };
-                batch.push((r, f, frame));
+                order.batch.push((r, f, reader.read(&m)?));
             }
-            if batch.len() >= FRAME_BATCH {
-                if let Err(e) = flush(&mut batch, &mut pending, &mut expected, &mut camera_size) {
-                    failure = Some(e);
-                    return Ok(Flow::Stop);
-                }
+            if order.batch.len() >= FRAME_BATCH {
+                order.flush(&mut sink)?;
             }
             Ok(if next >= wanted.len() {
                 Flow::Stop
@@ -359,28 +277,158 @@ pub fn frames(
             })
         },
     )?;
-    if let Some(e) = failure {
-        return Err(e);
+    order.flush(&mut sink)?;
+    check_complete(import, which, &order)
+}
+
+/// The frames recording `which` keeps, as (ordinal, recording, frame), by ordinal.
+fn wanted_frames(rec: &Recording, which: usize) -> Vec<(u64, usize, u32)> {
+    let mut wanted: Vec<(u64, usize, u32)> = rec
+        .frame_ordinals
+        .iter()
+        .enumerate()
+        .map(|(f, &o)| (o, which, f as u32))
+        .collect();
+    wanted.sort();
+    wanted
+}
+
+/// Reads camera messages of one topic into [`RecordedFrame`]s.
+struct FrameReader {
+    projection: Projection,
+    out: crate::bag::Extracted,
+    compressed: bool,
+}
+
+impl FrameReader {
+    fn new(bag: &Bag, topic: &str) -> Result<Self, ImportError> {
+        let t = bag.topic(topic).ok_or_else(|| ImportError::Schema {
+            topic: topic.to_string(),
+            reason: "vanished".into(),
+        })?;
+        let plan = t.decoder.as_ref().map_err(|e| ImportError::Schema {
+            topic: topic.to_string(),
+            reason: e.clone(),
+        })?;
+        let compressed = t.type_name.ends_with("CompressedImage");
+        let fields = if compressed {
+            COMPRESSED_IMAGE_FIELDS
+        } else {
+            RAW_IMAGE_FIELDS
+        };
+        let projection = Projection::new(plan, fields).map_err(|e| ImportError::Schema {
+            topic: topic.to_string(),
+            reason: e.to_string(),
+        })?;
+        let out = projection.output();
+        Ok(FrameReader {
+            projection,
+            out,
+            compressed,
+        })
     }
-    flush(&mut batch, &mut pending, &mut expected, &mut camera_size)?;
+
+    fn read(&mut self, m: &crate::bag::Message<'_>) -> Result<RecordedFrame, ImportError> {
+        self.projection
+            .extract(m.data, &mut self.out)
+            .map_err(|e| ImportError::Bag(m.error(e)))?;
+        let out = &self.out;
+        let text = |i: usize| {
+            out.texts(i, m.data)
+                .next()
+                .map(|b| String::from_utf8_lossy(b).into_owned())
+                .unwrap_or_default()
+        };
+        Ok(if self.compressed {
+            RecordedFrame::Compressed {
+                format: text(0),
+                data: out.blobs(1, m.data).next().unwrap_or(&[]).to_vec(),
+            }
+        } else {
+            let int = |i: usize| out.ints(i).first().copied().unwrap_or(0) as u32;
+            RecordedFrame::Raw {
+                encoding: text(0),
+                width: int(1),
+                height: int(2),
+                step: int(3),
+                data: out.blobs(4, m.data).next().unwrap_or(&[]).to_vec(),
+            }
+        })
+    }
+}
+
+/// Frames read but not yet converted, and converted frames handed on in frame order.
+struct InOrder {
+    encoding: FrameEncoding,
+    /// (recording, frame, recorded frame), waiting to be converted.
+    batch: Vec<(usize, u32, RecordedFrame)>,
+    /// Per recording: converted frames waiting for their predecessors (reordered frames).
+    pending: Vec<std::collections::BTreeMap<u32, Vec<u8>>>,
+    /// Per recording: the next frame index the sink gets.
+    expected: Vec<u32>,
+    /// The camera size of the first frame converted.
+    camera_size: Option<(u32, u32)>,
+}
+
+impl InOrder {
+    fn new(recordings: usize, encoding: FrameEncoding) -> Self {
+        InOrder {
+            encoding,
+            batch: Vec::with_capacity(FRAME_BATCH),
+            pending: vec![Default::default(); recordings],
+            expected: vec![0; recordings],
+            camera_size: None,
+        }
+    }
+
+    /// Converts the batch in parallel and hands `sink` every frame whose predecessors it has had.
+    fn flush(
+        &mut self,
+        sink: &mut impl FnMut(u32, &[u8]) -> Result<(), ImportError>,
+    ) -> Result<(), ImportError> {
+        let encoding = self.encoding;
+        let converted: Vec<ConvertedFrame> = self
+            .batch
+            .par_iter()
+            .map(|(_, _, f)| convert_frame(f, encoding))
+            .collect();
+        for ((r, f, _), c) in self.batch.drain(..).zip(converted) {
+            let (bytes, size) = c?;
+            self.camera_size.get_or_insert(size);
+            self.pending[r].insert(f, bytes);
+            while let Some(bytes) = self.pending[r].remove(&self.expected[r]) {
+                sink(self.expected[r], &bytes)?;
+                self.expected[r] += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Fails unless recording `which` got every frame it keeps; fills in its camera size.
+fn check_complete(
+    import: &mut BagImport,
+    which: usize,
+    order: &InOrder,
+) -> Result<(), ImportError> {
     for (r, rec) in import
         .recordings
         .iter_mut()
         .enumerate()
         .filter(|(r, _)| *r == which)
     {
-        if expected[r] as usize != rec.frame_ordinals.len() {
+        if order.expected[r] as usize != rec.frame_ordinals.len() {
             return Err(ImportError::Frame {
                 reason: format!(
                     "{}: {} of {} frames found in the second pass",
                     rec.meta.name,
-                    expected[r],
+                    order.expected[r],
                     rec.frame_ordinals.len()
                 ),
             });
         }
         if rec.meta.camera_size.is_none() {
-            rec.meta.camera_size = camera_size;
+            rec.meta.camera_size = order.camera_size;
         }
     }
     Ok(())
