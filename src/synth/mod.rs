@@ -217,8 +217,32 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
     }
     let events = schedule(args);
     let lib = MsgLibrary::with_paths(&[]);
-    let command_type = "bitbots_msgs/msg/JointCommand";
-    let mut command_lib = lib.clone();
+    let command_lib = command_library(args, &lib)?;
+    let tmp = args.output.with_extension("mcap.partial");
+    let mut writer = create_writer(args, &tmp)?;
+    let streams = stream_topics(args, &lib, &command_lib);
+    let (channels, plans) = register_channels(&mut writer, &streams, &events)?;
+    let counts = write_events(&mut writer, args, &events, &channels, &plans)?;
+    finish_file(writer, args, &tmp)?;
+    Ok(FixtureReport {
+        path: args.output.clone(),
+        bytes: std::fs::metadata(&args.output)?.len(),
+        messages: counts,
+    })
+}
+
+/// The mcap writer the fixture goes through: file, compression and chunking as `args` say.
+type FixtureWriter = mcap::Writer<BufWriter<std::fs::File>>;
+
+/// Each stream's channel id and topic, and the plan encoding its messages.
+type Channels = BTreeMap<Stream, (u16, String)>;
+type Plans = BTreeMap<Stream, DecodePlan>;
+
+const COMMAND_TYPE: &str = "bitbots_msgs/msg/JointCommand";
+
+/// The message library for joint commands: the default, or with the layout's variant of
+/// `bitbots_msgs/JointCommand`.
+fn command_library(args: &FixtureArgs, lib: &MsgLibrary) -> Result<MsgLibrary, FixtureError> {
     let variant = match args.command_layout {
         CommandLayout::Y2024 => None,
         CommandLayout::Y2025 => Some(include_str!(
@@ -231,14 +255,17 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
             "../../schemas/variants/bitbots_msgs/JointCommand.head.msg"
         )),
     };
+    let mut command_lib = lib.clone();
     if let Some(text) = variant {
         command_lib = MsgLibrary::with_paths(&[]);
         command_lib.replace("bitbots_msgs/JointCommand", text)?;
     }
+    Ok(command_lib)
+}
 
-    let tmp = args.output.with_extension("mcap.partial");
-    let file = std::fs::File::create(&tmp)?;
-    let mut writer = mcap::WriteOptions::new()
+fn create_writer(args: &FixtureArgs, tmp: &std::path::Path) -> Result<FixtureWriter, FixtureError> {
+    let file = std::fs::File::create(tmp)?;
+    Ok(mcap::WriteOptions::new()
         .profile("ros2")
         .library("soccerdata-synth")
         .compression(match args.compression {
@@ -248,8 +275,16 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         })
         .chunk_size(Some(args.chunk_size))
         .use_chunks(!args.no_chunks)
-        .create(BufWriter::new(file))?;
+        .create(BufWriter::new(file))?)
+}
 
+/// Every stream with a topic of its own: topic, message type and the library defining it
+/// (head commands go on the body's topic).
+fn stream_topics<'a>(
+    args: &'a FixtureArgs,
+    lib: &'a MsgLibrary,
+    command_lib: &'a MsgLibrary,
+) -> Vec<(Stream, &'a str, &'a str, &'a MsgLibrary)> {
     let camera_topic = match args.images {
         ImageKind::Jpeg => "/camera/image_proc/compressed",
         _ => "/camera/image_proc",
@@ -258,39 +293,47 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         ImageKind::Jpeg => "sensor_msgs/msg/CompressedImage",
         _ => "sensor_msgs/msg/Image",
     };
-    let streams: Vec<(Stream, &str, &str, &MsgLibrary)> = vec![
+    vec![
         (
             Stream::TfStatic,
             "/tf_static",
             "tf2_msgs/msg/TFMessage",
-            &lib,
+            lib,
         ),
         (
             Stream::JointStates,
             "/joint_states",
             "sensor_msgs/msg/JointState",
-            &lib,
+            lib,
         ),
-        (Stream::Imu, "/imu/data", "sensor_msgs/msg/Imu", &lib),
+        (Stream::Imu, "/imu/data", "sensor_msgs/msg/Imu", lib),
         (
             Stream::BodyCommand,
             &args.command_topic,
-            command_type,
-            &command_lib,
+            COMMAND_TYPE,
+            command_lib,
         ),
-        (Stream::Tf, "/tf", "tf2_msgs/msg/TFMessage", &lib),
-        (Stream::Camera, camera_topic, camera_type, &lib),
+        (Stream::Tf, "/tf", "tf2_msgs/msg/TFMessage", lib),
+        (Stream::Camera, camera_topic, camera_type, lib),
         (
             Stream::GameState,
             "/gamestate",
             "game_controller_hl_interfaces/msg/GameState",
-            &lib,
+            lib,
         ),
-    ];
+    ]
+}
+
+/// Registers the schema and channel (with rosbag2's QoS metadata) of every stream that has
+/// events, and compiles its encoding plan.
+fn register_channels(
+    writer: &mut FixtureWriter,
+    streams: &[(Stream, &str, &str, &MsgLibrary)],
+    events: &[Event],
+) -> Result<(Channels, Plans), FixtureError> {
     let mut channels = BTreeMap::new();
     let mut plans = BTreeMap::new();
-    let mut counts = BTreeMap::new();
-    for (stream, topic, ty, l) in &streams {
+    for (stream, topic, ty, l) in streams {
         let used = events.iter().any(|e| {
             e.stream == *stream
                 || (*stream == Stream::BodyCommand && e.stream == Stream::HeadCommand)
@@ -320,15 +363,27 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
             plans.insert(Stream::HeadCommand, p);
         }
     }
+    Ok((channels, plans))
+}
 
+/// Encodes and writes every event, numbering each channel's messages; returns the count per
+/// topic.
+fn write_events(
+    writer: &mut FixtureWriter,
+    args: &FixtureArgs,
+    events: &[Event],
+    channels: &Channels,
+    plans: &Plans,
+) -> Result<BTreeMap<String, u64>, FixtureError> {
     let motion = Motion::with_phases(args.seed, args.walk_s, args.stand_s)
         .with_task(args.task)
         .with_up_share(args.gesture_up)
         .with_draws(args.task_seed);
+    let mut counts = BTreeMap::new();
     let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
     let mut frame = Vec::new();
     let mut payload_buf = Vec::new();
-    for e in &events {
+    for e in events {
         let (channel_id, topic) = &channels[&e.stream];
         let plan = &plans[&e.stream];
         let payload = encode_event(args, &motion, plan, e, &mut frame, &mut payload_buf)?;
@@ -345,6 +400,16 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         )?;
         *counts.entry(topic.clone()).or_insert(0) += 1;
     }
+    Ok(counts)
+}
+
+/// Finishes the mcap, syncs it, truncates it if asked (a crashed recorder) and renames it
+/// to the output path.
+fn finish_file(
+    mut writer: FixtureWriter,
+    args: &FixtureArgs,
+    tmp: &std::path::Path,
+) -> Result<(), FixtureError> {
     writer.finish()?;
     let inner = writer.into_inner();
     let file = inner.into_inner().map_err(|e| e.into_error())?;
@@ -353,12 +418,8 @@ pub fn write_fixture(args: &FixtureArgs) -> Result<FixtureReport, FixtureError> 
         file.set_len(len.min(file.metadata()?.len()))?;
     }
     drop(file);
-    std::fs::rename(&tmp, &args.output)?;
-    Ok(FixtureReport {
-        path: args.output.clone(),
-        bytes: std::fs::metadata(&args.output)?.len(),
-        messages: counts,
-    })
+    std::fs::rename(tmp, &args.output)?;
+    Ok(())
 }
 
 /// Every message of the recording, in the order the recorder writes them.
@@ -463,155 +524,187 @@ fn encode_event(
     frame: &mut Vec<u8>,
     jpeg: &mut Vec<u8>,
 ) -> Result<Vec<u8>, FixtureError> {
-    let t = e.t;
     let value = match e.stream {
-        Stream::TfStatic => Value::Struct(vec![(
-            "transforms",
-            Value::Array(vec![
-                transform(
-                    e.stamp_ns,
-                    "base_link",
-                    "imu_frame",
-                    0.05,
-                    [0.0, 0.0, 0.0, 1.0],
-                ),
-                transform(
-                    e.stamp_ns,
-                    "head",
-                    "camera",
-                    0.04,
-                    [0.0, 0.05, 0.0, 0.99875],
-                ),
-            ]),
-        )]),
-        Stream::JointStates => {
-            let all: Vec<usize> = (0..JOINTS).collect();
-            Value::Struct(vec![
-                ("header", header(e.stamp_ns, "")),
-                ("name", joint_names(all.iter().copied())),
-                ("position", floats((0..JOINTS).map(|j| motion.state(j, t)))),
-                ("velocity", floats((0..JOINTS).map(|_| 0.0))),
-                ("effort", floats((0..JOINTS).map(|_| 0.0))),
-            ])
-        }
-        Stream::Imu => {
-            let (roll, pitch) = motion.roll_pitch(t);
-            Value::Struct(vec![
-                ("header", header(e.stamp_ns, "imu_frame")),
-                (
-                    "orientation",
-                    quaternion(quaternion_from_roll_pitch(roll, pitch)),
-                ),
-                (
-                    "linear_acceleration",
-                    Value::Struct(vec![("z", Value::Float(9.81))]),
-                ),
-            ])
-        }
-        Stream::BodyCommand | Stream::HeadCommand => {
-            let joints: Vec<usize> = if args.full_commands {
-                (0..JOINTS).collect()
-            } else if e.stream == Stream::HeadCommand {
-                HEAD_JOINTS.to_vec()
-            } else {
-                (0..JOINTS).filter(|j| !HEAD_JOINTS.contains(j)).collect()
-            };
-            let minus_one = || floats(joints.iter().map(|_| -1.0));
-            Value::Struct(vec![
-                ("header", header(e.stamp_ns, "")),
-                ("from_hcm", Value::Bool(false)),
-                ("joint_names", joint_names(joints.iter().copied())),
-                (
-                    "positions",
-                    floats(joints.iter().map(|&j| motion.command(j, t))),
-                ),
-                ("velocities", minus_one()),
-                ("accelerations", minus_one()),
-                ("max_currents", minus_one()),
-                ("max_torques", minus_one()),
-                ("kp", minus_one()),
-                ("kd", minus_one()),
-            ])
-        }
-        Stream::Tf => {
-            let (roll, pitch) = motion.roll_pitch(t);
-            let q = quaternion_from_roll_pitch(roll, pitch);
-            // base_link -> base_footprint is the inverse of the torso's orientation.
-            let inv = [-q[0], -q[1], -q[2], q[3]];
-            Value::Struct(vec![(
-                "transforms",
-                Value::Array(vec![
-                    transform(
-                        e.stamp_ns,
-                        "odom",
-                        "base_footprint",
-                        0.0,
-                        [0.0, 0.0, 0.0, 1.0],
-                    ),
-                    transform(e.stamp_ns, "base_link", "base_footprint", -0.42, inv),
-                    transform(e.stamp_ns, "neck", "head", 0.05, [0.0, 0.2955, 0.0, 0.9553]),
-                ]),
-            )])
-        }
-        Stream::Camera => {
-            match args.task {
-                Task::Walk | Task::Gestures => paint_frame(e.k, frame),
-                Task::VisualCue => paint_cue(motion.cue_at(t).1, frame),
-            }
-            if args.images == ImageKind::Jpeg {
-                jpeg.clear();
-                let rgb: Vec<u8> = frame
-                    .chunks_exact(3)
-                    .flat_map(|p| [p[2], p[1], p[0]])
-                    .collect();
-                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut *jpeg, 85).encode(
-                    &rgb,
-                    RAW_WIDTH,
-                    RAW_HEIGHT,
-                    image::ExtendedColorType::Rgb8,
-                )?;
-                Value::Struct(vec![
-                    ("header", header(e.stamp_ns, "camera_optical_frame")),
-                    (
-                        "format",
-                        Value::String(Cow::Borrowed("bgr8; jpeg compressed bgr8")),
-                    ),
-                    ("data", Value::Bytes(jpeg)),
-                ])
-            } else {
-                Value::Struct(vec![
-                    ("header", header(e.stamp_ns, "camera_optical_frame")),
-                    ("height", Value::UInt(RAW_HEIGHT as u64)),
-                    ("width", Value::UInt(RAW_WIDTH as u64)),
-                    ("encoding", Value::String(Cow::Borrowed("bgr8"))),
-                    ("is_bigendian", Value::UInt(0)),
-                    ("step", Value::UInt(RAW_WIDTH as u64 * 3)),
-                    ("data", Value::Bytes(frame)),
-                ])
-            }
-        }
-        Stream::GameState => {
-            let state = game_state_at(t);
-            Value::Struct(vec![
-                ("header", header(e.stamp_ns, "")),
-                ("game_state", Value::UInt(state.0)),
-                ("first_half", Value::Bool(true)),
-                ("seconds_remaining", Value::Int(600 - t as i64)),
-                ("has_kick_off", Value::Bool(true)),
-                ("penalized", Value::Bool(state.1)),
-                ("team_color", Value::UInt(1)),
-                (
-                    "team_mates_with_penalty",
-                    Value::Array(vec![Value::Bool(false); 4]),
-                ),
-                (
-                    "team_mates_with_red_card",
-                    Value::Array(vec![Value::Bool(false); 4]),
-                ),
-            ])
-        }
+        Stream::TfStatic => tf_static_message(e),
+        Stream::JointStates => joint_state_message(motion, e),
+        Stream::Imu => imu_message(motion, e),
+        Stream::BodyCommand | Stream::HeadCommand => command_message(args, motion, e),
+        Stream::Tf => tf_message(motion, e),
+        Stream::Camera => camera_message(args, motion, e, frame, jpeg)?,
+        Stream::GameState => game_state_message(e),
     };
     Ok(plan.encode(&value)?)
+}
+
+/// `/tf_static`: where the IMU and the camera sit.
+fn tf_static_message(e: &Event) -> Value<'static> {
+    Value::Struct(vec![(
+        "transforms",
+        Value::Array(vec![
+            transform(
+                e.stamp_ns,
+                "base_link",
+                "imu_frame",
+                0.05,
+                [0.0, 0.0, 0.0, 1.0],
+            ),
+            transform(
+                e.stamp_ns,
+                "head",
+                "camera",
+                0.04,
+                [0.0, 0.05, 0.0, 0.99875],
+            ),
+        ]),
+    )])
+}
+
+/// `/joint_states`: every joint's position.
+fn joint_state_message(motion: &Motion, e: &Event) -> Value<'static> {
+    let t = e.t;
+    let all: Vec<usize> = (0..JOINTS).collect();
+    Value::Struct(vec![
+        ("header", header(e.stamp_ns, "")),
+        ("name", joint_names(all.iter().copied())),
+        ("position", floats((0..JOINTS).map(|j| motion.state(j, t)))),
+        ("velocity", floats((0..JOINTS).map(|_| 0.0))),
+        ("effort", floats((0..JOINTS).map(|_| 0.0))),
+    ])
+}
+
+fn imu_message(motion: &Motion, e: &Event) -> Value<'static> {
+    let (roll, pitch) = motion.roll_pitch(e.t);
+    Value::Struct(vec![
+        ("header", header(e.stamp_ns, "imu_frame")),
+        (
+            "orientation",
+            quaternion(quaternion_from_roll_pitch(roll, pitch)),
+        ),
+        (
+            "linear_acceleration",
+            Value::Struct(vec![("z", Value::Float(9.81))]),
+        ),
+    ])
+}
+
+/// A joint command: all joints, or the head's or the body's apart. Carries the fields of
+/// every layout; the plan encodes those its layout has.
+fn command_message(args: &FixtureArgs, motion: &Motion, e: &Event) -> Value<'static> {
+    let t = e.t;
+    let joints: Vec<usize> = if args.full_commands {
+        (0..JOINTS).collect()
+    } else if e.stream == Stream::HeadCommand {
+        HEAD_JOINTS.to_vec()
+    } else {
+        (0..JOINTS).filter(|j| !HEAD_JOINTS.contains(j)).collect()
+    };
+    let minus_one = || floats(joints.iter().map(|_| -1.0));
+    Value::Struct(vec![
+        ("header", header(e.stamp_ns, "")),
+        ("from_hcm", Value::Bool(false)),
+        ("joint_names", joint_names(joints.iter().copied())),
+        (
+            "positions",
+            floats(joints.iter().map(|&j| motion.command(j, t))),
+        ),
+        ("velocities", minus_one()),
+        ("accelerations", minus_one()),
+        ("max_currents", minus_one()),
+        ("max_torques", minus_one()),
+        ("kp", minus_one()),
+        ("kd", minus_one()),
+    ])
+}
+
+/// `/tf`: odometry, the torso's orientation (as base_link -> base_footprint) and the neck.
+fn tf_message(motion: &Motion, e: &Event) -> Value<'static> {
+    let (roll, pitch) = motion.roll_pitch(e.t);
+    let q = quaternion_from_roll_pitch(roll, pitch);
+    // base_link -> base_footprint is the inverse of the torso's orientation.
+    let inv = [-q[0], -q[1], -q[2], q[3]];
+    Value::Struct(vec![(
+        "transforms",
+        Value::Array(vec![
+            transform(
+                e.stamp_ns,
+                "odom",
+                "base_footprint",
+                0.0,
+                [0.0, 0.0, 0.0, 1.0],
+            ),
+            transform(e.stamp_ns, "base_link", "base_footprint", -0.42, inv),
+            transform(e.stamp_ns, "neck", "head", 0.05, [0.0, 0.2955, 0.0, 0.9553]),
+        ]),
+    )])
+}
+
+/// A camera frame, painted into `frame` (and JPEG-encoded into `jpeg` for compressed
+/// images); the message borrows whichever buffer it sends.
+fn camera_message<'a>(
+    args: &FixtureArgs,
+    motion: &Motion,
+    e: &Event,
+    frame: &'a mut Vec<u8>,
+    jpeg: &'a mut Vec<u8>,
+) -> Result<Value<'a>, FixtureError> {
+    match args.task {
+        Task::Walk | Task::Gestures => paint_frame(e.k, frame),
+        Task::VisualCue => paint_cue(motion.cue_at(e.t).1, frame),
+    }
+    if args.images == ImageKind::Jpeg {
+        jpeg.clear();
+        let rgb: Vec<u8> = frame
+            .chunks_exact(3)
+            .flat_map(|p| [p[2], p[1], p[0]])
+            .collect();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut *jpeg, 85).encode(
+            &rgb,
+            RAW_WIDTH,
+            RAW_HEIGHT,
+            image::ExtendedColorType::Rgb8,
+        )?;
+        Ok(Value::Struct(vec![
+            ("header", header(e.stamp_ns, "camera_optical_frame")),
+            (
+                "format",
+                Value::String(Cow::Borrowed("bgr8; jpeg compressed bgr8")),
+            ),
+            ("data", Value::Bytes(jpeg)),
+        ]))
+    } else {
+        Ok(Value::Struct(vec![
+            ("header", header(e.stamp_ns, "camera_optical_frame")),
+            ("height", Value::UInt(RAW_HEIGHT as u64)),
+            ("width", Value::UInt(RAW_WIDTH as u64)),
+            ("encoding", Value::String(Cow::Borrowed("bgr8"))),
+            ("is_bigendian", Value::UInt(0)),
+            ("step", Value::UInt(RAW_WIDTH as u64 * 3)),
+            ("data", Value::Bytes(frame)),
+        ]))
+    }
+}
+
+/// `/gamestate` as game_controller_hl sends it (see [`game_state_at`]).
+fn game_state_message(e: &Event) -> Value<'static> {
+    let t = e.t;
+    let state = game_state_at(t);
+    Value::Struct(vec![
+        ("header", header(e.stamp_ns, "")),
+        ("game_state", Value::UInt(state.0)),
+        ("first_half", Value::Bool(true)),
+        ("seconds_remaining", Value::Int(600 - t as i64)),
+        ("has_kick_off", Value::Bool(true)),
+        ("penalized", Value::Bool(state.1)),
+        ("team_color", Value::UInt(1)),
+        (
+            "team_mates_with_penalty",
+            Value::Array(vec![Value::Bool(false); 4]),
+        ),
+        (
+            "team_mates_with_red_card",
+            Value::Array(vec![Value::Bool(false); 4]),
+        ),
+    ])
 }
 
 /// The Bit-Bots GameState (`game_state`, `penalized`) at `t` seconds: INITIAL, READY, SET,
