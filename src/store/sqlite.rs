@@ -554,138 +554,246 @@ pub fn load(
     path: &Path,
     rec: &StoredRecording,
 ) -> Result<(Recording, Vec<i64>), StoreError> {
-    use crate::recording::{GameState, ImageTicks, Ticks};
-    let id = rec.id;
-    let e = serr(path);
     let result = (|| -> rusqlite::Result<(Recording, Vec<i64>)> {
+        let rows = SdRows::read(conn, rec.id)?;
+        if rec.ours {
+            load_ours(conn, rec, rows)
+        } else {
+            Ok(load_soccerdiffusion(rec, rows))
+        }
+    })();
+    result.map_err(serr(path))
+}
+
+/// Every row of a single-parameter (`recording_id = ?1`) query, as tuples of its columns.
+fn rows<T>(conn: &Connection, sql: &str, id: i64) -> rusqlite::Result<Vec<T>>
+where
+    T: for<'a> TryFrom<&'a rusqlite::Row<'a>, Error = rusqlite::Error>,
+{
+    let mut st = conn.prepare(sql)?;
+    let rows = st.query_map([id], |r| T::try_from(r))?;
+    rows.collect()
+}
+
+/// A recording's rows in SoccerDiffusion's tables (both layouts have them), in insertion
+/// order; stamps are seconds since the recording's start.
+struct SdRows {
+    states: Vec<(f64, [f64; crate::joints::JOINTS])>,
+    commands: Vec<(f64, [f64; crate::joints::JOINTS])>,
+    /// Quaternions (x, y, z, w).
+    rotation: Vec<(f64, [f64; 4])>,
+    /// By stamp, then insertion.
+    game: Vec<(f64, String)>,
+    /// `Image._id` and stamp.
+    images: Vec<(i64, f64)>,
+}
+
+impl SdRows {
+    fn read(conn: &Connection, id: i64) -> rusqlite::Result<SdRows> {
         let states = joint_rows(conn, "JointStates", id)?;
         let commands = joint_rows(conn, "JointCommands", id)?;
-        let mut st = conn.prepare(
+        let rotation = rows::<(f64, f64, f64, f64, f64)>(
+            conn,
             "SELECT stamp, x, y, z, w FROM \"Rotation\" WHERE recording_id = ?1 ORDER BY _id",
-        )?;
-        let rotation: Vec<(f64, [f64; 4])> = st
-            .query_map([id], |r| {
-                Ok((r.get(0)?, [r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?]))
-            })?
-            .collect::<Result<_, _>>()?;
-        let mut st = conn.prepare(
+            id,
+        )?
+        .into_iter()
+        .map(|(s, x, y, z, w)| (s, [x, y, z, w]))
+        .collect();
+        let game = rows(
+            conn,
             "SELECT stamp, state FROM \"GameState\" WHERE recording_id = ?1 ORDER BY stamp, _id",
+            id,
         )?;
-        let game: Vec<(f64, String)> = st
-            .query_map([id], |r| Ok((r.get(0)?, r.get(1)?)))?
-            .collect::<Result<_, _>>()?;
-        let mut st =
-            conn.prepare("SELECT _id, stamp FROM \"Image\" WHERE recording_id = ?1 ORDER BY _id")?;
-        let images: Vec<(i64, f64)> = st
-            .query_map([id], |r| Ok((r.get(0)?, r.get(1)?)))?
-            .collect::<Result<_, _>>()?;
-        let t0 = rec.meta.t0_ns;
-        let ns = |s: f64| t0 + (s * 1e9).round() as i64;
-        let mut ticks = Ticks::default();
-        if rec.ours {
-            let mut st = conn.prepare("SELECT time_ns, roll, pitch, game_state FROM soccerdata_tick WHERE recording_id = ?1 ORDER BY tick")?;
-            let rows: Vec<(i64, f64, f64, String)> = st
-                .query_map([id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?
-                .collect::<Result<_, _>>()?;
-            for (k, (t, roll, pitch, g)) in rows.into_iter().enumerate() {
-                ticks.time_ns.push(t);
-                ticks.roll.push(roll);
-                ticks.pitch.push(pitch);
-                ticks
-                    .game_state
-                    .push(GameState::parse(&g).unwrap_or(GameState::Unknown));
-                ticks
-                    .joint_state
-                    .push(states.get(k).map_or([0.0; crate::joints::JOINTS], |s| s.1));
-                ticks.joint_command.push(
-                    commands
-                        .get(k)
-                        .map_or([0.0; crate::joints::JOINTS], |s| s.1),
-                );
-                ticks
-                    .orientation
-                    .push(rotation.get(k).map_or([0.0, 0.0, 0.0, 1.0], |r| r.1));
-            }
-        } else {
-            // SoccerDiffusion's rows: its joint-state rows are the ticks; the other tables are
-            // held onto their stamps, causally.
-            let tick_s: Vec<f64> = states.iter().map(|s| s.0).collect();
-            let hold = |stamps: &[f64]| -> Vec<Option<usize>> {
-                let mut next = 0;
-                tick_s
-                    .iter()
-                    .map(|&t| {
-                        while next < stamps.len() && stamps[next] <= t {
-                            next += 1;
-                        }
-                        next.checked_sub(1)
-                    })
-                    .collect()
-            };
-            let cmd_idx = hold(&commands.iter().map(|c| c.0).collect::<Vec<_>>());
-            let rot_idx = hold(&rotation.iter().map(|c| c.0).collect::<Vec<_>>());
-            let game_idx = hold(&game.iter().map(|c| c.0).collect::<Vec<_>>());
-            for (k, (s, v)) in states.iter().enumerate() {
-                ticks.time_ns.push(ns(*s));
-                ticks.joint_state.push(*v);
-                ticks
-                    .joint_command
-                    .push(cmd_idx[k].map_or([0.0; crate::joints::JOINTS], |i| commands[i].1));
-                let q = rot_idx[k].map_or([0.0, 0.0, 0.0, 1.0], |i| rotation[i].1);
-                let (q, roll, pitch) = crate::import::imu::yaw_free(q);
-                ticks.orientation.push(q);
-                ticks.roll.push(roll);
-                ticks.pitch.push(pitch);
-                ticks.game_state.push(
-                    game_idx[k]
-                        .and_then(|i| GameState::parse(&game[i].1))
-                        .unwrap_or(GameState::Unknown),
-                );
-            }
+        let images = rows(
+            conn,
+            "SELECT _id, stamp FROM \"Image\" WHERE recording_id = ?1 ORDER BY _id",
+            id,
+        )?;
+        Ok(SdRows {
+            states,
+            commands,
+            rotation,
+            game,
+            images,
+        })
+    }
+
+    /// The `Image._id`s, and the frame times their stamps give.
+    fn image_ids_and_times(&self, t0: i64) -> (Vec<i64>, Vec<i64>) {
+        let ids = self.images.iter().map(|i| i.0).collect();
+        let times = self.images.iter().map(|i| stamp_ns(t0, i.1)).collect();
+        (ids, times)
+    }
+}
+
+/// A stamp in seconds since `t0` as absolute nanoseconds.
+fn stamp_ns(t0: i64, s: f64) -> i64 {
+    t0 + (s * 1e9).round() as i64
+}
+
+/// A recording we wrote: our tick tables say which row is which tick; frame times are the
+/// exact source times of the image grid.
+fn load_ours(
+    conn: &Connection,
+    rec: &StoredRecording,
+    rows: SdRows,
+) -> rusqlite::Result<(Recording, Vec<i64>)> {
+    let ticks = our_ticks(conn, rec.id, &rows)?;
+    let (image_ids, mut frame_times) = rows.image_ids_and_times(rec.meta.t0_ns);
+    let images = our_image_ticks(conn, rec.id, &image_ids, &mut frame_times)?;
+    let recording = Recording {
+        meta: rec.meta.clone(),
+        ticks,
+        images,
+        frame_times_ns: frame_times,
+        frame_ordinals: Vec::new(),
+    };
+    Ok((recording, image_ids))
+}
+
+/// Ticks from `soccerdata_tick` (times, roll, pitch, game state) and the k-th row of each
+/// SoccerDiffusion table.
+fn our_ticks(conn: &Connection, id: i64, sd: &SdRows) -> rusqlite::Result<crate::recording::Ticks> {
+    use crate::recording::{GameState, Ticks};
+    let rows: Vec<(i64, f64, f64, String)> = rows(
+        conn,
+        "SELECT time_ns, roll, pitch, game_state FROM soccerdata_tick WHERE recording_id = ?1 ORDER BY tick",
+        id,
+    )?;
+    let mut ticks = Ticks::default();
+    for (k, (t, roll, pitch, g)) in rows.into_iter().enumerate() {
+        ticks.time_ns.push(t);
+        ticks.roll.push(roll);
+        ticks.pitch.push(pitch);
+        ticks
+            .game_state
+            .push(GameState::parse(&g).unwrap_or(GameState::Unknown));
+        ticks.joint_state.push(
+            sd.states
+                .get(k)
+                .map_or([0.0; crate::joints::JOINTS], |s| s.1),
+        );
+        ticks.joint_command.push(
+            sd.commands
+                .get(k)
+                .map_or([0.0; crate::joints::JOINTS], |s| s.1),
+        );
+        ticks
+            .orientation
+            .push(sd.rotation.get(k).map_or([0.0, 0.0, 0.0, 1.0], |r| r.1));
+    }
+    Ok(ticks)
+}
+
+/// The image grid from `soccerdata_image_tick`; sets each held frame's time to its source
+/// time there.
+fn our_image_ticks(
+    conn: &Connection,
+    id: i64,
+    image_ids: &[i64],
+    frame_times: &mut [i64],
+) -> rusqlite::Result<crate::recording::ImageTicks> {
+    let rows: Vec<(i64, Option<i64>, Option<i64>)> = rows(
+        conn,
+        "SELECT time_ns, source_time_ns, image_id FROM soccerdata_image_tick WHERE recording_id = ?1 ORDER BY tick",
+        id,
+    )?;
+    let mut image_ticks = crate::recording::ImageTicks::default();
+    for (t, src, img) in rows {
+        image_ticks.time_ns.push(t);
+        image_ticks.source_time_ns.push(src);
+        let f = img
+            .and_then(|i| image_ids.binary_search(&i).ok())
+            .map(|f| f as u32);
+        if let (Some(f), Some(src)) = (f, src) {
+            frame_times[f as usize] = src;
         }
-        let mut image_ticks = ImageTicks::default();
-        let image_ids: Vec<i64> = images.iter().map(|i| i.0).collect();
-        let mut frame_times: Vec<i64> = images.iter().map(|i| ns(i.1)).collect();
-        if rec.ours {
-            let mut st = conn.prepare("SELECT time_ns, source_time_ns, image_id FROM soccerdata_image_tick WHERE recording_id = ?1 ORDER BY tick")?;
-            let rows: Vec<(i64, Option<i64>, Option<i64>)> = st
-                .query_map([id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
-                .collect::<Result<_, _>>()?;
-            for (t, src, img) in rows {
-                image_ticks.time_ns.push(t);
-                image_ticks.source_time_ns.push(src);
-                let f = img
-                    .and_then(|i| image_ids.binary_search(&i).ok())
-                    .map(|f| f as u32);
-                if let (Some(f), Some(src)) = (f, src) {
-                    frame_times[f as usize] = src;
-                }
-                image_ticks.frame.push(f);
+        image_ticks.frame.push(f);
+    }
+    Ok(image_ticks)
+}
+
+/// A recording of SoccerDiffusion's importer: resampled here, as our import would, and
+/// starting at its first tick.
+fn load_soccerdiffusion(rec: &StoredRecording, rows: SdRows) -> (Recording, Vec<i64>) {
+    let t0 = rec.meta.t0_ns;
+    let ticks = soccerdiffusion_ticks(&rows, t0);
+    let (image_ids, frame_times) = rows.image_ids_and_times(t0);
+    let images = soccerdiffusion_image_ticks(&ticks, &frame_times);
+    let mut meta = rec.meta.clone();
+    meta.t0_ns = ticks.time_ns.first().copied().unwrap_or(t0);
+    let recording = Recording {
+        meta,
+        ticks,
+        images,
+        frame_times_ns: frame_times,
+        frame_ordinals: Vec::new(),
+    };
+    (recording, image_ids)
+}
+
+/// For each of `ticks`, the index of the last of `stamps` at or before it, both scanned in
+/// order (held causally).
+fn hold_stamps(ticks: &[f64], stamps: &[f64]) -> Vec<Option<usize>> {
+    let mut next = 0;
+    ticks
+        .iter()
+        .map(|&t| {
+            while next < stamps.len() && stamps[next] <= t {
+                next += 1;
             }
-        } else if let (Some(&first), Some(&last)) = (ticks.time_ns.first(), ticks.time_ns.last()) {
-            let grid = crate::resample::grid(first, last, crate::import::build::IMAGE_HZ);
-            for (t, idx) in grid.iter().zip(crate::resample::hold(&frame_times, &grid)) {
-                image_ticks.time_ns.push(*t);
-                image_ticks.source_time_ns.push(idx.map(|i| frame_times[i]));
-                image_ticks.frame.push(idx.map(|i| i as u32));
-            }
+            next.checked_sub(1)
+        })
+        .collect()
+}
+
+/// SoccerDiffusion's rows: its joint-state rows are the ticks; the other tables are held
+/// onto their stamps, causally.
+fn soccerdiffusion_ticks(rows: &SdRows, t0: i64) -> crate::recording::Ticks {
+    use crate::recording::{GameState, Ticks};
+    let tick_s: Vec<f64> = rows.states.iter().map(|s| s.0).collect();
+    let hold = |stamps: Vec<f64>| hold_stamps(&tick_s, &stamps);
+    let cmd_idx = hold(rows.commands.iter().map(|c| c.0).collect());
+    let rot_idx = hold(rows.rotation.iter().map(|c| c.0).collect());
+    let game_idx = hold(rows.game.iter().map(|c| c.0).collect());
+    let mut ticks = Ticks::default();
+    for (k, (s, v)) in rows.states.iter().enumerate() {
+        ticks.time_ns.push(stamp_ns(t0, *s));
+        ticks.joint_state.push(*v);
+        ticks
+            .joint_command
+            .push(cmd_idx[k].map_or([0.0; crate::joints::JOINTS], |i| rows.commands[i].1));
+        let q = rot_idx[k].map_or([0.0, 0.0, 0.0, 1.0], |i| rows.rotation[i].1);
+        let (q, roll, pitch) = crate::import::imu::yaw_free(q);
+        ticks.orientation.push(q);
+        ticks.roll.push(roll);
+        ticks.pitch.push(pitch);
+        ticks.game_state.push(
+            game_idx[k]
+                .and_then(|i| GameState::parse(&rows.game[i].1))
+                .unwrap_or(GameState::Unknown),
+        );
+    }
+    ticks
+}
+
+/// An image grid at the import's rate over the ticks, holding the last frame at or before
+/// each grid time.
+fn soccerdiffusion_image_ticks(
+    ticks: &crate::recording::Ticks,
+    frame_times: &[i64],
+) -> crate::recording::ImageTicks {
+    let mut image_ticks = crate::recording::ImageTicks::default();
+    if let (Some(&first), Some(&last)) = (ticks.time_ns.first(), ticks.time_ns.last()) {
+        let grid = crate::resample::grid(first, last, crate::import::build::IMAGE_HZ);
+        for (t, idx) in grid.iter().zip(crate::resample::hold(frame_times, &grid)) {
+            image_ticks.time_ns.push(*t);
+            image_ticks.source_time_ns.push(idx.map(|i| frame_times[i]));
+            image_ticks.frame.push(idx.map(|i| i as u32));
         }
-        let mut meta = rec.meta.clone();
-        if !rec.ours {
-            meta.t0_ns = ticks.time_ns.first().copied().unwrap_or(t0);
-        }
-        Ok((
-            Recording {
-                meta,
-                ticks,
-                images: image_ticks,
-                frame_times_ns: frame_times,
-                frame_ordinals: Vec::new(),
-            },
-            image_ids,
-        ))
-    })();
-    result.map_err(e)
+    }
+    image_ticks
 }
 
 /// One stored frame (raw 480 x 480 RGB) by its `Image._id`.
