@@ -383,38 +383,89 @@ pub fn train(
     let device = super::cpu().autodiff();
     std::fs::create_dir_all(out).map_err(|e| ModelError::io(out, e))?;
     let resume = opts.resume && out.join("state.json").exists();
-    let mut trained = if resume {
-        let mut t = Trained::load(out, &device)?;
+    let mut trained = start_or_resume(&config, out, opts, &device, resume)?;
+    let config = trained.config.clone();
+    let split = training_split(dataset, &config, &mut trained, resume)?;
+    let mut run = Run::new(trained, &config, &split, out, device, resume)?;
+    let net = run.trained.net.clone();
+    let first_validation = if resume {
+        run.trained.state.losses.iter().find_map(|p| p.validation)
+    } else {
+        run.validation(&net.valid())
+    };
+    let start = run.trained.state.step;
+    let bar = super::progress(opts.progress, run.total as u64, "train", "steps");
+    bar.set_position(start as u64);
+    let began = Instant::now();
+    let net = run.train_to_total(net, &split, &bar, began)?;
+    if run.step == start {
+        // Nothing to do (already at max_steps): still leave a complete directory behind.
+        run.trained.net = run.ema.clone().unwrap_or_else(|| net.valid());
+        save_module(&net, &out.join(TRAIN_WEIGHTS))?;
+        checkpoint(&run.trained, &run.optim, out)?;
+    }
+    bar.finish_and_clear();
+    let (held_out, held_out_beyond_clip) = held_out_score(&run.trained, &split, &run.inner)?;
+    Ok(TrainReport {
+        held_out,
+        held_out_beyond_clip,
+        steps: run.step,
+        train_windows: split.train.len(),
+        validation_windows: split.validation.len(),
+        first_validation,
+        last_validation: run.last_validation,
+        last_train: run.running,
+        windows_per_s: run.seen as f64 / began.elapsed().as_secs_f64().max(1e-9),
+    })
+}
+
+/// The model to train: the checkpoint in `out` (with the new step limits) when resuming,
+/// else a fresh network from the backend seeded by `opts.seed`.
+fn start_or_resume(
+    config: &Config,
+    out: &Path,
+    opts: &TrainOptions,
+    device: &Device,
+    resume: bool,
+) -> Result<Trained, ModelError> {
+    if resume {
+        let mut t = Trained::load(out, device)?;
         t.config.train.max_steps = config.train.max_steps;
         t.config.train.epochs = config.train.epochs;
         // The training weights with their parameter ids, which the optimizer state is
         // keyed by (safetensors keeps names, not ids).
         t.net = load_module(
-            SoccerDiffusion::new(&t.config.model, &device),
+            SoccerDiffusion::new(&t.config.model, device),
             &out.join(TRAIN_WEIGHTS),
         )?;
-        t
-    } else {
-        device.seed(opts.seed);
-        let mut net = SoccerDiffusion::new(&config.model, &device);
-        if let Some(w) = &opts.image_weights {
-            let n = load_image_weights(&mut net, w)?;
-            tracing::info!("loaded {n} ResNet-18 tensors from {}", w.display());
-        }
-        Trained {
-            config: config.clone(),
-            norm: Normalization::identity(config.model.orientation.dims()),
-            net,
-            state: ModelState::new(opts.seed),
-        }
-    };
-    let config = trained.config.clone();
-    let seed = trained.state.seed;
-    // A resumed run trains on the recordings it started with, or refuses.
+        return Ok(t);
+    }
+    device.seed(opts.seed);
+    let mut net = SoccerDiffusion::new(&config.model, device);
+    if let Some(w) = &opts.image_weights {
+        let n = load_image_weights(&mut net, w)?;
+        tracing::info!("loaded {n} ResNet-18 tensors from {}", w.display());
+    }
+    Ok(Trained {
+        config: config.clone(),
+        norm: Normalization::identity(config.model.orientation.dims()),
+        net,
+        state: ModelState::new(opts.seed),
+    })
+}
+
+/// The recordings to train and validate on. A resumed run trains on the recordings it
+/// started with, or refuses; a fresh one draws them and fits its normalisation on them.
+fn training_split(
+    dataset: &Path,
+    config: &Config,
+    trained: &mut Trained,
+    resume: bool,
+) -> Result<Split, ModelError> {
     let split = if resume {
-        stored_split(dataset, &config, &trained.state)?
+        stored_split(dataset, config, &trained.state)?
     } else {
-        split(dataset, &config, seed)?
+        split(dataset, config, trained.state.seed)?
     };
     if split.validation.is_empty() {
         tracing::warn!(
@@ -431,9 +482,12 @@ pub fn train(
         trained.state.train_recordings = split.train_recordings.clone();
         trained.state.validation_recordings = split.validation_recordings.clone();
     }
+    Ok(split)
+}
+
+/// The optimizer, with its state from `out` when resuming.
+fn optimizer(config: &Config, out: &Path, resume: bool) -> Result<ModuleOptimizer, ModelError> {
     let tc = &config.train;
-    let images = config.model.use_images;
-    let schedule = NoiseSchedule::for_model(&config.model);
     let mut optim: ModuleOptimizer = AdamWConfig::new()
         .with_weight_decay(tc.weight_decay as f32)
         .with_grad_clipping(
@@ -446,159 +500,227 @@ pub fn train(
             .load(&path)
             .map_err(|e| ModelError::checkpoint(&path, e))?;
     }
-    let val_batches = fixed_batches(
-        &split.windows,
-        &split.validation,
-        tc.eval_batches,
-        tc.batch_size,
-    )?;
-    let inner = super::cpu();
-    let mut net = trained.net.clone();
-    let mut ema = match tc.ema {
-        Some(_) if resume && out.join(EMA_WEIGHTS).exists() => Some(
-            load_module(
-                SoccerDiffusion::new(&config.model, &inner),
-                &out.join(EMA_WEIGHTS),
-            )?
-            .valid(),
-        ),
-        Some(_) => Some(net.valid()),
-        None => None,
-    };
-    let first_validation = if resume {
-        trained.state.losses.iter().find_map(|p| p.validation)
-    } else {
-        validation_loss(
-            &net.valid(),
-            &trained.norm,
-            &schedule,
-            &val_batches,
-            images,
-            &inner,
-        )
-    };
-    let start = trained.state.step;
-    let per_epoch = split.train.len().div_ceil(tc.batch_size.max(1));
-    let total = tc.epochs.map_or(tc.max_steps, |e| e * per_epoch);
-    let bar = super::progress(opts.progress, total as u64, "train", "steps");
-    bar.set_position(start as u64);
-    let began = Instant::now();
-    let mut seen = 0usize;
-    let mut step = start;
-    let mut running = f64::NAN;
-    let mut last_validation = trained.state.losses.last().and_then(|p| p.validation);
-    while step < total {
-        let epoch = step / per_epoch;
-        let mut order = split.train.clone();
-        shuffle(&mut order, seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
-        let skip = (step % per_epoch) * tc.batch_size;
-        let rest = order.split_off(skip.min(order.len()));
-        for batch in split.windows.batches_in_order(rest, tc.batch_size) {
-            if step >= total {
-                break;
-            }
-            let batch = batch?;
-            let mut rng = SplitMix(seed ^ (step as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
-            // Dropout draws from the backend's RNG: seeded per step, a resumed run draws
-            // the same masks as an uninterrupted one.
-            device.seed(seed ^ (step as u64 + 1).wrapping_mul(0x94D0_49BB_1331_11EB));
-            let loss = diffusion_loss(
-                &net,
-                &trained.norm,
-                &schedule,
-                &batch,
-                images,
-                &mut rng,
-                &device,
-            );
-            let value = loss.clone().into_scalar::<f32>() as f64;
-            if !value.is_finite() {
-                return Err(ModelError::Data(format!(
-                    "loss became {value} at step {step}"
-                )));
-            }
-            let grads = GradientsParams::from_grads(loss.backward(), &net);
-            let lr = learning_rate(tc.lr, tc.warmup_steps, total, step);
-            net = optim.step(lr, net, grads);
-            if let (Some(decay), Some(e)) = (tc.ema, ema.take()) {
-                ema = Some(ema_update(e, &net, ema_decay(decay, step)));
-            }
-            step += 1;
-            crate::faults::point("train-step");
-            seen += batch.size;
-            running = smooth(running, value);
-            let eval_now = step % tc.eval_every.max(1) == 0 || step == total;
-            let mut validation = None;
-            if eval_now {
-                let snapshot = ema.clone().unwrap_or_else(|| net.valid());
-                validation = validation_loss(
-                    &snapshot,
-                    &trained.norm,
-                    &schedule,
-                    &val_batches,
-                    images,
-                    &inner,
-                );
-                last_validation = validation.or(last_validation);
-            }
-            if eval_now || step % 10 == 0 {
-                trained.state.losses.push(LossPoint {
-                    step,
-                    train: running,
-                    validation,
-                    lr,
-                });
-            }
-            if eval_now {
-                trained.state.step = step;
-                trained.net = ema.clone().unwrap_or_else(|| net.valid());
-                save_module(&net, &out.join(TRAIN_WEIGHTS))?;
-                if let Some(e) = &ema {
-                    save_module(e, &out.join(EMA_WEIGHTS))?;
-                }
-                checkpoint(&trained, &optim, out)?;
-            }
-            let rate = seen as f64 / began.elapsed().as_secs_f64().max(1e-9);
-            bar.set_message(format!("loss {running:.4} lr {lr:.2e} {rate:.0} win/s"));
-            bar.set_position(step as u64);
-        }
-    }
-    if step == start {
-        // Nothing to do (already at max_steps): still leave a complete directory behind.
-        trained.net = ema.clone().unwrap_or_else(|| net.valid());
-        save_module(&net, &out.join(TRAIN_WEIGHTS))?;
-        checkpoint(&trained, &optim, out)?;
-    }
-    bar.finish_and_clear();
-    let (held_out, held_out_beyond_clip) = if split.validation.is_empty() {
-        (None, None)
-    } else {
-        let score = super::sample::score(
-            &trained,
+    Ok(optim)
+}
+
+/// A training run between steps: everything but the training weights, which the optimizer
+/// consumes and returns each step (they are passed along by value).
+struct Run<'a> {
+    config: &'a Config,
+    out: &'a Path,
+    trained: Trained,
+    optim: ModuleOptimizer,
+    ema: Option<SoccerDiffusion>,
+    schedule: NoiseSchedule,
+    val_batches: Vec<Batch>,
+    /// The autodiff device (seeded per step for dropout) and its inner one (evaluation).
+    device: Device,
+    inner: Device,
+    per_epoch: usize,
+    total: usize,
+    /// Optimizer steps taken, counting those of the run resumed from.
+    step: usize,
+    /// Windows trained on by this process.
+    seen: usize,
+    /// Smoothed training loss.
+    running: f64,
+    last_validation: Option<f64>,
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        trained: Trained,
+        config: &'a Config,
+        split: &Split,
+        out: &'a Path,
+        device: Device,
+        resume: bool,
+    ) -> Result<Self, ModelError> {
+        let tc = &config.train;
+        let schedule = NoiseSchedule::for_model(&config.model);
+        let optim = optimizer(config, out, resume)?;
+        let val_batches = fixed_batches(
             &split.windows,
             &split.validation,
-            SCORE_WINDOWS,
-            None,
-            &inner,
+            tc.eval_batches,
+            tc.batch_size,
         )?;
-        let beyond = trained.norm.beyond_clip(
-            split.windows.dataset(),
-            &split.validation_set,
-            config.model.clip_sample,
+        let inner = super::cpu();
+        let ema = match tc.ema {
+            Some(_) if resume && out.join(EMA_WEIGHTS).exists() => Some(
+                load_module(
+                    SoccerDiffusion::new(&config.model, &inner),
+                    &out.join(EMA_WEIGHTS),
+                )?
+                .valid(),
+            ),
+            Some(_) => Some(trained.net.valid()),
+            None => None,
+        };
+        let per_epoch = split.train.len().div_ceil(tc.batch_size.max(1));
+        let total = tc.epochs.map_or(tc.max_steps, |e| e * per_epoch);
+        Ok(Run {
+            config,
+            out,
+            step: trained.state.step,
+            last_validation: trained.state.losses.last().and_then(|p| p.validation),
+            trained,
+            optim,
+            ema,
+            schedule,
+            val_batches,
+            device,
+            inner,
+            per_epoch,
+            total,
+            seen: 0,
+            running: f64::NAN,
+        })
+    }
+
+    /// Trains from the current step to the total, epoch by epoch in each epoch's shuffled
+    /// order (a resumed run skips the batches its epoch already had).
+    fn train_to_total(
+        &mut self,
+        mut net: SoccerDiffusion,
+        split: &Split,
+        bar: &indicatif::ProgressBar,
+        began: Instant,
+    ) -> Result<SoccerDiffusion, ModelError> {
+        let (seed, batch_size) = (self.trained.state.seed, self.config.train.batch_size);
+        while self.step < self.total {
+            let epoch = self.step / self.per_epoch;
+            let mut order = split.train.clone();
+            shuffle(&mut order, seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
+            let skip = (self.step % self.per_epoch) * batch_size;
+            let rest = order.split_off(skip.min(order.len()));
+            for batch in split.windows.batches_in_order(rest, batch_size) {
+                if self.step >= self.total {
+                    break;
+                }
+                let batch = batch?;
+                let lr;
+                (net, lr) = self.take_step(net, &batch)?;
+                let eval_now =
+                    self.step % self.config.train.eval_every.max(1) == 0 || self.step == self.total;
+                let validation = if eval_now { self.evaluate(&net) } else { None };
+                if eval_now || self.step % 10 == 0 {
+                    self.trained.state.losses.push(LossPoint {
+                        step: self.step,
+                        train: self.running,
+                        validation,
+                        lr,
+                    });
+                }
+                if eval_now {
+                    self.save(&net)?;
+                }
+                let rate = self.seen as f64 / began.elapsed().as_secs_f64().max(1e-9);
+                let running = self.running;
+                bar.set_message(format!("loss {running:.4} lr {lr:.2e} {rate:.0} win/s"));
+                bar.set_position(self.step as u64);
+            }
+        }
+        Ok(net)
+    }
+
+    /// One optimizer step on `batch`; returns the updated weights and the learning rate.
+    /// Noise and dropout are seeded by the step alone, so a resumed run draws as an
+    /// uninterrupted one does.
+    fn take_step(
+        &mut self,
+        net: SoccerDiffusion,
+        batch: &Batch,
+    ) -> Result<(SoccerDiffusion, f64), ModelError> {
+        let (seed, step, tc) = (self.trained.state.seed, self.step, &self.config.train);
+        let mut rng = SplitMix(seed ^ (step as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        // Dropout draws from the backend's RNG: seeded per step, a resumed run draws
+        // the same masks as an uninterrupted one.
+        self.device
+            .seed(seed ^ (step as u64 + 1).wrapping_mul(0x94D0_49BB_1331_11EB));
+        let loss = diffusion_loss(
+            &net,
+            &self.trained.norm,
+            &self.schedule,
+            batch,
+            self.config.model.use_images,
+            &mut rng,
+            &self.device,
         );
-        (Some(score), beyond)
-    };
-    Ok(TrainReport {
-        held_out,
-        held_out_beyond_clip,
-        steps: step,
-        train_windows: split.train.len(),
-        validation_windows: split.validation.len(),
-        first_validation,
-        last_validation,
-        last_train: running,
-        windows_per_s: seen as f64 / began.elapsed().as_secs_f64().max(1e-9),
-    })
+        let value = loss.clone().into_scalar::<f32>() as f64;
+        if !value.is_finite() {
+            return Err(ModelError::Data(format!(
+                "loss became {value} at step {step}"
+            )));
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        let lr = learning_rate(tc.lr, tc.warmup_steps, self.total, step);
+        let net = self.optim.step(lr, net, grads);
+        if let (Some(decay), Some(e)) = (tc.ema, self.ema.take()) {
+            self.ema = Some(ema_update(e, &net, ema_decay(decay, step)));
+        }
+        self.step += 1;
+        crate::faults::point("train-step");
+        self.seen += batch.size;
+        self.running = smooth(self.running, value);
+        Ok((net, lr))
+    }
+
+    /// Validation loss of the weights that would be saved (the EMA's when kept).
+    fn evaluate(&mut self, net: &SoccerDiffusion) -> Option<f64> {
+        let snapshot = self.ema.clone().unwrap_or_else(|| net.valid());
+        let validation = self.validation(&snapshot);
+        self.last_validation = validation.or(self.last_validation);
+        validation
+    }
+
+    fn validation(&self, net: &SoccerDiffusion) -> Option<f64> {
+        validation_loss(
+            net,
+            &self.trained.norm,
+            &self.schedule,
+            &self.val_batches,
+            self.config.model.use_images,
+            &self.inner,
+        )
+    }
+
+    /// Writes the checkpoint: training (and EMA) weights, model directory, optimizer state.
+    fn save(&mut self, net: &SoccerDiffusion) -> Result<(), ModelError> {
+        self.trained.state.step = self.step;
+        self.trained.net = self.ema.clone().unwrap_or_else(|| net.valid());
+        save_module(net, &self.out.join(TRAIN_WEIGHTS))?;
+        if let Some(e) = &self.ema {
+            save_module(e, &self.out.join(EMA_WEIGHTS))?;
+        }
+        checkpoint(&self.trained, &self.optim, self.out)
+    }
+}
+
+/// The finished model sampled on held-out windows, and how much of the held-out commands
+/// lie beyond its clip; `None` without a validation split.
+fn held_out_score(
+    trained: &Trained,
+    split: &Split,
+    inner: &Device,
+) -> Result<(Option<SampleScore>, Option<f64>), ModelError> {
+    if split.validation.is_empty() {
+        return Ok((None, None));
+    }
+    let score = super::sample::score(
+        trained,
+        &split.windows,
+        &split.validation,
+        SCORE_WINDOWS,
+        None,
+        inner,
+    )?;
+    let beyond = trained.norm.beyond_clip(
+        split.windows.dataset(),
+        &split.validation_set,
+        trained.config.model.clip_sample,
+    );
+    Ok((Some(score), beyond))
 }
 
 /// Held-out windows the finished model samples for its report.
