@@ -9,7 +9,7 @@ pub enum FrameError {
     #[error("CompressedImage ({format}) does not decode: {source}")]
     Undecodable {
         format: String,
-        source: image::ImageError,
+        source: Box<image::ImageError>,
     },
     #[error("image encoding `{0}` is not supported")]
     UnsupportedEncoding(String),
@@ -62,7 +62,7 @@ impl RecordedFrame {
                 let img =
                     image::load_from_memory(data).map_err(|source| FrameError::Undecodable {
                         format: format.clone(),
-                        source,
+                        source: Box::new(source),
                     })?;
                 let rgb = img.to_rgb8();
                 Ok(Rgb {

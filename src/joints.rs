@@ -25,7 +25,7 @@ pub const CANONICAL_JOINTS: [&str; 20] = [
 ];
 
 /// Number of canonical joints.
-pub const JOINTS: usize = CANONICAL_JOINTS.len();
+pub const JOINT_COUNT: usize = CANONICAL_JOINTS.len();
 
 /// The head joints, which Bit-Bots command on their own (partial command sets).
 pub const HEAD_JOINTS: [usize; 2] = [0, 1];

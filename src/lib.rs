@@ -60,7 +60,7 @@
 //!   or SQLite); [`Dataset::open`](store::Dataset::open) reads either, and SoccerDiffusion's
 //!   own databases.
 //! - [`import`]: [`ImportProfile`](import::ImportProfile)s, [`import_all`](import::import_all)
-//!   (bags into a store), [`resample_bag`](import::resample_bag) and
+//!   (bags into a store), [`BagImport::open`](import::BagImport::open) and
 //!   [`frames`](import::frames) for one bag in memory.
 //! - [`window`]: [`Windows`](window::Windows) serves a [`Window`](window::Window) or a
 //!   shuffled [`Batch`](window::Batch) stream from a dataset.

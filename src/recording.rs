@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::resample::Anomalies;
 
 /// The grid of joints, commands and IMU (DESIGN §3): one tick every 20 ms.
@@ -51,8 +51,8 @@ pub struct Ticks {
     /// Absolute tick times, nanoseconds of the import's time source.
     pub time_ns: Vec<i64>,
     /// Radians, canonical joint order.
-    pub joint_state: Vec<[f64; JOINTS]>,
-    pub joint_command: Vec<[f64; JOINTS]>,
+    pub joint_state: Vec<[f64; JOINT_COUNT]>,
+    pub joint_command: Vec<[f64; JOINT_COUNT]>,
     /// (x, y, z, w) of (roll, pitch, yaw 0).
     pub orientation: Vec<[f64; 4]>,
     pub roll: Vec<f64>,

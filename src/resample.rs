@@ -24,11 +24,11 @@ pub fn grid(t0: i64, t_last: i64, rate_hz: f64) -> Vec<i64> {
 
 /// For each tick, the index of the last sample whose time is `<= tick` (`None` before the
 /// first). `times` must be sorted ascending; among equal times the last one wins.
-pub fn hold(times: &[i64], ticks: &[i64]) -> Vec<Option<usize>> {
+pub fn hold<T: PartialOrd>(times: &[T], ticks: &[T]) -> Vec<Option<usize>> {
     let mut out = Vec::with_capacity(ticks.len());
     let mut next = 0;
-    for &tick in ticks {
-        while next < times.len() && times[next] <= tick {
+    for tick in ticks {
+        while next < times.len() && times[next] <= *tick {
             next += 1;
         }
         out.push(next.checked_sub(1));

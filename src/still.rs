@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 
 /// How stillness is judged.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -31,7 +31,7 @@ impl Default for StillRule {
 
 /// Per tick `i`: whether the window with "now" at `i` (ticks `[i - history, i + target)`,
 /// clipped to the recording) is still. Ticks without a full target are never still.
-pub fn still_mask(commands: &[[f64; JOINTS]], rule: &StillRule) -> Vec<bool> {
+pub fn still_mask(commands: &[[f64; JOINT_COUNT]], rule: &StillRule) -> Vec<bool> {
     let n = commands.len();
     if n < rule.target.max(1) {
         return vec![false; n];
@@ -39,7 +39,7 @@ pub fn still_mask(commands: &[[f64; JOINTS]], rule: &StillRule) -> Vec<bool> {
     let windows = n - rule.target + 1;
     let mut still = vec![true; n];
     still[windows..].fill(false);
-    for j in 0..JOINTS {
+    for j in 0..JOINT_COUNT {
         let col: Vec<f64> = commands.iter().map(|row| row[j]).collect();
         clear_moving(&col, rule, &mut still[..windows]);
     }
@@ -105,7 +105,7 @@ mod tests {
     #[test]
     fn matches_brute_force() {
         let mut rng = crate::rng::SplitMix(5);
-        let mut cmds = vec![[0.0; JOINTS]; 400];
+        let mut cmds = vec![[0.0; JOINT_COUNT]; 400];
         for (k, row) in cmds.iter_mut().enumerate() {
             for (j, v) in row.iter_mut().enumerate() {
                 // Still between ticks 150 and 300, small noise elsewhere on some joints.
@@ -124,7 +124,7 @@ mod tests {
         let mask = still_mask(&cmds, &rule);
         for i in 0..cmds.len() {
             let want = i + rule.target <= cmds.len()
-                && (0..JOINTS).all(|j| {
+                && (0..JOINT_COUNT).all(|j| {
                     let span = &cmds[i.saturating_sub(rule.history)..i + rule.target];
                     let hi = span.iter().map(|r| r[j]).fold(f64::MIN, f64::max);
                     let lo = span.iter().map(|r| r[j]).fold(f64::MAX, f64::min);

@@ -5,12 +5,13 @@
 //! is a few memory copies.
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
 use crate::frame::{resize, Rgb};
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::recording::{GameState, TICKS_PER_IMAGE};
 use crate::rng::SplitMix;
 use crate::store::Dataset;
@@ -194,11 +195,25 @@ pub struct Windows {
 }
 
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum WindowError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    #[error("{0}")]
-    Invalid(String),
+    #[error("{dataset}: {recording} has no standing-still mask: run `soccerdata filter` first")]
+    NoStillMask { dataset: PathBuf, recording: String },
+    #[error("stride and history must be positive")]
+    EmptySpec,
+    #[error("no window {index} (of {count})")]
+    NoWindow { index: usize, count: usize },
+    #[error("{dataset}: no recording {index}")]
+    NoRecording { dataset: PathBuf, index: usize },
+    #[error("tick {tick} leaves no {target}-tick target in {recording} ({ticks} ticks)")]
+    NoTarget {
+        tick: usize,
+        target: usize,
+        recording: String,
+        ticks: usize,
+    },
 }
 
 impl Windows {
@@ -216,10 +231,9 @@ impl Windows {
         let stored = crate::store::still_mask::load(dataset.path(), &names)?;
         let mut masks = Vec::new();
         for (name, m) in names.iter().zip(stored) {
-            masks.push(m.ok_or_else(|| {
-                WindowError::Invalid(format!(
-                    "{name} has no standing-still mask: run `soccerdata filter` first"
-                ))
+            masks.push(m.ok_or_else(|| WindowError::NoStillMask {
+                dataset: dataset.path().to_path_buf(),
+                recording: name.clone(),
             })?);
         }
         Self::with_still_masks(dataset, spec, Some(&masks))
@@ -233,9 +247,7 @@ impl Windows {
         still: Option<&[Vec<bool>]>,
     ) -> Result<Self, WindowError> {
         if spec.stride == 0 || spec.history == 0 {
-            return Err(WindowError::Invalid(
-                "stride and history must be positive".into(),
-            ));
+            return Err(WindowError::EmptySpec);
         }
         let dims = spec.orientation.dims();
         let mut columns = Vec::new();
@@ -243,8 +255,8 @@ impl Windows {
         for (r, rec) in dataset.recordings().iter().enumerate() {
             let t = &rec.ticks;
             let mut c = Columns {
-                state: Vec::with_capacity(t.len() * JOINTS),
-                command: Vec::with_capacity(t.len() * JOINTS),
+                state: Vec::with_capacity(t.len() * JOINT_COUNT),
+                command: Vec::with_capacity(t.len() * JOINT_COUNT),
                 orientation: vec![0.0; t.len() * dims],
                 ticks: t.len(),
             };
@@ -345,26 +357,32 @@ impl Windows {
 
     /// Window `k` of the whole index.
     pub fn get(&self, k: usize) -> Result<Window, WindowError> {
-        let (r, i) = self
-            .position(k)
-            .ok_or_else(|| WindowError::Invalid(format!("no window {k} (of {})", self.len())))?;
+        let (r, i) = self.position(k).ok_or_else(|| WindowError::NoWindow {
+            index: k,
+            count: self.len(),
+        })?;
         self.window(r, i)
     }
 
     /// The window whose "now" is tick `tick` of recording `recording`.
     pub fn window(&self, recording: usize, tick: usize) -> Result<Window, WindowError> {
-        let rec = self
-            .dataset
-            .recordings()
-            .get(recording)
-            .ok_or_else(|| WindowError::Invalid(format!("no recording {recording}")))?;
+        let rec =
+            self.dataset
+                .recordings()
+                .get(recording)
+                .ok_or_else(|| WindowError::NoRecording {
+                    dataset: self.dataset.path().to_path_buf(),
+                    index: recording,
+                })?;
         let c = &self.columns[recording];
         let spec = &self.spec;
         if tick + spec.target > c.ticks {
-            return Err(WindowError::Invalid(format!(
-                "tick {tick} leaves no {}-tick target in {} ({} ticks)",
-                spec.target, rec.meta.name, c.ticks
-            )));
+            return Err(WindowError::NoTarget {
+                tick,
+                target: spec.target,
+                recording: rec.meta.name.clone(),
+                ticks: c.ticks,
+            });
         }
         let dims = spec.orientation.dims();
         let h = spec.history;
@@ -372,8 +390,8 @@ impl Windows {
             recording,
             tick,
             tick_time_ns: rec.ticks.time_ns[tick],
-            joint_state: vec![0.0; h * JOINTS],
-            joint_command_history: vec![0.0; h * JOINTS],
+            joint_state: vec![0.0; h * JOINT_COUNT],
+            joint_command_history: vec![0.0; h * JOINT_COUNT],
             orientation: vec![0.0; h * dims],
             pad: vec![false; h],
             game_state: if tick == 0 {
@@ -383,14 +401,15 @@ impl Windows {
             },
             image_times_ns: vec![None; spec.image_history],
             images: Vec::new(),
-            target: c.command[tick * JOINTS..(tick + spec.target) * JOINTS].to_vec(),
+            target: c.command[tick * JOINT_COUNT..(tick + spec.target) * JOINT_COUNT].to_vec(),
         };
         // History rows [tick - h, tick): the real part is one copy per column.
         let padded = h.saturating_sub(tick);
         let first = tick + padded - h;
-        w.joint_state[padded * JOINTS..].copy_from_slice(&c.state[first * JOINTS..tick * JOINTS]);
-        w.joint_command_history[padded * JOINTS..]
-            .copy_from_slice(&c.command[first * JOINTS..tick * JOINTS]);
+        w.joint_state[padded * JOINT_COUNT..]
+            .copy_from_slice(&c.state[first * JOINT_COUNT..tick * JOINT_COUNT]);
+        w.joint_command_history[padded * JOINT_COUNT..]
+            .copy_from_slice(&c.command[first * JOINT_COUNT..tick * JOINT_COUNT]);
         w.orientation[padded * dims..].copy_from_slice(&c.orientation[first * dims..tick * dims]);
         let mut identity = vec![0f32; dims];
         spec.orientation
@@ -402,9 +421,10 @@ impl Windows {
                     w.orientation[p * dims..(p + 1) * dims].copy_from_slice(&identity)
                 }
                 Padding::Edge => {
-                    w.joint_state[p * JOINTS..(p + 1) * JOINTS].copy_from_slice(&c.state[..JOINTS]);
-                    w.joint_command_history[p * JOINTS..(p + 1) * JOINTS]
-                        .copy_from_slice(&c.command[..JOINTS]);
+                    w.joint_state[p * JOINT_COUNT..(p + 1) * JOINT_COUNT]
+                        .copy_from_slice(&c.state[..JOINT_COUNT]);
+                    w.joint_command_history[p * JOINT_COUNT..(p + 1) * JOINT_COUNT]
+                        .copy_from_slice(&c.command[..JOINT_COUNT]);
                     w.orientation[p * dims..(p + 1) * dims].copy_from_slice(&c.orientation[..dims]);
                 }
             }

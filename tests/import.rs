@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use common::{scratch, shared};
 use soccerdata::bag::{Bag, BagError, Filter, Flow, McapFile, Value};
-use soccerdata::import::{resample_bag, ImportOptions, ImportProfile};
-use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
+use soccerdata::import::{BagImport, ImportOptions, ImportProfile};
+use soccerdata::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use soccerdata::recording::Recording;
 use soccerdata::synth::{self, Fixture, ImageKind};
 
@@ -162,7 +162,7 @@ fn check_causal(path: &Path, rec: &Recording, tf: bool) {
     let first = |s: &[(i64, usize, f64)], j: usize| {
         s.iter().filter(|x| x.1 == j).map(|x| x.0).min().unwrap()
     };
-    let t0 = (0..JOINTS)
+    let t0 = (0..JOINT_COUNT)
         .map(|j| first(&r.commands, j))
         .max()
         .unwrap()
@@ -172,7 +172,7 @@ fn check_causal(path: &Path, rec: &Recording, tf: bool) {
     let ticks = &rec.ticks;
     for (k, &tick) in ticks.time_ns.iter().enumerate() {
         assert_eq!(tick, t0 + (k as f64 * 1e9 / 50.0).round() as i64);
-        for j in 0..JOINTS {
+        for j in 0..JOINT_COUNT {
             assert_eq!(
                 Some(ticks.joint_state[k][j]),
                 last_at(&r.states, j, tick).or(Some(0.0)),
@@ -218,7 +218,7 @@ fn every_stored_value_is_the_last_sample_at_or_before_its_tick() {
             a.jitter_us = jitter;
             a.out_of_order = ooo;
         });
-        let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+        let import = BagImport::open(&path, &bitbots(), &no_images()).unwrap();
         assert_eq!(import.recordings.len(), 1);
         check_causal(&path, &import.recordings[0], false);
     }
@@ -228,7 +228,7 @@ fn every_stored_value_is_the_last_sample_at_or_before_its_tick() {
 fn tf_only_orientation_matches_an_independent_reconstruction() {
     let dir = scratch("import_tf");
     let path = generate(&dir, "tf.mcap", |a| a.no_imu = true);
-    let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+    let import = BagImport::open(&path, &bitbots(), &no_images()).unwrap();
     let rec = &import.recordings[0];
     assert!(
         rec.meta.report.imu_source.starts_with("tf"),
@@ -330,7 +330,7 @@ fn perturb_after(src: &Path, dst: &Path, after: u64, delta: f64) {
 fn changing_a_sample_after_a_tick_never_changes_that_tick() {
     let dir = scratch("import_future");
     let path = generate(&dir, "base.mcap", |a| a.jitter_us = 5000);
-    let base = resample_bag(&path, &bitbots(), &no_images())
+    let base = BagImport::open(&path, &bitbots(), &no_images())
         .unwrap()
         .recordings
         .remove(0);
@@ -338,7 +338,7 @@ fn changing_a_sample_after_a_tick_never_changes_that_tick() {
         let after = base.meta.t0_ns as u64 + (cut_s * 1e9) as u64;
         let changed_path = dir.join(format!("changed-{cut_s}.mcap"));
         perturb_after(&path, &changed_path, after, 0.25);
-        let changed = resample_bag(&changed_path, &bitbots(), &no_images())
+        let changed = BagImport::open(&changed_path, &bitbots(), &no_images())
             .unwrap()
             .recordings
             .remove(0);
@@ -373,7 +373,7 @@ fn header_stamp_profile() -> ImportProfile {
 
 /// A recording with its frames, for whole-dataset comparisons.
 fn import_with_frames(path: &Path, profile: &ImportProfile) -> Vec<(Recording, Vec<Vec<u8>>)> {
-    let mut import = resample_bag(path, profile, &ImportOptions::default()).unwrap();
+    let mut import = BagImport::open(path, profile, &ImportOptions::default()).unwrap();
     let mut out = Vec::new();
     for r in 0..import.recordings.len() {
         let mut frames = Vec::new();
@@ -415,7 +415,7 @@ fn four_command_layouts_give_the_same_joint_commands() {
     let runs: Vec<Recording> = ["", "_jc2025", "_jc2026-04", "_jchead"]
         .iter()
         .map(|s| {
-            resample_bag(
+            BagImport::open(
                 &shared(&format!("robot/mcap_ros2_tiny_0.5s{s}.mcap")),
                 &bitbots(),
                 &no_images(),
@@ -435,7 +435,7 @@ fn four_command_layouts_give_the_same_joint_commands() {
 #[test]
 fn robot_fixture_is_causal_too() {
     let path = shared("robot/mcap_ros2_tiny_0.5s.mcap");
-    let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+    let import = BagImport::open(&path, &bitbots(), &no_images()).unwrap();
     check_causal(&path, &import.recordings[0], false);
     // Its tf carries the inverse of its IMU: both sources agree on roll and pitch.
     let tf_profile = ImportProfile::parse(
@@ -443,7 +443,7 @@ fn robot_fixture_is_causal_too() {
         &include_str!("../importers/bit-bots.toml").replace("source = \"auto\"", "source = \"tf\""),
     )
     .unwrap();
-    let tf = resample_bag(&path, &tf_profile, &no_images()).unwrap();
+    let tf = BagImport::open(&path, &tf_profile, &no_images()).unwrap();
     check_causal(&path, &tf.recordings[0], true);
 }
 
@@ -455,7 +455,7 @@ fn a_backwards_clock_jump_splits_the_recording() {
         a.clock_jump_at = Some(3.0);
         a.clock_jump_by = 10.0;
     });
-    let import = resample_bag(&path, &bitbots(), &no_images()).unwrap();
+    let import = BagImport::open(&path, &bitbots(), &no_images()).unwrap();
     assert_eq!(import.recordings.len(), 2, "{:?}", import.failed_segments);
     assert_eq!(import.recordings[1].meta.name, "jump-seg1");
     for r in &import.recordings {
@@ -471,7 +471,7 @@ fn a_backwards_clock_jump_splits_the_recording() {
 
 #[test]
 fn a_bag_without_a_required_topic_fails_naming_it() {
-    let err = resample_bag(
+    let err = BagImport::open(
         &shared("rosbag2/rosbag2_py/test/resources/mcap/talker/talker.mcap"),
         &bitbots(),
         &no_images(),

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use burn::module::Module;
 use common::{import_fixtures, scratch};
-use soccerdata::joints::JOINTS;
+use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::ModelState;
 use soccerdata::model::Normalization;
 use soccerdata::model::{cpu, Config, SoccerDiffusion, Trained};
@@ -103,7 +103,7 @@ fn the_engine_fed_live_predicts_what_the_window_predicts() {
             let got = engine.infer();
             let w = windows.window(0, i).unwrap();
             let want = trained.sample_batch(&Batch::stack(&[w]), Some(5), 7, &cpu());
-            assert_eq!(got.len(), trained.config.model.target * JOINTS);
+            assert_eq!(got.len(), trained.config.model.target * JOINT_COUNT);
             let worst = got
                 .iter()
                 .zip(&want)

@@ -13,7 +13,7 @@ use burn::nn::attention::{MhaInput, MultiHeadAttentionConfig};
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
 use common::{import_fixtures, scratch};
-use soccerdata::joints::JOINTS;
+use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::ModelState;
 use soccerdata::model::{cpu, Config, NoiseSchedule, SoccerDiffusion, Trained};
 use soccerdata::model::{ddim_from_latents, mse};
@@ -53,8 +53,8 @@ fn ddim_with_the_true_noise_walks_the_forward_path() {
     let s = NoiseSchedule::squared_cosine(1000);
     let d = cpu();
     let mut rng = SplitMix(3);
-    let x0 = gaussian(&mut rng, [3, 10, JOINTS], &d);
-    let e = gaussian(&mut rng, [3, 10, JOINTS], &d);
+    let x0 = gaussian(&mut rng, [3, 10, JOINT_COUNT], &d);
+    let e = gaussian(&mut rng, [3, 10, JOINT_COUNT], &d);
     let on_path = |t: usize| {
         let ab = s.alphas_cumprod[t];
         x0.clone().mul_scalar(ab.sqrt()) + e.clone().mul_scalar((1.0 - ab).sqrt())
@@ -154,7 +154,7 @@ fn save_then_load_gives_identical_outputs() {
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header_len]).unwrap();
     assert_eq!(
         header["traj_out.weight"]["shape"],
-        serde_json::json!([JOINTS, 32])
+        serde_json::json!([JOINT_COUNT, 32])
     );
     assert!(header
         .get("images.backbone.layer2.0.downsample.bn.weight")
@@ -278,7 +278,7 @@ fn tiny_learns_generated_walking_and_beats_a_zero_order_hold() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["steps"], 10);
     assert_eq!(v["trajectory"].as_array().unwrap().len(), 10);
-    assert_eq!(v["target"][0].as_array().unwrap().len(), JOINTS);
+    assert_eq!(v["target"][0].as_array().unwrap().len(), JOINT_COUNT);
     let pi = std::f64::consts::PI;
     for row in v["trajectory"].as_array().unwrap() {
         for a in row.as_array().unwrap() {
@@ -301,7 +301,7 @@ fn two_mode_batch(
     let signs: Vec<f32> = (0..size)
         .map(|_| if rng.below(2) == 0 { 1.0 } else { -1.0 })
         .collect();
-    let per = config.model.target * JOINTS;
+    let per = config.model.target * JOINT_COUNT;
     for (w, s) in signs.iter().enumerate() {
         b.target[w * per..(w + 1) * per]
             .iter_mut()
@@ -355,7 +355,7 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
         diffusion = opt_d.step(2e-3, diffusion, g);
         // The regression head: the same network asked for the future directly (MSE to it).
         let inputs = norm.inputs(&b, false, &d);
-        let zeros = Tensor::<3>::zeros([b.size, f, JOINTS], &d);
+        let zeros = Tensor::<3>::zeros([b.size, f, JOINT_COUNT], &d);
         let pred = regression.forward(&inputs, zeros, &vec![0; b.size]);
         let loss = (pred - norm.target(&b, &d)).powi_scalar(2).mean();
         let g = GradientsParams::from_grads(loss.backward(), &regression);
@@ -366,7 +366,7 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
     let inputs = norm.inputs(&b, false, &inner);
     let diffusion = diffusion.valid();
     let latents = diffusion.encode(&inputs);
-    let noise = gaussian(&mut rng, [b.size, f, JOINTS], &inner);
+    let noise = gaussian(&mut rng, [b.size, f, JOINT_COUNT], &inner);
     let sampled = host(ddim_from_latents(
         &diffusion,
         &schedule,
@@ -375,17 +375,17 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
         30,
     ));
     let regression = regression.valid();
-    let zeros = Tensor::<3>::zeros([b.size, f, JOINTS], &inner);
+    let zeros = Tensor::<3>::zeros([b.size, f, JOINT_COUNT], &inner);
     let regressed = host(regression.forward(&inputs, zeros, &vec![0; b.size]));
     if std::env::var("DBG").is_ok() {
-        for c in sampled.chunks(f * JOINTS).take(8) {
+        for c in sampled.chunks(f * JOINT_COUNT).take(8) {
             let m = c.iter().sum::<f32>() / c.len() as f32;
             let sd = (c.iter().map(|v| (v - m).powi(2)).sum::<f32>() / c.len() as f32).sqrt();
             eprintln!("sample mean {m:.3} sd {sd:.3}");
         }
     }
-    let fd = mode_fractions(&sampled, f * JOINTS);
-    let fr = mode_fractions(&regressed, f * JOINTS);
+    let fd = mode_fractions(&sampled, f * JOINT_COUNT);
+    let fr = mode_fractions(&regressed, f * JOINT_COUNT);
     eprintln!(
         "diffusion: {:.2} near +a, {:.2} near -a, {:.2} neither",
         fd[0], fd[1], fd[2]
@@ -577,11 +577,11 @@ fn the_model_sees_a_visual_cue() {
         .copied()
         .filter(|&k| {
             let w = split.windows.get(k).unwrap();
-            let last = &w.joint_command_history[(h - 1) * JOINTS..h * JOINTS];
+            let last = &w.joint_command_history[(h - 1) * JOINT_COUNT..h * JOINT_COUNT];
             let arm = 3;
             let still = (h - 10..h)
-                .all(|s| (w.joint_command_history[s * JOINTS + arm] - last[arm]).abs() < 1e-5);
-            let end = w.target[w.target.len() - JOINTS + arm];
+                .all(|s| (w.joint_command_history[s * JOINT_COUNT + arm] - last[arm]).abs() < 1e-5);
+            let end = w.target[w.target.len() - JOINT_COUNT + arm];
             still && (end - last[arm]).abs() > 0.1
         })
         .collect();

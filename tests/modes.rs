@@ -9,7 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::{import_fixtures, scratch};
-use soccerdata::joints::JOINTS;
+use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::TrainOptions;
 use soccerdata::model::{cpu, Config, Trained};
 use soccerdata::synth::{Fixture, ImageKind, Task};
@@ -39,7 +39,7 @@ fn gesture_dataset(name: &str, p: f64) -> PathBuf {
 
 /// Mean arm offset of a trajectory's last point from the history's last command.
 fn arm_offset(last_command: &[f32], trajectory: &[f32]) -> f32 {
-    let end = &trajectory[trajectory.len() - JOINTS..];
+    let end = &trajectory[trajectory.len() - JOINT_COUNT..];
     ARMS.map(|j| end[j] - last_command[j]).sum::<f32>() / ARMS.len() as f32
 }
 
@@ -52,10 +52,10 @@ fn onsets(windows: &Windows, recording: usize) -> Vec<Window> {
     let mut previous = false;
     for tick in history..ticks.saturating_sub(target) {
         let w = windows.window(recording, tick).unwrap();
-        let last = &w.joint_command_history[(history - 1) * JOINTS..history * JOINTS];
+        let last = &w.joint_command_history[(history - 1) * JOINT_COUNT..history * JOINT_COUNT];
         let still = (history - 12..history).all(|s| {
             ARMS.clone()
-                .all(|j| (w.joint_command_history[s * JOINTS + j] - last[j]).abs() < 1e-5)
+                .all(|j| (w.joint_command_history[s * JOINT_COUNT + j] - last[j]).abs() < 1e-5)
         });
         let onset = still && arm_offset(last, &w.target).abs() > 0.2;
         if onset {
@@ -85,11 +85,11 @@ fn shares(trained: &Trained, onsets: &[Window], per_onset: usize) -> Shares {
     let h = trained.config.model.history;
     let (mut up, mut down, mut between, mut both) = (0usize, 0usize, 0usize, 0usize);
     for (i, w) in onsets.iter().enumerate() {
-        let last = &w.joint_command_history[(h - 1) * JOINTS..h * JOINTS];
+        let last = &w.joint_command_history[(h - 1) * JOINT_COUNT..h * JOINT_COUNT];
         let scale = arm_offset(last, &w.target).abs();
         let samples = trained.samples_of(w, per_onset, None, 77 + i as u64, &cpu());
         let (mut u, mut d) = (0usize, 0usize);
-        for s in samples.chunks(f * JOINTS) {
+        for s in samples.chunks(f * JOINT_COUNT) {
             let o = arm_offset(last, s);
             if o > scale / 2.0 {
                 u += 1;

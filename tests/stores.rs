@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use common::{scratch, shared};
-use soccerdata::import::{resample_bag, ImportOptions, ImportProfile};
+use soccerdata::import::{BagImport, ImportOptions, ImportProfile};
 use soccerdata::store::Manifest;
 use soccerdata::store::{shift_angle, Dataset};
 
@@ -58,7 +58,7 @@ fn sqlite_has_soccerdiffusions_exact_schema_and_python_reads_it() {
         schema(&shared("soccerdiffusion/bitbots_raw_2s.sqlite3"))
     );
 
-    let rec = resample_bag(
+    let rec = BagImport::open(
         &sample(),
         &ImportProfile::load("bit-bots").unwrap(),
         &ImportOptions::default(),
@@ -102,7 +102,7 @@ fn parquet_reads_back_what_import_resampled() {
     let e = &m.recordings[0];
     let dataset = Dataset::open(&ds).unwrap();
     let stored = &dataset.recordings()[0];
-    let rec = resample_bag(
+    let rec = BagImport::open(
         &sample(),
         &ImportProfile::load("bit-bots").unwrap(),
         &ImportOptions::default(),

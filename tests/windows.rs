@@ -8,7 +8,7 @@ use std::process::Command;
 use std::sync::Arc;
 
 use common::{scratch, shared};
-use soccerdata::joints::JOINTS;
+use soccerdata::joints::JOINT_COUNT;
 use soccerdata::recording::Recording;
 use soccerdata::store::Dataset;
 use soccerdata::window::{OrientationRep, Padding, WindowSpec, Windows};
@@ -42,7 +42,7 @@ fn reference(rec: &Recording, i: usize, spec: &WindowSpec) -> Expected {
         } else {
             None
         };
-        for j in 0..JOINTS {
+        for j in 0..JOINT_COUNT {
             st.push(src.map_or(0.0, |s| rec.ticks.joint_state[s][j] as f32));
             cmd.push(src.map_or(0.0, |s| rec.ticks.joint_command[s][j] as f32));
         }
@@ -286,7 +286,7 @@ fn convert_both_ways_keeps_the_ticks() {
     assert_eq!(a.ticks.time_ns, b.ticks.time_ns);
     assert_eq!(a.images, b.images);
     for (x, y) in a.ticks.joint_state.iter().zip(&b.ticks.joint_state) {
-        for j in 0..JOINTS {
+        for j in 0..JOINT_COUNT {
             assert!((x[j] - y[j]).abs() < 1e-12);
         }
     }

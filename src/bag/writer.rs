@@ -30,12 +30,11 @@ pub enum WriteError {
         topic: String,
         source: CdrError,
     },
-    #[error("{path}: topic {topic} ({type_name}): {source}")]
+    #[error("{path}: topic {topic}: {source}")]
     Schema {
         path: PathBuf,
         topic: String,
-        type_name: String,
-        source: super::BagError,
+        source: Box<super::BagError>,
     },
 }
 
@@ -130,8 +129,7 @@ impl BagWriter {
         let schema_err = |source| WriteError::Schema {
             path: self.path.clone(),
             topic: topic.to_string(),
-            type_name: type_name.to_string(),
-            source,
+            source: Box::new(source),
         };
         let text = lib.schema_text(type_name).map_err(schema_err)?;
         let plan = DecodePlan::compile(&lib.registry, type_name).map_err(schema_err)?;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
+use soccerdata::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use soccerdata::model::{cpu, modes, trajectories, Trained};
 use soccerdata::model::{mse, wrap_angle};
 use soccerdata::window::Windows;
@@ -18,7 +18,8 @@ pub struct Args {
     dataset: PathBuf,
     #[arg(long)]
     recording: String,
-    /// The tick of "now" (every tick is a window here: stride 1, still windows kept).
+    /// Window index, as `window --index` at its default stride 1: the tick of "now" (still
+    /// windows are kept).
     #[arg(long)]
     index: usize,
     /// DDIM steps (default: the model's; a distilled model always uses one).
@@ -51,7 +52,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let windows = Windows::new(ds.clone(), spec)?;
     let w = windows.window(r, args.index)?;
     let drawn = trained.samples_of(&w, args.samples, args.steps, args.seed, &device);
-    let per = trained.config.model.target * JOINTS;
+    let per = trained.config.model.target * JOINT_COUNT;
     let trajectory = drawn[..per.min(drawn.len())].to_vec();
     let target: Vec<f32> = w.target.iter().map(|&a| wrap_angle(a)).collect();
     let error = mse(&trajectory, &target);
@@ -64,18 +65,18 @@ pub fn run(args: Args) -> Result<ExitCode> {
             "tick_time_ns": w.tick_time_ns,
             "steps": steps,
             "joint_names": CANONICAL_JOINTS,
-            "trajectory": rows(&trajectory, JOINTS),
-            "target": rows(&target, JOINTS),
+            "trajectory": rows(&trajectory, JOINT_COUNT),
+            "target": rows(&target, JOINT_COUNT),
             "mse": error,
         });
         if let Some(modes) = &grouped {
-            out["samples"] = drawn.chunks(per).map(|s| rows(s, JOINTS)).collect();
+            out["samples"] = drawn.chunks(per).map(|s| rows(s, JOINT_COUNT)).collect();
             out["modes"] = serde_json::to_value(modes)?;
         }
         println!("{}", serde_json::to_string(&out)?);
     } else {
         println!(
-            "{} tick {}: {} x {JOINTS} trajectory in {steps} steps, mse {error:.5} rad^2 against the recorded target",
+            "{} tick {}: {} x {JOINT_COUNT} trajectory in {steps} steps, mse {error:.5} rad^2 against the recorded target",
             ds.recordings()[r].meta.name,
             args.index,
             trained.config.model.target

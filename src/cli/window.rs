@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use soccerdata::joints::{CANONICAL_JOINTS, JOINTS};
+use soccerdata::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use soccerdata::window::{OrientationRep, Padding, WindowSpec, Windows};
 
 use super::rows;
@@ -62,12 +62,12 @@ pub fn run(args: Args) -> Result<ExitCode> {
             "tick": tick,
             "tick_time_ns": w.tick_time_ns,
             "joint_names": CANONICAL_JOINTS,
-            "joint_state": rows(&w.joint_state, JOINTS),
-            "joint_command_history": rows(&w.joint_command_history, JOINTS),
+            "joint_state": rows(&w.joint_state, JOINT_COUNT),
+            "joint_command_history": rows(&w.joint_command_history, JOINT_COUNT),
             "rotation": rows(&w.orientation, spec.orientation.dims()),
             "game_state": w.game_state.as_str(),
             "image_times_ns": w.image_times_ns,
-            "target": rows(&w.target, JOINTS),
+            "target": rows(&w.target, JOINT_COUNT),
             "pad": w.pad,
         });
         println!("{}", serde_json::to_string(&out)?);

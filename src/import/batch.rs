@@ -6,9 +6,7 @@ use std::path::{Path, PathBuf};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use super::{
-    content_hash, frames, resample_with_progress, ImportError, ImportOptions, ImportProfile,
-};
+use super::{content_hash, frames, BagImport, ImportError, ImportOptions, ImportProfile};
 use crate::bag::{Bag, OpenOptions};
 use crate::recording::ImportReport;
 use crate::store::{DatasetWriter, RecordingWriter};
@@ -172,7 +170,7 @@ fn write_bag(
     // Pass one counts messages, pass two frames, on the bag's own bar.
     bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} messages"));
     bar.set_length(bag.topics().iter().map(|t| t.count).sum());
-    let mut import = resample_with_progress(bag, hash, bytes, profile, options, &mut |n| {
+    let mut import = BagImport::read(bag, hash, bytes, profile, options, &mut |n| {
         bar.set_position(n)
     })?;
     bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} frames"));

@@ -1,8 +1,8 @@
 //! From collected samples to resampled recordings: one per segment of the bag.
 
-use super::extract::{Collected, JointSet, Orientation, Sample};
+use super::extract::{JointSet, Orientation, Sample, Streams};
 use super::ImportError;
-use crate::joints::{CANONICAL_JOINTS, JOINTS};
+use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::recording::{
     Counts, GameState, ImageTicks, ImportReport, Recording, Ticks, IMAGE_HZ, TICK_HZ,
 };
@@ -25,7 +25,7 @@ fn duplicates<T>(sorted: &[Sample<T>]) -> u64 {
 
 /// Per joint: the times at which it was set and the values, from messages naming subsets.
 fn per_joint(sorted: &[Sample<JointSet>]) -> Vec<(Vec<i64>, Vec<f64>)> {
-    (0..JOINTS)
+    (0..JOINT_COUNT)
         .map(|j| {
             sorted
                 .iter()
@@ -37,8 +37,8 @@ fn per_joint(sorted: &[Sample<JointSet>]) -> Vec<(Vec<i64>, Vec<f64>)> {
 }
 
 /// Holds each joint's last value at or before every tick; `None` where a joint has none yet.
-fn hold_joints(streams: &[(Vec<i64>, Vec<f64>)], ticks: &[i64]) -> Vec<[f64; JOINTS]> {
-    let mut out = vec![[0.0; JOINTS]; ticks.len()];
+fn hold_joints(streams: &[(Vec<i64>, Vec<f64>)], ticks: &[i64]) -> Vec<[f64; JOINT_COUNT]> {
+    let mut out = vec![[0.0; JOINT_COUNT]; ticks.len()];
     for (j, (times, values)) in streams.iter().enumerate() {
         for (row, idx) in out.iter_mut().zip(hold(times, ticks)) {
             if let Some(i) = idx {
@@ -51,7 +51,7 @@ fn hold_joints(streams: &[(Vec<i64>, Vec<f64>)], ticks: &[i64]) -> Vec<[f64; JOI
 
 /// Builds the recordings of every segment; a segment lacking a synchronized modality is
 /// reported (as an error in the list) and the others are kept.
-pub fn build(c: &Collected, name: &str) -> Vec<Result<Recording, ImportError>> {
+pub fn recordings(c: &Streams, name: &str) -> Vec<Result<Recording, ImportError>> {
     let timeline = c.timeline.as_ref().expect("collected");
     let segments = timeline.segments();
     (0..segments)
@@ -60,7 +60,7 @@ pub fn build(c: &Collected, name: &str) -> Vec<Result<Recording, ImportError>> {
 }
 
 fn build_segment(
-    c: &Collected,
+    c: &Streams,
     base: &str,
     segment: usize,
     segments: usize,
@@ -115,7 +115,7 @@ struct SegmentSamples {
 }
 
 impl SegmentSamples {
-    fn of(c: &Collected, segment: usize) -> Self {
+    fn of(c: &Streams, segment: usize) -> Self {
         SegmentSamples {
             js: segment_of(&c.joint_states, segment),
             cmd: segment_of(&c.joint_commands, segment),
@@ -228,7 +228,7 @@ fn image_grid(images: &[Sample<u64>], t0: i64, t_last: i64) -> (ImageTicks, Vec<
 
 /// The segment's import report (its warnings left empty, for the caller to fill in).
 fn report(
-    c: &Collected,
+    c: &Streams,
     s: &SegmentSamples,
     ticks: &Ticks,
     frames: usize,
@@ -265,7 +265,7 @@ fn report(
     }
 }
 
-fn timeline_anomalies(c: &Collected) -> crate::resample::Anomalies {
+fn timeline_anomalies(c: &Streams) -> crate::resample::Anomalies {
     c.timeline
         .as_ref()
         .map(|t| t.anomalies.clone())

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use super::profile::{ImportProfile, ImuSourceRule, TimeSource};
 use super::{ImportError, ImportOptions};
 use crate::bag::{Bag, Extracted, Filter, Flow, Message, Projection};
-use crate::joints::{CANONICAL_JOINTS, JOINTS};
+use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::orientation as imu;
 use crate::recording::GameState;
 use crate::resample::{Admit, Timeline};
@@ -42,7 +42,7 @@ pub struct Sample<T> {
 /// A joint-state message: the joints it names, by canonical index.
 #[derive(Debug, Clone, Copy)]
 pub struct JointSet {
-    pub values: [f64; JOINTS],
+    pub values: [f64; JOINT_COUNT],
     /// Bit j set when joint j was in the message.
     pub present: u32,
 }
@@ -54,9 +54,9 @@ pub struct Orientation {
     pub pitch: f64,
 }
 
-/// Everything pass one collected, in file order per stream.
+/// Every sample pass one read, per stream in file order, and what it noticed on the way.
 #[derive(Debug, Default)]
-pub struct Collected {
+pub struct Streams {
     pub joint_states: Vec<Sample<JointSet>>,
     pub joint_commands: Vec<Sample<JointSet>>,
     pub orientation: Vec<Sample<Orientation>>,
@@ -74,7 +74,7 @@ pub struct Collected {
     pub warnings: Vec<String>,
 }
 
-impl Collected {
+impl Streams {
     fn drop_one(&mut self, why: &str) {
         *self.dropped.entry(why.to_string()).or_insert(0) += 1;
     }
@@ -200,7 +200,7 @@ impl NameCache {
 
 fn joint_set(index: &[Option<usize>], values: &[f64]) -> JointSet {
     let mut set = JointSet {
-        values: [0.0; JOINTS],
+        values: [0.0; JOINT_COUNT],
         present: 0,
     };
     for (i, v) in index.iter().zip(values) {
@@ -212,22 +212,14 @@ fn joint_set(index: &[Option<usize>], values: &[f64]) -> JointSet {
     set
 }
 
-/// Pass one: reads every synchronized topic of `bag` as `profile` says.
-pub fn collect(
-    bag: &Bag,
-    profile: &ImportProfile,
-    options: &ImportOptions,
-) -> Result<Collected, ImportError> {
-    collect_with_progress(bag, profile, options, &mut |_| {})
-}
-
-/// [`collect`], calling `progress(messages read so far)` every 1024 messages.
-pub fn collect_with_progress(
+/// Pass one: reads every synchronized topic of `bag` as `profile` says, calling
+/// `progress(messages read so far)` every 1024 messages.
+pub fn read_streams(
     bag: &Bag,
     profile: &ImportProfile,
     options: &ImportOptions,
     progress: &mut dyn FnMut(u64),
-) -> Result<Collected, ImportError> {
+) -> Result<Streams, ImportError> {
     let topics = Topics::choose(bag, profile, options)?;
     let mut pass = PassOne::new(topics, profile, options)?;
     let mut names: Vec<String> = pass.c.topics.values().cloned().collect();
@@ -304,7 +296,7 @@ impl<'b> Topics<'b> {
         })
     }
 
-    /// Each role with its topic, under the names [`Collected::topics`] uses.
+    /// Each role with its topic, under the names [`Streams::topics`] uses.
     fn roles(&self) -> [(&'static str, Option<&'b crate::bag::Topic>); 6] {
         [
             ("joint_states", Some(self.joint_states)),
@@ -363,7 +355,7 @@ struct PassOne<'b, 'p> {
     /// Joint names the profile does not know, in the order first seen.
     unknown: Vec<String>,
     image_ordinal: u64,
-    c: Collected,
+    c: Streams,
 }
 
 impl<'b, 'p> PassOne<'b, 'p> {
@@ -374,7 +366,7 @@ impl<'b, 'p> PassOne<'b, 'p> {
         options: &ImportOptions,
     ) -> Result<Self, ImportError> {
         let time = profile.time_source;
-        let mut c = Collected::default();
+        let mut c = Streams::default();
         let joint_states = JointStream::new(
             topics.joint_states,
             JOINT_STATE_FIELDS,
@@ -426,7 +418,7 @@ impl<'b, 'p> PassOne<'b, 'p> {
     fn orientation_reader(
         topics: &Topics<'_>,
         profile: &ImportProfile,
-        c: &mut Collected,
+        c: &mut Streams,
     ) -> Result<Reader, ImportError> {
         let time = profile.time_source;
         match (topics.imu, topics.tf) {
@@ -646,7 +638,7 @@ impl<'b, 'p> PassOne<'b, 'p> {
     }
 
     /// What was collected, with a warning naming the joints the profile did not know.
-    fn finish(self) -> Collected {
+    fn finish(self) -> Streams {
         let mut c = self.c;
         c.joint_states = self.joint_states.samples;
         c.joint_commands = self.joint_commands.samples;

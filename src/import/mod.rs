@@ -1,6 +1,6 @@
 //! Import: bags to causally resampled recordings, written to a dataset.
 //!
-//! Pass one ([`extract`]) reads every synchronized sample through projections; [`build`]
+//! Pass one (`extract`) reads every synchronized sample through projections; `build`
 //! resamples each segment of the bag onto the 50 Hz and 10 Hz grids; pass two
 //! ([`frames`]) reads only the camera frames the image grid keeps and converts them in
 //! parallel, streaming them to the store.
@@ -22,6 +22,7 @@ use crate::frame::{FrameEncoding, FrameError, RecordedFrame};
 use crate::recording::Recording;
 
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ImportError {
     #[error(transparent)]
     Bag(#[from] BagError),
@@ -113,87 +114,79 @@ pub fn recording_name(path: &Path) -> String {
         .unwrap_or_else(|| "recording".into())
 }
 
-/// Pass one and resampling for one opened bag whose content hash is known.
-pub fn resample(
-    bag: Bag,
-    hash: &str,
-    bytes: u64,
-    profile: &ImportProfile,
-    options: &ImportOptions,
-) -> Result<BagImport, ImportError> {
-    resample_with_progress(bag, hash, bytes, profile, options, &mut |_| {})
-}
+impl BagImport {
+    /// Opens, hashes and resamples one bag (frames not yet read).
+    pub fn open(
+        path: &Path,
+        profile: &ImportProfile,
+        options: &ImportOptions,
+    ) -> Result<BagImport, ImportError> {
+        let bag = Bag::open_with(
+            path,
+            &OpenOptions {
+                msg_paths: options.msg_paths.clone(),
+            },
+        )?;
+        let (hash, bytes) = content_hash(&bag.files())?;
+        BagImport::read(bag, &hash, bytes, profile, options, &mut |_| {})
+    }
 
-/// [`resample`], reporting messages read in pass one (see [`extract::collect_with_progress`]).
-pub fn resample_with_progress(
-    bag: Bag,
-    hash: &str,
-    bytes: u64,
-    profile: &ImportProfile,
-    options: &ImportOptions,
-    progress: &mut dyn FnMut(u64),
-) -> Result<BagImport, ImportError> {
-    let collected = extract::collect_with_progress(&bag, profile, options, progress)?;
-    let files: Vec<String> = bag
-        .files()
-        .iter()
-        .map(|f| f.display().to_string())
-        .collect();
-    let mut recordings = Vec::new();
-    let mut failed_segments = Vec::new();
-    for r in build::build(&collected, &recording_name(bag.path())) {
-        match r {
-            Ok(mut rec) => {
-                rec.meta.source_files = files.clone();
-                rec.meta.source_hash = hash.to_string();
-                rec.meta.source_bytes = bytes;
-                rec.meta.profile = profile.name.clone();
-                rec.meta.team = profile.team.clone();
-                rec.meta.robot = profile.robot.clone();
-                rec.meta.location = options.location.clone();
-                rec.meta.team_color = collected
-                    .team_color
-                    .and_then(team_color_name)
-                    .map(str::to_string);
-                rec.meta
-                    .report
-                    .warnings
-                    .extend(bag.warnings().iter().cloned());
-                recordings.push(rec);
+    /// Pass one and resampling for one opened bag whose content hash is known, reporting
+    /// messages read as it goes.
+    pub fn read(
+        bag: Bag,
+        hash: &str,
+        bytes: u64,
+        profile: &ImportProfile,
+        options: &ImportOptions,
+        progress: &mut dyn FnMut(u64),
+    ) -> Result<BagImport, ImportError> {
+        let collected = extract::read_streams(&bag, profile, options, progress)?;
+        let files: Vec<String> = bag
+            .files()
+            .iter()
+            .map(|f| f.display().to_string())
+            .collect();
+        let mut recordings = Vec::new();
+        let mut failed_segments = Vec::new();
+        for r in build::recordings(&collected, &recording_name(bag.path())) {
+            match r {
+                Ok(mut rec) => {
+                    rec.meta.source_files = files.clone();
+                    rec.meta.source_hash = hash.to_string();
+                    rec.meta.source_bytes = bytes;
+                    rec.meta.profile = profile.name.clone();
+                    rec.meta.team = profile.team.clone();
+                    rec.meta.robot = profile.robot.clone();
+                    rec.meta.location = options.location.clone();
+                    rec.meta.team_color = collected
+                        .team_color
+                        .and_then(team_color_name)
+                        .map(str::to_string);
+                    rec.meta
+                        .report
+                        .warnings
+                        .extend(bag.warnings().iter().cloned());
+                    recordings.push(rec);
+                }
+                Err(e) => failed_segments.push(e),
             }
-            Err(e) => failed_segments.push(e),
         }
+        if recordings.is_empty() {
+            return Err(failed_segments
+                .into_iter()
+                .next()
+                .unwrap_or(ImportError::NoSync {
+                    recording: recording_name(bag.path()),
+                    reason: "no segment".into(),
+                }));
+        }
+        Ok(BagImport {
+            bag,
+            recordings,
+            failed_segments,
+        })
     }
-    if recordings.is_empty() {
-        return Err(failed_segments
-            .into_iter()
-            .next()
-            .unwrap_or(ImportError::NoSync {
-                recording: recording_name(bag.path()),
-                reason: "no segment".into(),
-            }));
-    }
-    Ok(BagImport {
-        bag,
-        recordings,
-        failed_segments,
-    })
-}
-
-/// Opens, hashes and resamples one bag (frames not yet read).
-pub fn resample_bag(
-    path: &Path,
-    profile: &ImportProfile,
-    options: &ImportOptions,
-) -> Result<BagImport, ImportError> {
-    let bag = Bag::open_with(
-        path,
-        &OpenOptions {
-            msg_paths: options.msg_paths.clone(),
-        },
-    )?;
-    let (hash, bytes) = content_hash(&bag.files())?;
-    resample(bag, &hash, bytes, profile, options)
 }
 
 /// game_controller_hl's team colours (BLUE 0, RED 1, ...), as SoccerDiffusion names them.

@@ -18,7 +18,7 @@ use super::sample::{ddim_from_latents, mse, one_step};
 use super::schedule::NoiseSchedule;
 use super::train::{fixed_batches, gaussian, learning_rate, smooth, stored_split};
 use super::{curve, ModelError};
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
 use crate::window::{shuffle, Batch};
 
@@ -194,7 +194,7 @@ fn teacher_target(
     let inputs = teacher.norm.inputs(batch, images, &inner);
     let latents = teacher.net.encode(&inputs);
     let f = teacher.config.model.target;
-    let noise = gaussian(rng, [batch.size, f, JOINTS], &inner);
+    let noise = gaussian(rng, [batch.size, f, JOINT_COUNT], &inner);
     let target = ddim_from_latents(
         &teacher.net,
         schedule,

@@ -12,7 +12,7 @@ use super::net::{FrameInput, Inputs};
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::frame::{resize, Rgb};
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::recording::GameState;
 use crate::rng::SplitMix;
 
@@ -20,9 +20,9 @@ use crate::rng::SplitMix;
 #[derive(Debug, Clone, PartialEq)]
 pub struct TickInput {
     /// Radians, canonical joint order.
-    pub joint_state: [f32; JOINTS],
+    pub joint_state: [f32; JOINT_COUNT],
     /// The command sent at this tick.
-    pub command: [f32; JOINTS],
+    pub command: [f32; JOINT_COUNT],
     /// (x, y, z, w), yaw-free.
     pub orientation: [f64; 4],
     pub roll: f64,
@@ -151,8 +151,8 @@ impl Engine {
         let m = self.trained.config.model.clone();
         let h = m.history;
         let dims = m.orientation.dims();
-        let mut js = vec![0f32; h * JOINTS];
-        let mut cs = vec![0f32; h * JOINTS];
+        let mut js = vec![0f32; h * JOINT_COUNT];
+        let mut cs = vec![0f32; h * JOINT_COUNT];
         let mut rs = vec![0f32; h * dims];
         let pad = h - self.ticks.len();
         for p in 0..pad {
@@ -165,8 +165,8 @@ impl Engine {
         }
         for (i, t) in self.ticks.iter().enumerate() {
             let s = pad + i;
-            js[s * JOINTS..(s + 1) * JOINTS].copy_from_slice(&t.joint_state);
-            cs[s * JOINTS..(s + 1) * JOINTS].copy_from_slice(&t.command);
+            js[s * JOINT_COUNT..(s + 1) * JOINT_COUNT].copy_from_slice(&t.joint_state);
+            cs[s * JOINT_COUNT..(s + 1) * JOINT_COUNT].copy_from_slice(&t.command);
             m.orientation.encode(
                 t.orientation,
                 t.roll,
@@ -200,8 +200,8 @@ impl Engine {
         });
         let d = &self.device;
         Inputs {
-            joint_state: tensor3(js, [1, h, JOINTS], d),
-            commands: tensor3(cs, [1, h, JOINTS], d),
+            joint_state: tensor3(js, [1, h, JOINT_COUNT], d),
+            commands: tensor3(cs, [1, h, JOINT_COUNT], d),
             rotation: tensor3(rs, [1, h, dims], d),
             game_state: Tensor::from_data(TensorData::new(vec![game_state_index(game)], [1]), d),
             frames,
@@ -215,7 +215,7 @@ impl Engine {
         let net = &self.trained.net;
         let latents = net.encode(&inputs);
         let f = self.trained.config.model.target;
-        let noise = gaussian(&mut self.rng, [1, f, JOINTS], &self.device);
+        let noise = gaussian(&mut self.rng, [1, f, JOINT_COUNT], &self.device);
         let x = self
             .trained
             .denoise(&self.schedule, latents.as_ref(), noise, self.steps);

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::net::{FrameInput, Inputs};
 use super::ModelError;
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::recording::GameState;
 use crate::store::Dataset;
 use crate::window::Batch;
@@ -95,8 +95,8 @@ impl Normalization {
     /// No-op statistics (tests, synthetic tasks).
     pub fn identity(rotation_dims: usize) -> Normalization {
         Normalization {
-            joint_state: Stat::identity(JOINTS),
-            command: Stat::identity(JOINTS),
+            joint_state: Stat::identity(JOINT_COUNT),
+            command: Stat::identity(JOINT_COUNT),
             rotation: Stat::identity(rotation_dims),
         }
     }
@@ -123,8 +123,8 @@ impl Normalization {
             });
         }
         Ok(Normalization {
-            joint_state: Stat::fit(&js, JOINTS),
-            command: Stat::fit(&cs, JOINTS),
+            joint_state: Stat::fit(&js, JOINT_COUNT),
+            command: Stat::fit(&cs, JOINT_COUNT),
             // Every orientation form is bounded and already O(1); its spread on flat ground
             // is tiny, so standardising it would turn a stumble into a 50-sigma input.
             rotation: Stat::identity(rotation_dims),
@@ -164,8 +164,8 @@ impl Normalization {
         self.rotation.apply(&mut rs);
         let gs: Vec<i64> = b.game_state.iter().map(|&g| game_state_index(g)).collect();
         Inputs {
-            joint_state: tensor3(js, [n, h, JOINTS], device),
-            commands: tensor3(cs, [n, h, JOINTS], device),
+            joint_state: tensor3(js, [n, h, JOINT_COUNT], device),
+            commands: tensor3(cs, [n, h, JOINT_COUNT], device),
             rotation: tensor3(rs, [n, h, dims], device),
             game_state: Tensor::from_data(TensorData::new(gs, [n]), device),
             frames: (images && !b.images.is_empty()).then(|| frames(b, device)),
@@ -176,8 +176,8 @@ impl Normalization {
     pub fn target(&self, b: &Batch, device: &Device) -> Tensor<3> {
         let mut t = b.target.clone();
         self.command.apply(&mut t);
-        let f = t.len() / (b.size.max(1) * JOINTS);
-        tensor3(t, [b.size, f, JOINTS], device)
+        let f = t.len() / (b.size.max(1) * JOINT_COUNT);
+        tensor3(t, [b.size, f, JOINT_COUNT], device)
     }
 }
 

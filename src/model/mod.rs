@@ -28,7 +28,7 @@ pub use distill::{distill, DistillOptions, DistillReport};
 pub use modes::{modes, Mode, Modes};
 pub use replay::{replay, ReplayOptions, ReplayReport};
 pub use sample::{mse, score, wrap_angle, SampleScore};
-pub use train::{split, train, Split, TrainOptions, TrainReport};
+pub use train::{split, train, Split, SplitChanges, TrainOptions, TrainReport};
 // Run the policy live: the engine and the delay-compensating player.
 pub use infer::{Engine, TickInput};
 pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
@@ -78,6 +78,7 @@ pub fn cpu() -> burn::tensor::Device {
 }
 
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ModelError {
     #[error("{path}: {source}")]
     Io {
@@ -102,8 +103,8 @@ pub enum ModelError {
         value: f64,
         step: usize,
     },
-    #[error("{0}")]
-    Data(String),
+    #[error("{0}: resuming would move windows across the train/validation split")]
+    SplitChanged(train::SplitChanges),
     #[error("{path}: {message}")]
     Checkpoint { path: PathBuf, message: String },
     #[error(transparent)]

@@ -17,7 +17,7 @@ use burn::tensor::{Device, Int, Tensor};
 use super::config::ModelConfig;
 use super::layers::{encoder, positions, sinusoidal, PatchEncoder};
 use super::resnet::{ResNet18, FEATURES};
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 
 /// Game states the learned token distinguishes (see [`game_state_index`](super::inputs::game_state_index)).
 pub const GAME_STATES: usize = 4;
@@ -96,10 +96,10 @@ impl SoccerDiffusion {
         SoccerDiffusion {
             joints: cfg
                 .use_joints
-                .then(|| PatchEncoder::new(cfg, JOINTS, cfg.joint_layers, device)),
+                .then(|| PatchEncoder::new(cfg, JOINT_COUNT, cfg.joint_layers, device)),
             commands: cfg
                 .use_commands
-                .then(|| PatchEncoder::new(cfg, JOINTS, cfg.command_layers, device)),
+                .then(|| PatchEncoder::new(cfg, JOINT_COUNT, cfg.command_layers, device)),
             rotation: cfg
                 .use_rotation
                 .then(|| PatchEncoder::new(cfg, rot, cfg.rotation_layers, device)),
@@ -112,7 +112,7 @@ impl SoccerDiffusion {
                 .use_game_state
                 .then(|| EmbeddingConfig::new(GAME_STATES, h).init(device)),
             step: LinearConfig::new(h, h).init(device),
-            traj_in: LinearConfig::new(JOINTS, h).init(device),
+            traj_in: LinearConfig::new(JOINT_COUNT, h).init(device),
             decoder: TransformerDecoderConfig::new(
                 h,
                 h * cfg.ff_mult,
@@ -122,7 +122,7 @@ impl SoccerDiffusion {
             .with_dropout(cfg.dropout)
             .with_norm_first(true)
             .init(device),
-            traj_out: LinearConfig::new(h, JOINTS).init(device),
+            traj_out: LinearConfig::new(h, JOINT_COUNT).init(device),
             hidden: h,
         }
     }

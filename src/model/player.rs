@@ -7,7 +7,7 @@
 //! arrives the previous one keeps running (trajectories overlap), and past its end the last
 //! point is held and reported stale.
 
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 
 /// Where the player reads the time; tests inject a fake one.
 pub trait Clock {
@@ -57,16 +57,16 @@ impl Clock for FakeClock {
 pub struct Trajectory {
     pub start_ns: i64,
     pub dt_ns: i64,
-    pub points: Vec<[f32; JOINTS]>,
+    pub points: Vec<[f32; JOINT_COUNT]>,
 }
 
 impl Trajectory {
     /// From a flat `[F * 20]` array.
     pub fn from_flat(start_ns: i64, dt_ns: i64, flat: &[f32]) -> Trajectory {
         let points = flat
-            .chunks_exact(JOINTS)
+            .chunks_exact(JOINT_COUNT)
             .map(|c| {
-                let mut p = [0f32; JOINTS];
+                let mut p = [0f32; JOINT_COUNT];
                 p.copy_from_slice(c);
                 p
             })
@@ -87,7 +87,7 @@ impl Trajectory {
 /// What the player executes at one instant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Executed {
-    pub command: [f32; JOINTS],
+    pub command: [f32; JOINT_COUNT],
     /// `start_ns` of the trajectory it came from.
     pub trajectory_start_ns: i64,
     /// The point's index in that trajectory.
@@ -157,7 +157,7 @@ mod tests {
 
     /// A trajectory whose point k holds the value `tag + k` in every joint.
     fn tagged(start_ns: i64, tag: f32, n: usize) -> Trajectory {
-        let flat: Vec<f32> = (0..n).flat_map(|k| [tag + k as f32; JOINTS]).collect();
+        let flat: Vec<f32> = (0..n).flat_map(|k| [tag + k as f32; JOINT_COUNT]).collect();
         Trajectory::from_flat(start_ns, 20_000_000, &flat)
     }
 

@@ -3,19 +3,20 @@
 
 use image::{Rgb, RgbImage};
 
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 
 const PANEL: (u32, u32) = (160, 100);
 const COLS: u32 = 5;
 
 /// `trajectory` and `target` are `[F, 20]`, time-major.
 pub fn trajectories(trajectory: &[f32], target: &[f32]) -> RgbImage {
-    let rows = (JOINTS as u32).div_ceil(COLS);
+    let rows = (JOINT_COUNT as u32).div_ceil(COLS);
     let mut img = RgbImage::from_pixel(PANEL.0 * COLS, PANEL.1 * rows, Rgb([255, 255, 255]));
-    let steps = target.len() / JOINTS;
-    for j in 0..JOINTS {
+    let steps = target.len() / JOINT_COUNT;
+    for j in 0..JOINT_COUNT {
         let (ox, oy) = ((j as u32 % COLS) * PANEL.0, (j as u32 / COLS) * PANEL.1);
-        let series = |v: &[f32]| -> Vec<f32> { (0..steps).map(|t| v[t * JOINTS + j]).collect() };
+        let series =
+            |v: &[f32]| -> Vec<f32> { (0..steps).map(|t| v[t * JOINT_COUNT + j]).collect() };
         let (a, b) = (series(trajectory), series(target));
         let lo = a.iter().chain(&b).copied().fold(f32::INFINITY, f32::min) - 0.02;
         let hi = a

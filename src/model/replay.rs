@@ -17,8 +17,8 @@ use super::{quantile, ModelError};
 use crate::bag::values::{floats, header, joint_names};
 use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::{resize, FrameEncoding, Rgb, STORED_SIZE};
-use crate::import::{frames, resample_bag, ImportOptions, ImportProfile};
-use crate::joints::JOINTS;
+use crate::import::{frames, BagImport, ImportOptions, ImportProfile};
+use crate::joints::JOINT_COUNT;
 use crate::recording::TICKS_PER_IMAGE;
 
 #[derive(Debug, Clone, Default)]
@@ -98,7 +98,7 @@ pub fn replay(
         bag: bag.to_path_buf(),
         source,
     };
-    let mut import = resample_bag(bag, profile, &options).map_err(import_err)?;
+    let mut import = BagImport::open(bag, profile, &options).map_err(import_err)?;
     if import.recordings.len() > 1 {
         tracing::warn!(
             "{}: {} segments (clock jumps); replaying the first",
@@ -155,7 +155,7 @@ pub fn replay(
         if let Some(e) = player.step() {
             let rec_cmd = &tk.joint_command[i];
             let hold = current_hold.map_or(rec_cmd, |h| &tk.joint_command[h]);
-            for j in 0..JOINTS {
+            for j in 0..JOINT_COUNT {
                 sq += (e.command[j] as f64 - rec_cmd[j]).powi(2);
                 hold_sq += (hold[j] - rec_cmd[j]).powi(2);
             }
@@ -204,7 +204,7 @@ pub fn replay(
         write_commands(out, &out_times, &out_commands)?;
     }
     let inferences = latencies.len();
-    let c = (executed * JOINTS).max(1) as f64;
+    let c = (executed * JOINT_COUNT).max(1) as f64;
     Ok(ReplayReport {
         recording: rec.meta.name.clone(),
         ticks: n,
@@ -228,7 +228,7 @@ pub fn replay(
 fn write_commands(
     out: &Path,
     times_ns: &[i64],
-    commands: &[[f64; JOINTS]],
+    commands: &[[f64; JOINT_COUNT]],
 ) -> Result<(), WriteError> {
     let lib = MsgLibrary::with_paths(&[]);
     let mut w = BagWriter::create(out, &WriterOptions::new("soccerdata-replay"))?;
@@ -242,7 +242,7 @@ fn write_commands(
         let t = t.max(0) as u64;
         let v = Value::Struct(vec![
             ("header", header(t, "")),
-            ("joint_names", joint_names(0..JOINTS)),
+            ("joint_names", joint_names(0..JOINT_COUNT)),
             ("positions", floats(*c)),
         ]);
         w.write(topic, t, t, &v)?;

@@ -8,7 +8,7 @@ use super::inputs::host;
 use super::net::SoccerDiffusion;
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
 use crate::window::{Batch, Window, Windows};
 
@@ -65,7 +65,7 @@ impl Trained {
         let mut rng = SplitMix(seed);
         let noise = gaussian(
             &mut rng,
-            [batch.size, self.config.model.target, JOINTS],
+            [batch.size, self.config.model.target, JOINT_COUNT],
             device,
         );
         let latents = self.net.encode(&inputs);
@@ -135,9 +135,10 @@ pub fn mse(a: &[f32], b: &[f32]) -> f64 {
 /// The zero-order-hold baseline: every future step repeats the last commanded position.
 pub fn hold_prediction(batch: &Batch, target: usize) -> Vec<f32> {
     let h = batch.pad.len() / batch.size.max(1);
-    let mut out = Vec::with_capacity(batch.size * target * JOINTS);
+    let mut out = Vec::with_capacity(batch.size * target * JOINT_COUNT);
     for w in 0..batch.size {
-        let last = &batch.joint_command_history[(w * h + h - 1) * JOINTS..(w * h + h) * JOINTS];
+        let last =
+            &batch.joint_command_history[(w * h + h - 1) * JOINT_COUNT..(w * h + h) * JOINT_COUNT];
         for _ in 0..target {
             out.extend_from_slice(last);
         }

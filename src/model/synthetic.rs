@@ -2,7 +2,7 @@
 //! batch without a dataset.
 
 use super::config::Config;
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::recording::GameState;
 use crate::rng::SplitMix;
 use crate::window::Batch;
@@ -18,8 +18,8 @@ pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
     let frames = if images { size * m.image_history } else { 0 };
     Batch {
         size,
-        joint_state: noise(size * h * JOINTS),
-        joint_command_history: noise(size * h * JOINTS),
+        joint_state: noise(size * h * JOINT_COUNT),
+        joint_command_history: noise(size * h * JOINT_COUNT),
         orientation: noise(size * h * m.orientation.dims()),
         pad: vec![false; size * h],
         game_state: vec![GameState::Playing; size],
@@ -29,7 +29,7 @@ pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
         image_times_ns: (0..size * m.image_history)
             .map(|i| Some(i as i64))
             .collect(),
-        target: noise(size * m.target * JOINTS),
+        target: noise(size * m.target * JOINT_COUNT),
         tick_time_ns: vec![0; size],
         positions: (0..size).map(|i| (i, 0)).collect(),
     }

@@ -20,7 +20,7 @@ use super::net::SoccerDiffusion;
 use super::sample::SampleScore;
 use super::schedule::{NoiseSchedule, Prediction, Weighting};
 use super::{curve, ModelError};
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
 use crate::store::write_atomic;
 use crate::store::Dataset;
@@ -121,7 +121,7 @@ pub fn draw_noise(
     let t: Vec<usize> = (0..batch)
         .map(|_| rng.below(steps as u64) as usize)
         .collect();
-    let noise = gaussian(rng, [batch, target, JOINTS], device);
+    let noise = gaussian(rng, [batch, target, JOINT_COUNT], device);
     (t, noise)
 }
 
@@ -265,34 +265,51 @@ pub fn stored_split(
     if missing.is_empty() && unseen.is_empty() {
         return split.map_err(SplitMismatch::Other);
     }
-    let changes = mismatch_text(dataset, &missing, &unseen);
+    let changes = SplitChanges {
+        dataset: dataset.to_path_buf(),
+        missing,
+        unseen,
+    };
     match split {
         Ok(split) => Err(SplitMismatch::Differs {
             changes,
             split: Box::new(split),
         }),
-        Err(e) => Err(SplitMismatch::Other(ModelError::Data(format!(
-            "{changes}; {e}"
-        )))),
+        Err(e) => {
+            tracing::warn!("{changes}");
+            Err(SplitMismatch::Other(e))
+        }
     }
 }
 
-/// "DATASET: lacks recordings ...; has recordings ...".
-fn mismatch_text(dataset: &Path, missing: &[String], unseen: &[String]) -> String {
-    let mut parts = Vec::new();
-    if !missing.is_empty() {
-        parts.push(format!(
-            "lacks recordings the model was trained or validated on: {}",
-            missing.join(", ")
-        ));
+/// How a dataset's recordings differ from the ones a model was trained and validated on.
+#[derive(Debug, Clone)]
+pub struct SplitChanges {
+    pub dataset: PathBuf,
+    /// The model's recordings the dataset no longer has.
+    pub missing: Vec<String>,
+    /// The dataset's recordings outside the model's split.
+    pub unseen: Vec<String>,
+}
+
+impl std::fmt::Display for SplitChanges {
+    /// "DATASET: lacks recordings ...; has recordings ...".
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut parts = Vec::new();
+        if !self.missing.is_empty() {
+            parts.push(format!(
+                "lacks recordings the model was trained or validated on: {}",
+                self.missing.join(", ")
+            ));
+        }
+        if !self.unseen.is_empty() {
+            parts.push(format!(
+                "has recordings outside the model's split: {}",
+                self.unseen.join(", ")
+            ));
+        }
+        write!(f, "{}: {}", self.dataset.display(), parts.join("; "))
     }
-    if !unseen.is_empty() {
-        parts.push(format!(
-            "has recordings outside the model's split: {}",
-            unseen.join(", ")
-        ));
-    }
-    format!("{}: {}", dataset.display(), parts.join("; "))
 }
 
 /// Why [`stored_split`] could not reproduce a model's split.
@@ -300,7 +317,7 @@ pub enum SplitMismatch {
     /// The dataset's recordings are not the model's (`changes` names them); `split` is what
     /// is left of the stored split.
     Differs {
-        changes: String,
+        changes: SplitChanges,
         split: Box<Split>,
     },
     Other(ModelError),
@@ -322,9 +339,7 @@ impl SplitMismatch {
 impl From<SplitMismatch> for ModelError {
     fn from(m: SplitMismatch) -> ModelError {
         match m {
-            SplitMismatch::Differs { changes, .. } => ModelError::Data(format!(
-                "{changes}: resuming would move windows across the train/validation split"
-            )),
+            SplitMismatch::Differs { changes, .. } => ModelError::SplitChanged(changes),
             SplitMismatch::Other(e) => e,
         }
     }
@@ -352,10 +367,9 @@ impl Split {
         let validation = windows.of_recordings(&va);
         let (train_set, validation_set) = (tr, va);
         if train.is_empty() {
-            return Err(ModelError::Data(format!(
-                "{}: no training windows (recordings shorter than history + target?)",
-                dataset.display()
-            )));
+            return Err(ModelError::NoTrainingWindows {
+                dataset: dataset.to_path_buf(),
+            });
         }
         Ok(Split {
             windows,
@@ -649,9 +663,11 @@ impl<'a> Run<'a> {
         );
         let value = loss.clone().into_scalar::<f32>() as f64;
         if !value.is_finite() {
-            return Err(ModelError::Data(format!(
-                "loss became {value} at step {step}"
-            )));
+            return Err(ModelError::Diverged {
+                what: "training",
+                value,
+                step,
+            });
         }
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         let lr = learning_rate(tc.lr, tc.warmup_steps, self.total, step);

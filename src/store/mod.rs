@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use crate::recording::Recording;
 
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum StoreError {
     #[error("{path}: {source}")]
     Io {
@@ -104,6 +105,18 @@ pub trait DatasetWriter: Send + Sync {
     ) -> Result<Box<dyn RecordingWriter + '_>, StoreError>;
     /// How frames must be encoded for this store.
     fn frame_encoding(&self) -> crate::frame::FrameEncoding;
+}
+
+/// `base`, or `base-2`, `base-3`, ...: the first name `taken` says is free (two bags with
+/// the same file name become two recordings).
+fn unique_name<E>(base: &str, mut taken: impl FnMut(&str) -> Result<bool, E>) -> Result<String, E> {
+    let mut name = base.to_string();
+    let mut k = 2;
+    while taken(&name)? {
+        name = format!("{base}-{k}");
+        k += 1;
+    }
+    Ok(name)
 }
 
 /// Opens (creating if needed) a dataset for writing.

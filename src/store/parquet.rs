@@ -19,7 +19,7 @@ use parquet::file::properties::WriterProperties;
 use super::manifest::{Entry, Manifest, Rows, Stats};
 use super::{sync_dir, DatasetWriter, RecordingWriter, StoreError};
 use crate::frame::FrameEncoding;
-use crate::joints::{CANONICAL_JOINTS, JOINTS};
+use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::recording::{GameState, ImageTicks, Recording, Ticks};
 
 pub const TICKS: &str = "ticks.parquet";
@@ -104,12 +104,12 @@ fn write_file(
 
 fn ticks_columns(t: &Ticks) -> Vec<ArrayRef> {
     let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from(t.time_ns.clone()))];
-    for j in 0..JOINTS {
+    for j in 0..JOINT_COUNT {
         cols.push(Arc::new(Float64Array::from_iter_values(
             t.joint_state.iter().map(|r| r[j]),
         )));
     }
-    for j in 0..JOINTS {
+    for j in 0..JOINT_COUNT {
         cols.push(Arc::new(Float64Array::from_iter_values(
             t.joint_command.iter().map(|r| r[j]),
         )));
@@ -130,8 +130,8 @@ fn ticks_columns(t: &Ticks) -> Vec<ArrayRef> {
 /// Summary statistics for the manifest.
 pub fn stats(rec: &Recording) -> Stats {
     let n = rec.ticks.len().max(1) as f64;
-    let mean = |rows: &[[f64; JOINTS]]| {
-        (0..JOINTS)
+    let mean = |rows: &[[f64; JOINT_COUNT]]| {
+        (0..JOINT_COUNT)
             .map(|j| rows.iter().map(|r| r[j]).sum::<f64>() / n)
             .collect()
     };
@@ -208,13 +208,7 @@ impl DatasetWriter for ParquetWriter {
                     e.meta.name == n && !(force && e.meta.source_hash == rec.meta.source_hash)
                 })
             };
-            let mut name = rec.meta.name.clone();
-            let mut k = 2;
-            while taken(&name) {
-                name = format!("{}-{k}", rec.meta.name);
-                k += 1;
-            }
-            name
+            super::unique_name(&rec.meta.name, |n| Ok::<_, StoreError>(taken(n)))?
         };
         let partial = self
             .dir
@@ -390,8 +384,8 @@ pub fn load(dataset: &Path, entry: &Entry) -> Result<Recording, StoreError> {
             .time_ns
             .extend(column::<Int64Array>(&b, "time_ns", &path)?.values());
         let n = b.num_rows();
-        let mut state = vec![[0.0; JOINTS]; n];
-        let mut command = vec![[0.0; JOINTS]; n];
+        let mut state = vec![[0.0; JOINT_COUNT]; n];
+        let mut command = vec![[0.0; JOINT_COUNT]; n];
         for (j, name) in CANONICAL_JOINTS.iter().enumerate() {
             let s = column::<Float64Array>(&b, &format!("state_{name}"), &path)?;
             let c = column::<Float64Array>(&b, &format!("command_{name}"), &path)?;

@@ -223,22 +223,14 @@ impl DatasetWriter for SqliteWriter {
                     delete_recording(&w.conn, id)?;
                 }
             }
-            let mut name = rec.meta.name.clone();
-            let mut k = 2;
-            while w
-                .conn
-                .query_row(
+            w.name = super::unique_name(&rec.meta.name, |name| {
+                let row = w.conn.query_row(
                     "SELECT 1 FROM soccerdata_recording WHERE name = ?1",
-                    [&name],
+                    [name],
                     |_| Ok(()),
-                )
-                .optional()?
-                .is_some()
-            {
-                name = format!("{}-{k}", rec.meta.name);
-                k += 1;
-            }
-            w.name = name;
+                );
+                Ok::<_, rusqlite::Error>(row.optional()?.is_some())
+            })?;
             let t_last = rec.ticks.time_ns.last().copied().unwrap_or(rec.meta.t0_ns);
             let original = rec
                 .meta
@@ -528,7 +520,7 @@ fn joint_rows(
     conn: &Connection,
     table: &str,
     id: i64,
-) -> rusqlite::Result<Vec<(f64, [f64; crate::joints::JOINTS])>> {
+) -> rusqlite::Result<Vec<(f64, [f64; crate::joints::JOINT_COUNT])>> {
     let cols: Vec<String> = CANONICAL_JOINTS
         .iter()
         .map(|c| format!("\"{c}\""))
@@ -538,7 +530,7 @@ fn joint_rows(
         cols.join(", ")
     ))?;
     let rows = st.query_map([id], |r| {
-        let mut v = [0.0; crate::joints::JOINTS];
+        let mut v = [0.0; crate::joints::JOINT_COUNT];
         for (j, x) in v.iter_mut().enumerate() {
             *x = super::unshift_angle(r.get(j + 1)?);
         }
@@ -577,8 +569,8 @@ where
 /// A recording's rows in SoccerDiffusion's tables (both layouts have them), in insertion
 /// order; stamps are seconds since the recording's start.
 struct SdRows {
-    states: Vec<(f64, [f64; crate::joints::JOINTS])>,
-    commands: Vec<(f64, [f64; crate::joints::JOINTS])>,
+    states: Vec<(f64, [f64; crate::joints::JOINT_COUNT])>,
+    commands: Vec<(f64, [f64; crate::joints::JOINT_COUNT])>,
     /// Quaternions (x, y, z, w).
     rotation: Vec<(f64, [f64; 4])>,
     /// By stamp, then insertion.
@@ -671,12 +663,12 @@ fn our_ticks(conn: &Connection, id: i64, sd: &SdRows) -> rusqlite::Result<crate:
         ticks.joint_state.push(
             sd.states
                 .get(k)
-                .map_or([0.0; crate::joints::JOINTS], |s| s.1),
+                .map_or([0.0; crate::joints::JOINT_COUNT], |s| s.1),
         );
         ticks.joint_command.push(
             sd.commands
                 .get(k)
-                .map_or([0.0; crate::joints::JOINTS], |s| s.1),
+                .map_or([0.0; crate::joints::JOINT_COUNT], |s| s.1),
         );
         ticks
             .orientation
@@ -732,27 +724,12 @@ fn load_soccerdiffusion(rec: &StoredRecording, rows: SdRows) -> (Recording, Vec<
     (recording, image_ids)
 }
 
-/// For each of `ticks`, the index of the last of `stamps` at or before it, both scanned in
-/// order (held causally).
-fn hold_stamps(ticks: &[f64], stamps: &[f64]) -> Vec<Option<usize>> {
-    let mut next = 0;
-    ticks
-        .iter()
-        .map(|&t| {
-            while next < stamps.len() && stamps[next] <= t {
-                next += 1;
-            }
-            next.checked_sub(1)
-        })
-        .collect()
-}
-
 /// SoccerDiffusion's rows: its joint-state rows are the ticks; the other tables are held
 /// onto their stamps, causally.
 fn soccerdiffusion_ticks(rows: &SdRows, t0: i64) -> crate::recording::Ticks {
     use crate::recording::{GameState, Ticks};
     let tick_s: Vec<f64> = rows.states.iter().map(|s| s.0).collect();
-    let hold = |stamps: Vec<f64>| hold_stamps(&tick_s, &stamps);
+    let hold = |stamps: Vec<f64>| crate::resample::hold(&stamps, &tick_s);
     let cmd_idx = hold(rows.commands.iter().map(|c| c.0).collect());
     let rot_idx = hold(rows.rotation.iter().map(|c| c.0).collect());
     let game_idx = hold(rows.game.iter().map(|c| c.0).collect());
@@ -762,7 +739,7 @@ fn soccerdiffusion_ticks(rows: &SdRows, t0: i64) -> crate::recording::Ticks {
         ticks.joint_state.push(*v);
         ticks
             .joint_command
-            .push(cmd_idx[k].map_or([0.0; crate::joints::JOINTS], |i| rows.commands[i].1));
+            .push(cmd_idx[k].map_or([0.0; crate::joints::JOINT_COUNT], |i| rows.commands[i].1));
         let q = rot_idx[k].map_or([0.0, 0.0, 0.0, 1.0], |i| rows.rotation[i].1);
         let (q, roll, pitch) = crate::orientation::yaw_free(q);
         ticks.orientation.push(q);

@@ -1,5 +1,5 @@
-//! A deterministic generator of Hamburg Bit-Bots-shaped ROS 2 bags, written with the `mcap`
-//! crate: the test and benchmark input we control, with knobs for every nastiness a real
+//! A deterministic generator of Hamburg Bit-Bots-shaped ROS 2 bags, written through
+//! [`BagWriter`]: the test and benchmark input we control, with knobs for every nastiness a real
 //! recorder produces (jitter, reordering, clock jumps, truncation, partial command sets).
 
 mod motion;
@@ -7,12 +7,11 @@ mod motion;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fmt;
-use std::io::BufWriter;
 use std::path::PathBuf;
 
 use crate::bag::values::{floats, header, joint_names, quaternion};
-use crate::bag::{DecodePlan, MsgLibrary, Value};
-use crate::joints::{HEAD_JOINTS, JOINTS};
+use crate::bag::{BagWriter, MsgLibrary, TopicId, Value, WriteError, WriterOptions};
+use crate::joints::{HEAD_JOINTS, JOINT_COUNT};
 use crate::rng::SplitMix;
 pub use motion::{
     quaternion_from_roll_pitch, Motion, Task, ARM_JOINTS, CUE_ARMS_RAD, CUE_LEAD_S, CUE_MOVE_S,
@@ -201,19 +200,16 @@ impl fmt::Display for FixtureReport {
 }
 
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum FixtureError {
-    #[error("{0}")]
-    Io(#[from] std::io::Error),
-    #[error("mcap: {0}")]
-    Mcap(#[from] mcap::McapError),
-    #[error("{0}")]
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    #[error(transparent)]
     Bag(#[from] crate::bag::BagError),
-    #[error("cdr: {0}")]
-    Cdr(#[from] crate::bag::CdrError),
     #[error("jpeg: {0}")]
     Image(#[from] image::ImageError),
-    #[error("{0}")]
-    Args(String),
+    #[error("duration {0} s: must be positive")]
+    Duration(f64),
 }
 
 /// The streams of a Bit-Bots recording.
@@ -244,30 +240,30 @@ struct Event {
 /// Writes the bag `args` describes (to a temporary name, renamed when complete).
 pub fn write_fixture(args: &Fixture) -> Result<FixtureReport, FixtureError> {
     if !(args.duration > 0.0 && args.duration.is_finite()) {
-        return Err(FixtureError::Args("--duration must be positive".into()));
+        return Err(FixtureError::Duration(args.duration));
     }
     let events = schedule(args);
     let lib = MsgLibrary::with_paths(&[]);
     let command_lib = command_library(args, &lib)?;
-    let tmp = args.output.with_extension("mcap.partial");
-    let mut writer = create_writer(args, &tmp)?;
+    let mut writer = BagWriter::create(&args.output, &writer_options(args))?;
     let streams = stream_topics(args, &lib, &command_lib);
-    let (channels, plans) = register_channels(&mut writer, &streams, &events)?;
-    let counts = write_events(&mut writer, args, &events, &channels, &plans)?;
-    finish_file(writer, args, &tmp)?;
+    let topics = add_topics(&mut writer, &streams, &events)?;
+    write_events(&mut writer, args, &events, &topics)?;
+    let messages = writer.counts();
+    // A crashed recorder: the finished file cut short.
+    let bytes = writer.finish_with(|file| match args.truncate {
+        Some(len) => file.set_len(len.min(file.metadata()?.len())),
+        None => Ok(()),
+    })?;
     Ok(FixtureReport {
         path: args.output.clone(),
-        bytes: std::fs::metadata(&args.output)?.len(),
-        messages: counts,
+        bytes,
+        messages,
     })
 }
 
-/// The mcap writer the fixture goes through: file, compression and chunking as `args` say.
-type FixtureWriter = mcap::Writer<BufWriter<std::fs::File>>;
-
-/// Each stream's channel id and topic, and the plan encoding its messages.
-type Channels = BTreeMap<Stream, (u16, String)>;
-type Plans = BTreeMap<Stream, DecodePlan>;
+/// Each stream's topic in the writer.
+type Topics = BTreeMap<Stream, TopicId>;
 
 const COMMAND_TYPE: &str = "bitbots_msgs/msg/JointCommand";
 
@@ -294,19 +290,18 @@ fn command_library(args: &Fixture, lib: &MsgLibrary) -> Result<MsgLibrary, Fixtu
     Ok(command_lib)
 }
 
-fn create_writer(args: &Fixture, tmp: &std::path::Path) -> Result<FixtureWriter, FixtureError> {
-    let file = std::fs::File::create(tmp)?;
-    Ok(mcap::WriteOptions::new()
-        .profile("ros2")
-        .library("soccerdata-synth")
-        .compression(match args.compression {
+/// File, compression and chunking as `args` say.
+fn writer_options(args: &Fixture) -> WriterOptions {
+    WriterOptions {
+        library: "soccerdata-synth".into(),
+        compression: match args.compression {
             ChunkCompression::None => None,
             ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
             ChunkCompression::Lz4 => Some(mcap::Compression::Lz4),
-        })
-        .chunk_size(Some(args.chunk_size))
-        .use_chunks(!args.no_chunks)
-        .create(BufWriter::new(file))?)
+        },
+        chunk_size: Some(args.chunk_size),
+        use_chunks: !args.no_chunks,
+    }
 }
 
 /// Every stream with a topic of its own: topic, message type and the library defining it
@@ -355,16 +350,14 @@ fn stream_topics<'a>(
     ]
 }
 
-/// Registers the schema and channel (with rosbag2's QoS metadata) of every stream that has
-/// events, and compiles its encoding plan.
-fn register_channels(
-    writer: &mut FixtureWriter,
+/// Adds the topic (with rosbag2's QoS metadata) of every stream that has events.
+fn add_topics(
+    writer: &mut BagWriter,
     streams: &[(Stream, &str, &str, &MsgLibrary)],
     events: &[Event],
-) -> Result<(Channels, Plans), FixtureError> {
-    let mut channels = BTreeMap::new();
-    let mut plans = BTreeMap::new();
-    for (stream, topic, ty, l) in streams {
+) -> Result<Topics, FixtureError> {
+    let mut topics = BTreeMap::new();
+    for (stream, topic, ty, lib) in streams {
         let used = events.iter().any(|e| {
             e.stream == *stream
                 || (*stream == Stream::BodyCommand && e.stream == Stream::HeadCommand)
@@ -372,8 +365,6 @@ fn register_channels(
         if !used {
             continue;
         }
-        let text = l.schema_text(ty)?;
-        let schema = writer.add_schema(ty, "ros2msg", text.as_bytes())?;
         let durability = if matches!(stream, Stream::TfStatic | Stream::GameState) {
             1
         } else {
@@ -383,73 +374,32 @@ fn register_channels(
             "- history: 3\n  depth: 0\n  reliability: 1\n  durability: {durability}\n  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n  avoid_ros_namespace_conventions: false"
         );
         let meta = BTreeMap::from([("offered_qos_profiles".to_string(), qos)]);
-        let id = writer.add_channel(schema, topic, "cdr", &meta)?;
-        channels.insert(*stream, (id, topic.to_string()));
-        plans.insert(*stream, DecodePlan::compile(&l.registry, ty)?);
+        topics.insert(*stream, writer.add_topic(lib, topic, ty, &meta)?);
     }
-    // Head commands share the body's channel (partial joint sets on one topic).
-    if let Some(c) = channels.get(&Stream::BodyCommand).cloned() {
-        channels.insert(Stream::HeadCommand, c);
-        if let Some(p) = plans.get(&Stream::BodyCommand).cloned() {
-            plans.insert(Stream::HeadCommand, p);
-        }
+    // Head commands share the body's topic (partial joint sets on one topic).
+    if let Some(&body) = topics.get(&Stream::BodyCommand) {
+        topics.insert(Stream::HeadCommand, body);
     }
-    Ok((channels, plans))
+    Ok(topics)
 }
 
-/// Encodes and writes every event, numbering each channel's messages; returns the count per
-/// topic.
+/// Builds and writes every event's message.
 fn write_events(
-    writer: &mut FixtureWriter,
+    writer: &mut BagWriter,
     args: &Fixture,
     events: &[Event],
-    channels: &Channels,
-    plans: &Plans,
-) -> Result<BTreeMap<String, u64>, FixtureError> {
+    topics: &Topics,
+) -> Result<(), FixtureError> {
     let motion = Motion::with_phases(args.seed, args.walk_s, args.stand_s)
         .with_task(args.task)
         .with_up_share(args.gesture_up)
         .with_draws(args.task_seed);
-    let mut counts = BTreeMap::new();
-    let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
     let mut frame = Vec::new();
-    let mut payload_buf = Vec::new();
+    let mut jpeg = Vec::new();
     for e in events {
-        let (channel_id, topic) = &channels[&e.stream];
-        let plan = &plans[&e.stream];
-        let payload = encode_event(args, &motion, plan, e, &mut frame, &mut payload_buf)?;
-        let seq = sequence.entry(*channel_id).or_insert(0);
-        *seq += 1;
-        writer.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: *channel_id,
-                sequence: *seq,
-                log_time: e.log_ns,
-                publish_time: e.publish_ns,
-            },
-            &payload,
-        )?;
-        *counts.entry(topic.clone()).or_insert(0) += 1;
+        let value = event_message(args, &motion, e, &mut frame, &mut jpeg)?;
+        writer.write(topics[&e.stream], e.log_ns, e.publish_ns, &value)?;
     }
-    Ok(counts)
-}
-
-/// Finishes the mcap, syncs it, truncates it if asked (a crashed recorder) and renames it
-/// to the output path.
-fn finish_file(
-    mut writer: FixtureWriter,
-    args: &Fixture,
-    tmp: &std::path::Path,
-) -> Result<(), FixtureError> {
-    writer.finish()?;
-    let inner = writer.into_inner();
-    let file = inner.into_inner().map_err(|e| e.into_error())?;
-    file.sync_all()?;
-    if let Some(len) = args.truncate {
-        file.set_len(len.min(file.metadata()?.len()))?;
-    }
-    drop(file);
-    std::fs::rename(tmp, &args.output)?;
     Ok(())
 }
 
@@ -547,15 +497,14 @@ fn transform<'a>(stamp: u64, parent: &'a str, child: &'a str, z: f64, q: [f64; 4
 }
 
 /// The CDR payload of one event.
-fn encode_event(
+fn event_message<'a>(
     args: &Fixture,
     motion: &Motion,
-    plan: &DecodePlan,
     e: &Event,
-    frame: &mut Vec<u8>,
-    jpeg: &mut Vec<u8>,
-) -> Result<Vec<u8>, FixtureError> {
-    let value = match e.stream {
+    frame: &'a mut Vec<u8>,
+    jpeg: &'a mut Vec<u8>,
+) -> Result<Value<'a>, FixtureError> {
+    Ok(match e.stream {
         Stream::TfStatic => tf_static_message(e),
         Stream::JointStates => joint_state_message(motion, e),
         Stream::Imu => imu_message(motion, e),
@@ -563,8 +512,7 @@ fn encode_event(
         Stream::Tf => tf_message(motion, e),
         Stream::Camera => camera_message(args, motion, e, frame, jpeg)?,
         Stream::GameState => game_state_message(e),
-    };
-    Ok(plan.encode(&value)?)
+    })
 }
 
 /// `/tf_static`: where the IMU and the camera sit.
@@ -593,13 +541,16 @@ fn tf_static_message(e: &Event) -> Value<'static> {
 /// `/joint_states`: every joint's position.
 fn joint_state_message(motion: &Motion, e: &Event) -> Value<'static> {
     let t = e.t;
-    let all: Vec<usize> = (0..JOINTS).collect();
+    let all: Vec<usize> = (0..JOINT_COUNT).collect();
     Value::Struct(vec![
         ("header", header(e.stamp_ns, "")),
         ("name", joint_names(all.iter().copied())),
-        ("position", floats((0..JOINTS).map(|j| motion.state(j, t)))),
-        ("velocity", floats((0..JOINTS).map(|_| 0.0))),
-        ("effort", floats((0..JOINTS).map(|_| 0.0))),
+        (
+            "position",
+            floats((0..JOINT_COUNT).map(|j| motion.state(j, t))),
+        ),
+        ("velocity", floats((0..JOINT_COUNT).map(|_| 0.0))),
+        ("effort", floats((0..JOINT_COUNT).map(|_| 0.0))),
     ])
 }
 
@@ -623,11 +574,13 @@ fn imu_message(motion: &Motion, e: &Event) -> Value<'static> {
 fn command_message(args: &Fixture, motion: &Motion, e: &Event) -> Value<'static> {
     let t = e.t;
     let joints: Vec<usize> = if args.full_commands {
-        (0..JOINTS).collect()
+        (0..JOINT_COUNT).collect()
     } else if e.stream == Stream::HeadCommand {
         HEAD_JOINTS.to_vec()
     } else {
-        (0..JOINTS).filter(|j| !HEAD_JOINTS.contains(j)).collect()
+        (0..JOINT_COUNT)
+            .filter(|j| !HEAD_JOINTS.contains(j))
+            .collect()
     };
     let minus_one = || floats(joints.iter().map(|_| -1.0));
     Value::Struct(vec![

@@ -1,7 +1,7 @@
 //! The synthetic robot: smooth, deterministic joint, command and torso signals with
 //! alternating walking and standing phases, so tests know the truth at any instant.
 
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
 
 /// Default seconds of walking, then of standing still, repeated.
@@ -52,9 +52,9 @@ pub struct Motion {
     /// Draws each cue's side and each gesture's direction (a hash of it and the cycle's
     /// number), apart from the seed that shapes the robot.
     draws: u64,
-    base: [f64; JOINTS],
-    amplitude: [f64; JOINTS],
-    phase: [f64; JOINTS],
+    base: [f64; JOINT_COUNT],
+    amplitude: [f64; JOINT_COUNT],
+    phase: [f64; JOINT_COUNT],
 }
 
 impl std::str::FromStr for Task {
@@ -83,11 +83,11 @@ impl Motion {
             task: Task::Walk,
             up_share: 0.5,
             draws: seed,
-            base: [0.0; JOINTS],
-            amplitude: [0.0; JOINTS],
-            phase: [0.0; JOINTS],
+            base: [0.0; JOINT_COUNT],
+            amplitude: [0.0; JOINT_COUNT],
+            phase: [0.0; JOINT_COUNT],
         };
-        for j in 0..JOINTS {
+        for j in 0..JOINT_COUNT {
             m.base[j] = rng.uniform(-0.6, 0.6);
             m.amplitude[j] = rng.uniform(0.05, 0.4);
             m.phase[j] = rng.uniform(0.0, std::f64::consts::TAU);

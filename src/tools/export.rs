@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::encode_jpeg;
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::recording::GameState;
 use crate::store::Dataset;
 use crate::store::Format;
@@ -110,13 +110,13 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
         let tk = &rec.ticks;
         let js = Value::Struct(vec![
             ("header", header(t, "")),
-            ("name", joint_names(0..JOINTS)),
+            ("name", joint_names(0..JOINT_COUNT)),
             ("position", floats(tk.joint_state[i])),
         ]);
         w.write(joint_states, t, t, &js)?;
         let cmd = Value::Struct(vec![
             ("header", header(t, "")),
-            ("joint_names", joint_names(0..JOINTS)),
+            ("joint_names", joint_names(0..JOINT_COUNT)),
             ("positions", floats(tk.joint_command[i])),
         ]);
         w.write(commands, t, t, &cmd)?;

@@ -3,7 +3,7 @@
 use std::fmt::Write;
 
 use super::stats::{Stats, Table};
-use crate::joints::{CANONICAL_JOINTS, JOINTS};
+use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::store::Dataset;
 
 const COLORS: [&str; 4] = ["#2ca02c", "#1f77b4", "#d62728", "#7f7f7f"];
@@ -42,7 +42,7 @@ fn bars(title: &str, rows: &[(String, f64)], unit: &str, color: &str) -> String 
 
 fn histograms(ds: &Dataset) -> String {
     let mut s = String::from("<figure><figcaption>Joint angle distributions (joint states, radians)</figcaption><div class=\"grid\">");
-    for j in 0..JOINTS {
+    for j in 0..JOINT_COUNT {
         let values: Vec<f64> = ds
             .recordings()
             .iter()

@@ -2,7 +2,7 @@
 //! per joint the history of states (blue) and commands (orange) with the target (red) after
 //! the "now" line.
 
-use crate::joints::JOINTS;
+use crate::joints::JOINT_COUNT;
 use crate::window::{Window, WindowSpec};
 
 const THUMB: u32 = 112;
@@ -40,7 +40,7 @@ fn line(img: &mut image::RgbImage, (x0, y0): (i64, i64), (x1, y1): (i64, i64), c
 /// Renders `w` (taken under `spec`) as an RGB picture.
 pub fn window_picture(w: &Window, spec: &WindowSpec) -> image::RgbImage {
     let k = spec.image_history as u32;
-    let rows = (JOINTS as u32).div_ceil(COLS);
+    let rows = (JOINT_COUNT as u32).div_ceil(COLS);
     let width = (k * THUMB).max(COLS * PLOT_W);
     let height = THUMB + 8 + rows * (PLOT_H + 6);
     let mut img = image::RgbImage::from_pixel(width, height, image::Rgb([255, 255, 255]));
@@ -62,13 +62,16 @@ pub fn window_picture(w: &Window, spec: &WindowSpec) -> image::RgbImage {
     }
     let (h, f) = (spec.history, spec.target);
     let steps = (h + f) as f64;
-    for j in 0..JOINTS {
+    for j in 0..JOINT_COUNT {
         let (ox, oy) = (
             (j as u32 % COLS) * PLOT_W,
             THUMB + 8 + (j as u32 / COLS) * (PLOT_H + 6),
         );
-        let series =
-            |v: &[f32], len: usize| (0..len).map(|t| v[t * JOINTS + j]).collect::<Vec<f32>>();
+        let series = |v: &[f32], len: usize| {
+            (0..len)
+                .map(|t| v[t * JOINT_COUNT + j])
+                .collect::<Vec<f32>>()
+        };
         let states = series(&w.joint_state, h);
         let cmds = series(&w.joint_command_history, h);
         let target = series(&w.target, f);

@@ -342,10 +342,7 @@ impl fmt::Display for WindowFigures {
 }
 
 /// Random windows served from `path`, without and with images, on one thread and on all.
-pub fn windows(
-    path: &Path,
-    count: usize,
-) -> Result<WindowFigures, soccerdata::window::WindowError> {
+pub fn windows(path: &Path, count: usize) -> anyhow::Result<WindowFigures> {
     use rayon::prelude::*;
     use soccerdata::window::{WindowSpec, Windows};
     let ds = std::sync::Arc::new(soccerdata::store::Dataset::open(path)?);
@@ -355,10 +352,7 @@ pub fn windows(
         .map(|r| r.ticks.len() as f64 / soccerdata::recording::TICK_HZ / 60.0)
         .sum();
     let all = rayon::current_num_threads();
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| soccerdata::window::WindowError::Invalid(e.to_string()))?;
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let mut runs = Vec::new();
     let mut total = 0;
     for images in [false, true] {

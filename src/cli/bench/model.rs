@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use burn::optim::{AdamWConfig, GradientsParams};
 
-use soccerdata::joints::JOINTS;
+use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::diffusion_loss;
 use soccerdata::model::Config;
 use soccerdata::model::ModelError;
@@ -214,7 +214,7 @@ pub fn infer(
     let mut rng = SplitMix(5);
     let mut dec: Vec<f64> = (0..repeats.max(1))
         .map(|_| {
-            let noise = soccerdata::model::gaussian(&mut rng, [1, m.target, JOINTS], &device);
+            let noise = soccerdata::model::gaussian(&mut rng, [1, m.target, JOINT_COUNT], &device);
             timed(|| {
                 let out = soccerdata::model::one_step(
                     &trained.net,
