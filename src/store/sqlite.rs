@@ -455,7 +455,7 @@ pub fn list(conn: &Connection, path: &Path) -> Result<Vec<StoredRecording>, Stor
             )
             .map_err(serr(path))?;
         let rows = st
-            .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
+            .query_map([], |r| <(i64, String)>::try_from(r))
             .map_err(serr(path))?;
         for row in rows {
             let (id, json) = row.map_err(serr(path))?;
@@ -476,15 +476,15 @@ pub fn list(conn: &Connection, path: &Path) -> Result<Vec<StoredRecording>, Stor
         .map_err(serr(path))?;
     let rows = st
         .query_map([], |r| {
-            Ok((
-                r.get::<_, i64>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, String>(2)?,
-                r.get::<_, String>(3)?,
-                r.get::<_, Option<String>>(4)?,
-                r.get::<_, Option<String>>(5)?,
-                r.get::<_, Option<String>>(6)?,
-            ))
+            <(
+                i64,
+                String,
+                String,
+                String,
+                Option<String>,
+                Option<String>,
+                Option<String>,
+            )>::try_from(r)
         })
         .map_err(serr(path))?;
     for row in rows {
