@@ -50,9 +50,10 @@
 //!
 //! - **Data model**, shared by all: [`joints`] (the canonical 20 joints), [`recording`]
 //!   ([`Recording`](recording::Recording), its 50 Hz [`Ticks`](recording::Ticks), the grid
-//!   rates), [`frame`] (camera frames: decode, resize, JPEG, [`FrameEncoding`](frame::FrameEncoding)),
-//!   [`orientation`] (quaternions to roll and pitch), [`resample`] (grids and the causal
-//!   hold), [`still`] (the standing-still rule), [`rng`], [`names`].
+//!   rates, the import's [`Anomalies`](recording::Anomalies)), [`frame`] (camera frames:
+//!   decode, resize, JPEG, [`FrameEncoding`](frame::FrameEncoding)), [`still`] (the
+//!   standing-still rule), [`rng`], [`names`]. Inside the crate: `orientation` (quaternions
+//!   to roll and pitch) and `resample` (grids and the causal hold).
 //! - [`bag`]: [`Bag::open`](bag::Bag::open) and [`Bag::read`](bag::Bag::read) for MCAP,
 //!   `.db3` and rosbag2 directories; [`Projection`](bag::Projection)s for the fields an
 //!   import needs; [`BagWriter`](bag::BagWriter) for ROS 2 MCAP output.
@@ -87,9 +88,9 @@ pub mod import;
 pub mod joints;
 pub mod model;
 pub mod names;
-pub mod orientation;
+mod orientation;
 pub mod recording;
-pub mod resample;
+mod resample;
 pub mod rng;
 mod sqlite_file;
 pub mod still;

@@ -11,7 +11,7 @@ pub struct UnknownName {
 }
 
 /// The value named `given` in `table`.
-pub fn parse<T: Copy>(
+pub(crate) fn parse<T: Copy>(
     what: &'static str,
     table: &[(&'static str, T)],
     given: &str,
@@ -26,3 +26,17 @@ pub fn parse<T: Copy>(
             known: table.iter().map(|(name, _)| *name).collect(),
         })
 }
+
+/// `FromStr` for a small enum from its table of names: `named!(Format, "format",
+/// "parquet" => Format::Parquet, "sqlite" => Format::Sqlite)`.
+macro_rules! named {
+    ($ty:ty, $what:literal, $($name:literal => $value:expr),+ $(,)?) => {
+        impl std::str::FromStr for $ty {
+            type Err = $crate::names::UnknownName;
+            fn from_str(s: &str) -> Result<Self, Self::Err> {
+                $crate::names::parse($what, &[$(($name, $value)),+], s)
+            }
+        }
+    };
+}
+pub(crate) use named;

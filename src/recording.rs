@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::joints::JOINT_COUNT;
-use crate::resample::Anomalies;
+pub use crate::resample::Anomalies;
 
 /// The grid of joints, commands and IMU (DESIGN §3): one tick every 20 ms.
 pub const TICK_HZ: f64 = 50.0;

@@ -38,27 +38,21 @@ pub enum OrientationRep {
     FiveD,
 }
 
-impl std::str::FromStr for Padding {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let table = [("zeros", Padding::Zeros), ("edge", Padding::Edge)];
-        crate::names::parse("padding", &table, s)
-    }
-}
+crate::names::named!(
+    Padding,
+    "padding",
+    "zeros" => Padding::Zeros,
+    "edge" => Padding::Edge,
+);
 
-impl std::str::FromStr for OrientationRep {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        use OrientationRep::*;
-        let table = [
-            ("quaternion", Quaternion),
-            ("axis-angle", AxisAngle),
-            ("roll-pitch", RollPitch),
-            ("five-d", FiveD),
-        ];
-        crate::names::parse("orientation", &table, s)
-    }
-}
+crate::names::named!(
+    OrientationRep,
+    "orientation",
+    "quaternion" => OrientationRep::Quaternion,
+    "axis-angle" => OrientationRep::AxisAngle,
+    "roll-pitch" => OrientationRep::RollPitch,
+    "five-d" => OrientationRep::FiveD,
+);
 
 impl OrientationRep {
     pub fn dims(self) -> usize {
@@ -606,5 +600,21 @@ impl Batch {
             b.positions.push((w.recording, w.tick));
         }
         b
+    }
+}
+
+#[cfg(test)]
+mod name_tests {
+    #[test]
+    fn an_unknown_name_lists_the_known_ones() {
+        let e = "sqlit".parse::<crate::store::Format>().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown format `sqlit` (one of: parquet, sqlite)"
+        );
+        assert_eq!(
+            "axis-angle".parse::<crate::window::OrientationRep>().ok(),
+            Some(crate::window::OrientationRep::AxisAngle)
+        );
     }
 }

@@ -16,7 +16,7 @@ use burn::tensor::Tensor;
 use super::checkpoint::{LossPoint, Trained};
 use super::sample::{ddim_from_latents, mse, one_step};
 use super::schedule::NoiseSchedule;
-use super::train::{fixed_batches, gaussian, learning_rate, smooth, stored_split};
+use super::train::{finite, fixed_batches, gaussian, learning_rate, smooth, stored_split};
 use super::{curve, ModelError};
 use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
@@ -126,14 +126,7 @@ pub fn distill(
             let latents = latents.map(|l| l.autodiff());
             let pred = one_step(&student, &schedule, latents.as_ref(), noise.autodiff());
             let loss = (pred - target.autodiff()).powi_scalar(2).mean();
-            let value = loss.clone().into_scalar::<f32>() as f64;
-            if !value.is_finite() {
-                return Err(ModelError::Diverged {
-                    what: "distillation",
-                    value,
-                    step,
-                });
-            }
+            let value = finite(&loss, "distillation", step)?;
             let grads = GradientsParams::from_grads(loss.backward(), &student);
             let lr = learning_rate(tc.lr, tc.warmup_steps.min(total / 10), total, step);
             student = optim.step(lr, student, grads);

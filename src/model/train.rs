@@ -132,6 +132,16 @@ pub fn gaussian(rng: &mut SplitMix, shape: [usize; 3], device: &Device) -> Tenso
     tensor3(v, shape, device)
 }
 
+/// The loss as a number, or [`ModelError::Diverged`] when it is not finite.
+pub(super) fn finite(loss: &Tensor<1>, what: &'static str, step: usize) -> Result<f64, ModelError> {
+    let value = loss.clone().into_scalar::<f32>() as f64;
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ModelError::Diverged { what, value, step })
+    }
+}
+
 /// The denoising loss of one batch: the network's output against what it predicts (the
 /// noise, or the clean trajectory), per sample weighted by the schedule's [`Weighting`].
 pub fn diffusion_loss(
@@ -661,14 +671,7 @@ impl<'a> Run<'a> {
             &mut rng,
             &self.device,
         );
-        let value = loss.clone().into_scalar::<f32>() as f64;
-        if !value.is_finite() {
-            return Err(ModelError::Diverged {
-                what: "training",
-                value,
-                step,
-            });
-        }
+        let value = finite(&loss, "training", step)?;
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         let lr = learning_rate(tc.lr, tc.warmup_steps, self.total, step);
         let net = self.optim.step(lr, net, grads);

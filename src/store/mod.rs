@@ -64,13 +64,12 @@ pub enum Format {
     Sqlite,
 }
 
-impl std::str::FromStr for Format {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let table = [("parquet", Format::Parquet), ("sqlite", Format::Sqlite)];
-        crate::names::parse("format", &table, s)
-    }
-}
+crate::names::named!(
+    Format,
+    "format",
+    "parquet" => Format::Parquet,
+    "sqlite" => Format::Sqlite,
+);
 
 impl Format {
     /// The backend of an existing dataset: a directory with a manifest, or an SQLite file.

@@ -50,42 +50,26 @@ pub enum ChunkCompression {
     Lz4,
 }
 
-impl std::str::FromStr for ImageKind {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let table = [
-            ("raw", ImageKind::Raw),
-            ("jpeg", ImageKind::Jpeg),
-            ("none", ImageKind::None),
-        ];
-        crate::names::parse("image kind", &table, s)
-    }
-}
+crate::names::named!(
+    ImageKind,
+    "image kind",
+    "raw" => ImageKind::Raw,
+    "jpeg" => ImageKind::Jpeg,
+    "none" => ImageKind::None,
+);
 
-impl std::str::FromStr for CommandLayout {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let table = [
-            ("2024", CommandLayout::Y2024),
-            ("2025-01", CommandLayout::Y2025),
-            ("2026-04", CommandLayout::Y2026),
-            ("head", CommandLayout::Head),
-        ];
-        crate::names::parse("command layout", &table, s)
-    }
-}
+crate::names::named!(
+    CommandLayout,
+    "command layout",
+    "head" => CommandLayout::Head,
+);
 
-impl std::str::FromStr for ChunkCompression {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let table = [
-            ("none", ChunkCompression::None),
-            ("zstd", ChunkCompression::Zstd),
-            ("lz4", ChunkCompression::Lz4),
-        ];
-        crate::names::parse("chunk compression", &table, s)
-    }
-}
+crate::names::named!(
+    ChunkCompression,
+    "chunk compression",
+    "none" => ChunkCompression::None,
+    "zstd" => ChunkCompression::Zstd,
+);
 
 /// Every knob of a generated bag.
 #[derive(Debug, Clone)]

@@ -57,17 +57,13 @@ pub struct Motion {
     phase: [f64; JOINT_COUNT],
 }
 
-impl std::str::FromStr for Task {
-    type Err = crate::names::UnknownName;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let table = [
-            ("walk", Task::Walk),
-            ("visual-cue", Task::VisualCue),
-            ("gestures", Task::Gestures),
-        ];
-        crate::names::parse("task", &table, s)
-    }
-}
+crate::names::named!(
+    Task,
+    "task",
+    "walk" => Task::Walk,
+    "visual-cue" => Task::VisualCue,
+    "gestures" => Task::Gestures,
+);
 
 impl Motion {
     pub fn new(seed: u64) -> Self {
