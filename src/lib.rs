@@ -7,7 +7,7 @@
 //! use std::sync::Arc;
 //! use soccerdata::bag::{Bag, BagError, Filter, Flow};
 //! use soccerdata::import::{self, ImportOptions, ImportProfile, ImportStatus};
-//! use soccerdata::store::{self, dataset::Dataset, Format};
+//! use soccerdata::store::{self, Dataset, Format};
 //! use soccerdata::window::{WindowSpec, Windows};
 //!
 //! // Read: every joint state of the embedded sample, decoded from the bag's own schema.

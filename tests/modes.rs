@@ -113,6 +113,19 @@ fn shares(trained: &Trained, onsets: &[Window], per_onset: usize) -> Shares {
     }
 }
 
+/// The gesture onsets of the recordings the teacher did not train on.
+fn held_out_onsets(ds: &Path, teacher: &Trained) -> Vec<Window> {
+    let split = soccerdata::model::split(ds, &teacher.config, teacher.state.seed).unwrap();
+    let mut spec = teacher.config.window_spec();
+    spec.stride = 1;
+    let windows = Windows::new(split.windows.dataset_arc(), spec).unwrap();
+    split
+        .validation_set
+        .iter()
+        .flat_map(|&r| onsets(&windows, r))
+        .collect()
+}
+
 fn steps(var: &str, default: usize) -> usize {
     std::env::var(var)
         .ok()
@@ -158,15 +171,7 @@ fn samples_take_each_gesture_as_often_as_the_data_does() {
         let ds = gesture_dataset(&format!("modes-{p}"), p);
         let teacher_dir = ds.with_file_name("teacher");
         let teacher = train(&ds, &teacher_dir);
-        let split = soccerdata::model::split(&ds, &teacher.config, teacher.state.seed).unwrap();
-        let mut spec = teacher.config.window_spec();
-        spec.stride = 1;
-        let windows = Windows::new(split.windows.dataset_arc(), spec).unwrap();
-        let onsets: Vec<Window> = split
-            .validation_set
-            .iter()
-            .flat_map(|&r| onsets(&windows, r))
-            .collect();
+        let onsets = held_out_onsets(&ds, &teacher);
         check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16));
 
         let student_dir = ds.with_file_name("student");
@@ -179,5 +184,44 @@ fn samples_take_each_gesture_as_often_as_the_data_does() {
         eprintln!("{report}");
         let student = Trained::load(&student_dir, &cpu()).unwrap();
         check("student", p, &shares(&student, &onsets, 16));
+    }
+}
+
+/// The sampler's part in the shares, on one teacher: for each `eta:steps` of `MODES_SWEEP`
+/// (default `0:30,1:30,0:200,1:200`), the shares of DDIM with that stochasticity and that
+/// many steps, at `MODES_P` (default 0.5). `MODES_REUSE=1` samples an already trained
+/// teacher again. A measurement, not a check.
+#[test]
+#[ignore = "a measurement for issue 20; run with --ignored --nocapture"]
+fn sampler_sweep() {
+    let p: f64 = std::env::var("MODES_P")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.5);
+    let name = format!("modes-sweep-{p}");
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(&name);
+    let teacher_dir = dir.join("teacher");
+    let reuse = std::env::var("MODES_REUSE").is_ok() && teacher_dir.join("state.json").is_file();
+    let ds = if reuse {
+        dir.join("ds")
+    } else {
+        gesture_dataset(&name, p)
+    };
+    let mut teacher = if reuse {
+        Trained::load(&teacher_dir, &cpu()).unwrap()
+    } else {
+        train(&ds, &teacher_dir)
+    };
+    let onsets = held_out_onsets(&ds, &teacher);
+    let sweep = std::env::var("MODES_SWEEP").unwrap_or_else(|_| "0:30,1:30,0:200,1:200".into());
+    for point in sweep.split(',') {
+        let (eta, steps) = point.split_once(':').unwrap();
+        teacher.config.model.sample_eta = eta.parse().unwrap();
+        teacher.config.model.sample_steps = steps.parse().unwrap();
+        let s = shares(&teacher, &onsets, 16);
+        eprintln!(
+            "eta {eta}, {steps} steps, p(up) {p}: up {:.2}, down {:.2}, between {:.2}; both at {} of {} onsets",
+            s.up, s.down, s.between, s.onsets_with_both, s.onsets
+        );
     }
 }

@@ -46,6 +46,10 @@ pub struct ModelConfig {
     pub diffusion_steps: usize,
     /// DDIM steps when sampling (a distilled model uses one).
     pub sample_steps: usize,
+    /// DDIM's stochasticity: 0 deterministic (the default), 1 the DDPM posterior's noise
+    /// at every step.
+    #[serde(default)]
+    pub sample_eta: f64,
     /// DDIM clips its `x0` estimate to +-this (normalised units: the training range is
     /// [-1, 1]); 0 = off.
     pub clip_sample: f64,
@@ -131,6 +135,7 @@ impl Config {
                 use_game_state: true,
                 diffusion_steps: 1000,
                 sample_steps: 30,
+                sample_eta: 0.0,
                 clip_sample: 1.0,
                 prediction: Prediction::Sample,
                 weighting: Weighting::TruncatedMinSnr,

@@ -216,9 +216,13 @@ impl Engine {
         let latents = net.encode(&inputs);
         let f = self.trained.config.model.target;
         let noise = gaussian(&mut self.rng, [1, f, JOINT_COUNT], &self.device);
-        let x = self
-            .trained
-            .denoise(&self.schedule, latents.as_ref(), noise, self.steps);
+        let x = self.trained.denoise(
+            &self.schedule,
+            latents.as_ref(),
+            noise,
+            self.steps,
+            &mut self.rng,
+        );
         self.trained.radians(x)
     }
 }

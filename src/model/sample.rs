@@ -21,9 +21,22 @@ pub fn ddim_from_latents(
     noise: Tensor<3>,
     steps: usize,
 ) -> Tensor<3> {
+    ddim_eta_from_latents(net, schedule, latents, noise, steps, 0.0, &mut SplitMix(0))
+}
+
+/// DDIM at stochasticity `eta`, its fresh noise drawn from `rng`.
+pub fn ddim_eta_from_latents(
+    net: &SoccerDiffusion,
+    schedule: &NoiseSchedule,
+    latents: Option<&Tensor<3>>,
+    noise: Tensor<3>,
+    steps: usize,
+    eta: f64,
+    rng: &mut SplitMix,
+) -> Tensor<3> {
     let [b, _, _] = noise.dims();
     let ts = schedule.ddim_timesteps(steps);
-    schedule.ddim(noise, &ts, |x, t| {
+    schedule.ddim_eta(noise, &ts, eta, rng, |x, t| {
         let t = vec![t; b];
         schedule.noise_from_output(x.clone(), net.decode(latents, x, &t), &t)
     })
@@ -69,7 +82,8 @@ impl Trained {
             device,
         );
         let latents = self.net.encode(&inputs);
-        let x = self.denoise(&schedule, latents.as_ref(), noise, self.steps_for(steps));
+        let steps = self.steps_for(steps);
+        let x = self.denoise(&schedule, latents.as_ref(), noise, steps, &mut rng);
         self.radians(x)
     }
 
@@ -87,18 +101,21 @@ impl Trained {
     }
 
     /// The model's way from noise to a trajectory: one pass for a student, `steps` DDIM steps
-    /// for a teacher (normalised units).
+    /// at the config's `sample_eta` for a teacher (normalised units; `rng` draws the fresh
+    /// noise of a stochastic DDIM).
     pub fn denoise(
         &self,
         schedule: &NoiseSchedule,
         latents: Option<&Tensor<3>>,
         noise: Tensor<3>,
         steps: usize,
+        rng: &mut SplitMix,
     ) -> Tensor<3> {
         if self.state.distilled {
             one_step(&self.net, schedule, latents, noise)
         } else {
-            ddim_from_latents(&self.net, schedule, latents, noise, steps)
+            let eta = self.config.model.sample_eta;
+            ddim_eta_from_latents(&self.net, schedule, latents, noise, steps, eta, rng)
         }
     }
 

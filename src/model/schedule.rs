@@ -4,6 +4,9 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 
+use super::train::gaussian;
+use crate::rng::SplitMix;
+
 /// `alpha_bar` of the squared-cosine schedule (Nichol & Dhariwal), as in diffusers.
 #[derive(Debug, Clone)]
 pub struct NoiseSchedule {
@@ -172,25 +175,61 @@ impl NoiseSchedule {
     /// `eps(x, t)` predicts the noise.
     pub fn ddim(
         &self,
+        x: Tensor<3>,
+        timesteps: &[usize],
+        eps: impl FnMut(Tensor<3>, usize) -> Tensor<3>,
+    ) -> Tensor<3> {
+        self.ddim_eta(x, timesteps, 0.0, &mut SplitMix(0), eps)
+    }
+
+    /// DDIM with stochasticity `eta` (Song et al. 2021, eq. 16): 0 is the deterministic
+    /// sampler, 1 the DDPM posterior's variance at each step; the fresh noise comes from
+    /// `rng`.
+    pub fn ddim_eta(
+        &self,
         mut x: Tensor<3>,
         timesteps: &[usize],
+        eta: f64,
+        rng: &mut SplitMix,
         mut eps: impl FnMut(Tensor<3>, usize) -> Tensor<3>,
     ) -> Tensor<3> {
         for (k, &t) in timesteps.iter().enumerate() {
             let prev = timesteps.get(k + 1).copied();
             let e = eps(x.clone(), t);
-            x = self.ddim_step(x, e, t, prev);
+            let sigma = self.ddim_sigma(t, prev, eta);
+            let fresh = (sigma > 0.0).then(|| gaussian(rng, x.dims(), &x.device()));
+            x = self.ddim_step_with(x, e, t, prev, sigma, fresh);
         }
         x
     }
 
-    /// One DDIM update from step `t` to step `prev` (`None` = the clean sample).
+    /// The standard deviation of the fresh noise of a DDIM step at stochasticity `eta`.
+    fn ddim_sigma(&self, t: usize, prev: Option<usize>, eta: f64) -> f64 {
+        let (ab, ab_prev) = (self.alpha_bar(Some(t)), self.alpha_bar(prev));
+        eta * ((1.0 - ab_prev) / (1.0 - ab)).sqrt() * (1.0 - ab / ab_prev).max(0.0).sqrt()
+    }
+
+    /// One deterministic DDIM update from step `t` to step `prev` (`None` = the clean sample).
     pub fn ddim_step(
         &self,
         x: Tensor<3>,
         eps: Tensor<3>,
         t: usize,
         prev: Option<usize>,
+    ) -> Tensor<3> {
+        self.ddim_step_with(x, eps, t, prev, 0.0, None)
+    }
+
+    /// A DDIM update that adds `sigma * fresh` and takes that much variance off the
+    /// direction towards `x_t`.
+    fn ddim_step_with(
+        &self,
+        x: Tensor<3>,
+        eps: Tensor<3>,
+        t: usize,
+        prev: Option<usize>,
+        sigma: f64,
+        fresh: Option<Tensor<3>>,
     ) -> Tensor<3> {
         let ab = self.alpha_bar(Some(t));
         let ab_prev = self.alpha_bar(prev);
@@ -201,7 +240,12 @@ impl NoiseSchedule {
             x0 = x0.clamp(-c, c);
             eps = (x - x0.clone().mul_scalar(ab.sqrt())).div_scalar((1.0 - ab).sqrt());
         }
-        x0.mul_scalar(ab_prev.sqrt()) + eps.mul_scalar((1.0 - ab_prev).sqrt())
+        let direction = (1.0 - ab_prev - sigma * sigma).max(0.0).sqrt();
+        let out = x0.mul_scalar(ab_prev.sqrt()) + eps.mul_scalar(direction);
+        match fresh {
+            Some(z) => out + z.mul_scalar(sigma),
+            None => out,
+        }
     }
 }
 
@@ -269,6 +313,25 @@ mod tests {
 
     /// One step from 957 to 924 for a fixed model output, against values computed by hand
     /// (in Python, from the closed-form alpha-bar): with and without the `x0` clip.
+    /// At eta 1 a one-step DDIM update adds the DDPM posterior's variance,
+    /// `beta_t (1 - ab_{t-1}) / (1 - ab_t)`; at eta 0 none.
+    #[test]
+    fn ddim_at_eta_one_has_the_ddpm_posterior_variance() {
+        let s = NoiseSchedule::squared_cosine(1000);
+        for t in [1usize, 10, 500, 999] {
+            let (ab, ab_prev) = (s.alphas_cumprod[t], s.alphas_cumprod[t - 1]);
+            let posterior = s.beta(t) * (1.0 - ab_prev) / (1.0 - ab);
+            let sigma = s.ddim_sigma(t, Some(t - 1), 1.0);
+            assert!(
+                (sigma * sigma - posterior).abs() <= 1e-9 * posterior.max(1e-12),
+                "t {t}"
+            );
+            assert_eq!(s.ddim_sigma(t, Some(t - 1), 0.0), 0.0);
+        }
+        // The last step lands on the clean sample: nothing is added there.
+        assert_eq!(s.ddim_sigma(3, None, 1.0), 0.0);
+    }
+
     #[test]
     fn one_ddim_step_matches_hand_computed_values() {
         let d = crate::model::cpu();

@@ -480,7 +480,7 @@ fn transform<'a>(stamp: u64, parent: &'a str, child: &'a str, z: f64, q: [f64; 4
     ])
 }
 
-/// The CDR payload of one event.
+/// The message of one event, as a value of its type.
 fn event_message<'a>(
     args: &Fixture,
     motion: &Motion,
