@@ -18,11 +18,11 @@ use soccerdata::window::{Window, Windows};
 /// Arm joints (shoulders and elbows), where the gestures happen.
 const ARMS: std::ops::Range<usize> = soccerdata::synth::ARM_JOINTS;
 
-/// Four 60 s recordings of one robot gesturing up with probability `p`, each with its own
-/// draws of the gestures (one held out).
+/// `MODES_RECORDINGS` (default eight) 60 s recordings of one robot gesturing up with
+/// probability `p`, each with its own draws of the gestures (a quarter held out).
 fn gesture_dataset(name: &str, p: f64) -> PathBuf {
     let dir = scratch(name);
-    let bags: Vec<Fixture> = (1..=4u64)
+    let bags: Vec<Fixture> = (1..=steps("MODES_RECORDINGS", 8) as u64)
         .map(|k| {
             let mut args = Fixture::new(dir.join(format!("gestures{k}.mcap")));
             args.duration = 60.0;
@@ -78,12 +78,15 @@ struct Shares {
     between: f64,
     onsets: usize,
     onsets_with_both: usize,
+    /// Each sample's arm offset over its onset's recorded one (1 = the recorded gesture).
+    ratios: Vec<f32>,
 }
 
 fn shares(trained: &Trained, onsets: &[Window], per_onset: usize) -> Shares {
     let f = trained.config.model.target;
     let h = trained.config.model.history;
     let (mut up, mut down, mut between, mut both) = (0usize, 0usize, 0usize, 0usize);
+    let mut ratios = Vec::new();
     for (i, w) in onsets.iter().enumerate() {
         let last = &w.joint_command_history[(h - 1) * JOINT_COUNT..h * JOINT_COUNT];
         let scale = arm_offset(last, &w.target).abs();
@@ -91,6 +94,7 @@ fn shares(trained: &Trained, onsets: &[Window], per_onset: usize) -> Shares {
         let (mut u, mut d) = (0usize, 0usize);
         for s in samples.chunks(f * JOINT_COUNT) {
             let o = arm_offset(last, s);
+            ratios.push(o / scale);
             if o > scale / 2.0 {
                 u += 1;
             } else if o < -scale / 2.0 {
@@ -110,6 +114,7 @@ fn shares(trained: &Trained, onsets: &[Window], per_onset: usize) -> Shares {
         between: between as f64 / n,
         onsets: onsets.len(),
         onsets_with_both: both,
+        ratios,
     }
 }
 
@@ -136,10 +141,14 @@ fn steps(var: &str, default: usize) -> usize {
 fn train(ds: &Path, out: &Path) -> Trained {
     let config = match std::env::var("MODES_CONFIG") {
         Ok(j) => Config::from_json(&j).unwrap(),
-        Err(_) => Config::tiny(),
+        Err(_) => {
+            let mut c = Config::tiny();
+            c.train.ema = Some(0.999);
+            c
+        }
     };
     let opts = TrainOptions {
-        max_steps: Some(steps("MODES_STEPS", 3000)),
+        max_steps: Some(steps("MODES_STEPS", 8000)),
         seed: 1,
         ..Default::default()
     };
@@ -148,31 +157,40 @@ fn train(ds: &Path, out: &Path) -> Trained {
     Trained::load(out, &cpu()).unwrap()
 }
 
-fn check(name: &str, p: f64, s: &Shares) {
+/// Prints the shares and says what is off, if anything.
+fn check(name: &str, p: f64, s: &Shares) -> Option<String> {
     eprintln!(
         "{name}, p(up) {p}: up {:.2}, down {:.2}, between {:.2}; both gestures at {} of {} onsets",
         s.up, s.down, s.between, s.onsets_with_both, s.onsets
     );
-    assert!(s.onsets >= 20, "{name}: {s:?}");
-    assert!((s.up - p).abs() <= 0.10, "{name}: {s:?}");
-    assert!(((s.down) - (1.0 - p)).abs() <= 0.10, "{name}: {s:?}");
-    assert!(s.between <= 0.10, "{name}: {s:?}");
-    assert!(s.onsets_with_both >= 1, "{name}: {s:?}");
+    let ok = s.onsets >= 20
+        && (s.up - p).abs() <= 0.10
+        && (s.down - (1.0 - p)).abs() <= 0.10
+        && s.between <= 0.10
+        && s.onsets_with_both >= 1;
+    (!ok).then(|| {
+        format!(
+            "{name} at p {p}: up {:.2}, down {:.2}, between {:.2}, both at {} of {} onsets",
+            s.up, s.down, s.between, s.onsets_with_both, s.onsets
+        )
+    })
 }
 
-/// Fails today (issue 20): at p = 0.5 after 3000 steps of `tiny`, x0 prediction with
-/// truncated min-SNR samples up 27%, down 27%, between 46%; plain x0 1/64/35; the paper's
-/// epsilon 26/20/54. About five minutes a run on two cores; `MODES_STEPS`,
+/// The teachers pass, the students do not yet (issue 20). Six training recordings, 8000
+/// steps, EMA 0.999: DDIM-30 samples up/down/between 0.50/0.50/0.00 at p = 0.5 and
+/// 0.73/0.27/0.00 at p = 0.8; the one-step students (1000 distillation steps) 0.30/0.51/0.19
+/// and 0.64/0.17/0.19. About 40 minutes on two cores; `MODES_RECORDINGS`, `MODES_STEPS`,
 /// `MODES_DISTILL_STEPS` and `MODES_CONFIG` (a config's JSON) set what it trains.
 #[test]
-#[ignore = "mode shares are off (issue 20); run with --ignored to measure them"]
+#[ignore = "40 minutes, and the students' shares are off (issue 20); run with --ignored"]
 fn samples_take_each_gesture_as_often_as_the_data_does() {
+    let mut failures = Vec::new();
     for p in [0.5, 0.8] {
         let ds = gesture_dataset(&format!("modes-{p}"), p);
         let teacher_dir = ds.with_file_name("teacher");
         let teacher = train(&ds, &teacher_dir);
         let onsets = held_out_onsets(&ds, &teacher);
-        check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16));
+        failures.extend(check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16)));
 
         let student_dir = ds.with_file_name("student");
         let opts = soccerdata::model::DistillOptions {
@@ -183,14 +201,16 @@ fn samples_take_each_gesture_as_often_as_the_data_does() {
         let report = soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
         eprintln!("{report}");
         let student = Trained::load(&student_dir, &cpu()).unwrap();
-        check("student", p, &shares(&student, &onsets, 16));
+        failures.extend(check("student", p, &shares(&student, &onsets, 16)));
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 /// The sampler's part in the shares, on one teacher: for each `eta:steps` of `MODES_SWEEP`
 /// (default `0:30,1:30,0:200,1:200`), the shares of DDIM with that stochasticity and that
 /// many steps, at `MODES_P` (default 0.5). `MODES_REUSE=1` samples an already trained
-/// teacher again. A measurement, not a check.
+/// teacher again; `MODES_DISTILL=N` also distills it for N steps and measures the student.
+/// A measurement, not a check.
 #[test]
 #[ignore = "a measurement for issue 20; run with --ignored --nocapture"]
 fn sampler_sweep() {
@@ -222,6 +242,53 @@ fn sampler_sweep() {
         eprintln!(
             "eta {eta}, {steps} steps, p(up) {p}: up {:.2}, down {:.2}, between {:.2}; both at {} of {} onsets",
             s.up, s.down, s.between, s.onsets_with_both, s.onsets
+        );
+        describe(&teacher, &onsets, &s);
+    }
+    if let Ok(n) = std::env::var("MODES_DISTILL") {
+        let student_dir = dir.join(format!("student-{n}"));
+        let opts = soccerdata::model::DistillOptions {
+            max_steps: Some(n.parse().unwrap()),
+            seed: 3,
+            ..Default::default()
+        };
+        let report = soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
+        eprintln!("{report}");
+        let student = Trained::load(&student_dir, &cpu()).unwrap();
+        let s = shares(&student, &onsets, 16);
+        eprintln!(
+            "student of {n} steps, p(up) {p}: up {:.2}, down {:.2}, between {:.2}; both at {} of {} onsets",
+            s.up, s.down, s.between, s.onsets_with_both, s.onsets
+        );
+        describe(&student, &onsets, &s);
+    }
+}
+
+/// Where the samples land, and the shares after an up and after a down gesture.
+fn describe(model: &Trained, onsets: &[Window], s: &Shares) {
+    // Where the samples land, in quarters of the recorded gesture (-1 down, +1 up).
+    let mut bins = [0usize; 13];
+    for r in &s.ratios {
+        bins[((r * 4.0).round() + 6.0).clamp(0.0, 12.0) as usize] += 1;
+    }
+    eprintln!("  offset / recorded, -1.5 .. 1.5 by 0.25: {bins:?}");
+    // The shares after an up and after a down gesture: a model that learned a rule
+    // from the few gestures it saw differs here (the draws are independent).
+    let h = model.config.model.history;
+    for (label, after_up) in [("after up", true), ("after down", false)] {
+        let some: Vec<Window> = onsets
+            .iter()
+            .filter(|w| {
+                let at =
+                    |k: usize| &w.joint_command_history[k * JOINT_COUNT..(k + 1) * JOINT_COUNT];
+                (arm_offset(at(h - 1), at(h / 4)) > 0.0) == after_up
+            })
+            .cloned()
+            .collect();
+        let s = shares(model, &some, 16);
+        eprintln!(
+            "  {label}: up {:.2}, down {:.2}, between {:.2} at {} onsets",
+            s.up, s.down, s.between, s.onsets
         );
     }
 }

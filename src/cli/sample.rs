@@ -25,6 +25,10 @@ pub struct Args {
     /// DDIM steps (default: the model's; a distilled model always uses one).
     #[arg(long)]
     steps: Option<usize>,
+    /// DDIM's stochasticity (default: the model's `sample_eta`, 0 = deterministic; 1 adds
+    /// the DDPM posterior's noise at every step). A distilled model has none.
+    #[arg(long)]
+    eta: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Draw this many samples of the window, each from its own noise, and report how
@@ -42,8 +46,11 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<ExitCode> {
     let device = cpu();
-    let trained = Trained::load(&args.model, &device)
+    let mut trained = Trained::load(&args.model, &device)
         .with_context(|| format!("loading model {}", args.model.display()))?;
+    if let Some(eta) = args.eta {
+        trained.config.model.sample_eta = eta;
+    }
     let ds = Arc::new(super::open_dataset(&args.dataset)?);
     let r = super::find_recording(&ds, &args.recording)?;
     let mut spec = trained.config.window_spec();
