@@ -151,11 +151,6 @@ impl BagWriter {
         Ok(TopicId(self.channels.len() - 1))
     }
 
-    /// The encoder of a topic, for callers that encode into their own buffers.
-    pub fn plan(&self, topic: TopicId) -> &DecodePlan {
-        &self.channels[topic.0].plan
-    }
-
     /// Writes one message given as a value of the topic's type.
     pub fn write(
         &mut self,
@@ -174,7 +169,7 @@ impl BagWriter {
     }
 
     /// Writes one message already CDR-encoded.
-    pub fn write_encoded(
+    fn write_encoded(
         &mut self,
         topic: TopicId,
         log_time: u64,
@@ -192,10 +187,7 @@ impl BagWriter {
         };
         self.mcap
             .write_to_known_channel(&header, data)
-            .map_err(|source| WriteError::Mcap {
-                path: self.path.clone(),
-                source,
-            })
+            .map_err(self.mcap_err())
     }
 
     /// Messages written so far, per topic.

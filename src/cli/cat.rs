@@ -34,7 +34,7 @@ enum BytesArg {
 
 pub fn run(args: Args) -> Result<ExitCode> {
     let path = &args.bag;
-    let bag = super::info::open(path, args.msg_path)?;
+    let bag = super::open_bag(path, args.msg_path)?;
     for t in &args.topic {
         match bag.topic(t) {
             None => anyhow::bail!("{}: no topic {t}", path.display()),

@@ -4,8 +4,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
-use soccerdata::bag::{Bag, OpenOptions};
+use anyhow::Result;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -18,14 +17,8 @@ pub struct Args {
     msg_path: Vec<PathBuf>,
 }
 
-/// Opens a bag with extra message definition directories.
-pub fn open(path: &PathBuf, msg_paths: Vec<PathBuf>) -> Result<Bag> {
-    Bag::open_with(path, &OpenOptions { msg_paths })
-        .with_context(|| format!("opening {}", path.display()))
-}
-
 pub fn run(args: Args) -> Result<ExitCode> {
-    let bag = open(&args.bag, args.msg_path)?;
+    let bag = super::open_bag(&args.bag, args.msg_path)?;
     let (start, end) = bag.time_range().unwrap_or((0, 0));
     let seconds = (end.saturating_sub(start)) as f64 / 1e9;
     let rate = |count: u64| {

@@ -17,11 +17,12 @@ mod stats;
 mod train;
 mod window;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use soccerdata::bag::{Bag, OpenOptions};
 use soccerdata::store::Dataset;
 
 #[derive(Parser)]
@@ -100,6 +101,12 @@ fn report<T: serde::Serialize + std::fmt::Display>(json: bool, r: &T) -> Result<
         println!("{r}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Opens a bag, with extra directories of message definitions.
+fn open_bag(path: &Path, msg_paths: Vec<PathBuf>) -> Result<Bag> {
+    Bag::open_with(path, &OpenOptions { msg_paths })
+        .with_context(|| format!("opening {}", path.display()))
 }
 
 fn open_dataset(path: &Path) -> Result<Dataset> {
