@@ -195,7 +195,7 @@ pub enum WindowError {
     Store(#[from] StoreError),
     #[error("{dataset}: {recording} has no standing-still mask: run `soccerdata filter` first")]
     NoStillMask { dataset: PathBuf, recording: String },
-    #[error("stride and history must be positive")]
+    #[error("stride, history and target must be positive")]
     EmptySpec,
     #[error("no window {index} (of {count})")]
     NoWindow { index: usize, count: usize },
@@ -240,7 +240,8 @@ impl Windows {
         spec: WindowSpec,
         still: Option<&[Vec<bool>]>,
     ) -> Result<Self, WindowError> {
-        if spec.stride == 0 || spec.history == 0 {
+        // A window with no target has no "now" tick either (`tick_time_ns`).
+        if spec.stride == 0 || spec.history == 0 || spec.target == 0 {
             return Err(WindowError::EmptySpec);
         }
         let dims = spec.orientation.dims();

@@ -105,6 +105,15 @@ fn windows_equal_a_brute_force_reference() {
         }
         assert!(w.window(0, n - spec.target + 1).is_err());
     }
+    // No target, no "now": refused up front, not a panic at the last tick.
+    let spec = WindowSpec {
+        target: 0,
+        ..WindowSpec::default()
+    };
+    assert!(matches!(
+        Windows::new(ds.clone(), spec),
+        Err(soccerdata::window::WindowError::EmptySpec)
+    ));
 }
 
 #[test]

@@ -80,7 +80,8 @@ fn table<'a>(recs: impl Iterator<Item = &'a Recording>) -> Table {
     let recs: Vec<&Recording> = recs.collect();
     let mins: Vec<f64> = recs.iter().map(|r| minutes(r)).collect();
     let n = mins.len();
-    let total: f64 = mins.iter().sum();
+    // Not `sum()`: an empty f64 sum is -0.0, which prints as "-0.00".
+    let total = mins.iter().fold(0.0, |a, m| a + m);
     let mean = if n > 0 { total / n as f64 } else { 0.0 };
     let sd = if n > 1 {
         (mins.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
@@ -186,5 +187,15 @@ impl Table {
             "{title}: {} recordings\n  duration [min]   min {:.2}  mean {:.2} ± {:.2}  max {:.2}  total {:.2}\n  samples          image {}  rotation {}  joint state {}  joint command {}  game state {}  total {}\n",
             self.recordings, d.min, d.mean, d.sd, d.max, d.total, s.image, s.rotation, s.joint_state, s.joint_command, s.game_state, s.total
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_empty_dataset_has_no_negative_zeros() {
+        let text = super::table(std::iter::empty()).text("dataset");
+        assert!(text.contains("total 0.00"), "{text}");
+        assert!(!text.contains("-0.00"), "{text}");
     }
 }
