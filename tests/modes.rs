@@ -176,40 +176,69 @@ fn check(name: &str, p: f64, s: &Shares) -> Option<String> {
     })
 }
 
-/// The teachers pass, the students do not yet (issue 20). Six training recordings, 8000
-/// steps, EMA 0.999: DDIM-30 samples up/down/between 0.50/0.50/0.00 at p = 0.5 and
-/// 0.73/0.27/0.00 at p = 0.8; the one-step students (1000 distillation steps) 0.30/0.51/0.19
-/// and 0.64/0.17/0.19. About 40 minutes on two cores; `MODES_RECORDINGS`, `MODES_STEPS`,
-/// `MODES_DISTILL_STEPS` and `MODES_CONFIG` (a config's JSON) set what it trains.
-#[test]
-#[ignore = "40 minutes, and the students' shares are off (issue 20); run with --ignored"]
-fn samples_take_each_gesture_as_often_as_the_data_does() {
+/// Trains a teacher on gestures going up with probability `p`, distills it, and returns
+/// what is off in either's shares. The teacher: six training recordings, 8000 steps, EMA
+/// 0.999 (`tiny` otherwise). The student: 10000 distillation steps (`MODES_DISTILL_STEPS`)
+/// at a peak learning rate of 4e-3 (`MODES_DISTILL_LR`), each teacher result used eight
+/// times; with 1000 steps its one step blurred the teacher's sharp boundary between the
+/// gestures (a fifth of its samples went neither way).
+fn teacher_and_student(p: f64) -> Vec<String> {
     let mut failures = Vec::new();
-    for p in [0.5, 0.8] {
-        let ds = gesture_dataset(&format!("modes-{p}"), p);
-        let teacher_dir = ds.with_file_name("teacher");
-        let teacher = train(&ds, &teacher_dir);
-        let onsets = held_out_onsets(&ds, &teacher);
-        failures.extend(check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16)));
+    let ds = gesture_dataset(&format!("modes-{p}"), p);
+    let teacher_dir = ds.with_file_name("teacher");
+    let teacher = train(&ds, &teacher_dir);
+    let onsets = held_out_onsets(&ds, &teacher);
+    failures.extend(check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16)));
 
-        let student_dir = ds.with_file_name("student");
-        let opts = soccerdata::model::DistillOptions {
-            max_steps: Some(steps("MODES_DISTILL_STEPS", 1000)),
-            seed: 3,
-            ..Default::default()
-        };
-        let report = soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
-        eprintln!("{report}");
-        let student = Trained::load(&student_dir, &cpu()).unwrap();
-        failures.extend(check("student", p, &shares(&student, &onsets, 16)));
+    let student_dir = ds.with_file_name("student");
+    let report = soccerdata::model::distill(
+        &teacher_dir,
+        &ds,
+        &student_dir,
+        &distill_options(steps("MODES_DISTILL_STEPS", 10_000)),
+    )
+    .unwrap();
+    eprintln!("{report}");
+    let student = Trained::load(&student_dir, &cpu()).unwrap();
+    failures.extend(check("student", p, &shares(&student, &onsets, 16)));
+    failures
+}
+
+fn distill_options(max_steps: usize) -> soccerdata::model::DistillOptions {
+    soccerdata::model::DistillOptions {
+        max_steps: Some(max_steps),
+        reuse: steps("MODES_DISTILL_REUSE", 8),
+        lr: Some(
+            std::env::var("MODES_DISTILL_LR")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(4e-3),
+        ),
+        seed: 3,
+        ..Default::default()
     }
+}
+
+/// Each test takes about 20 minutes and one core; the two run side by side.
+#[test]
+#[ignore = "20 minutes on each of two cores; run with --ignored --nocapture"]
+fn even_gestures_sample_half_and_half() {
+    let failures = teacher_and_student(0.5);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+#[ignore = "20 minutes on each of two cores; run with --ignored --nocapture"]
+fn uneven_gestures_sample_four_to_one() {
+    let failures = teacher_and_student(0.8);
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 /// The sampler's part in the shares, on one teacher: for each `eta:steps` of `MODES_SWEEP`
 /// (default `0:30,1:30,0:200,1:200`), the shares of DDIM with that stochasticity and that
 /// many steps, at `MODES_P` (default 0.5). `MODES_REUSE=1` samples an already trained
-/// teacher again; `MODES_DISTILL=N` also distills it for N steps and measures the student.
+/// teacher again; `MODES_DISTILL=N` also distills it for N steps (as the tests do, with
+/// `MODES_DISTILL_REUSE` and `MODES_DISTILL_LR`) and measures the student.
 /// A measurement, not a check.
 #[test]
 #[ignore = "a measurement for issue 20; run with --ignored --nocapture"]
@@ -234,7 +263,7 @@ fn sampler_sweep() {
     };
     let onsets = held_out_onsets(&ds, &teacher);
     let sweep = std::env::var("MODES_SWEEP").unwrap_or_else(|_| "0:30,1:30,0:200,1:200".into());
-    for point in sweep.split(',') {
+    for point in sweep.split(',').filter(|p| !p.is_empty()) {
         let (eta, steps) = point.split_once(':').unwrap();
         teacher.config.model.sample_eta = eta.parse().unwrap();
         teacher.config.model.sample_steps = steps.parse().unwrap();
@@ -247,13 +276,10 @@ fn sampler_sweep() {
     }
     if let Ok(n) = std::env::var("MODES_DISTILL") {
         let student_dir = dir.join(format!("student-{n}"));
-        let opts = soccerdata::model::DistillOptions {
-            max_steps: Some(n.parse().unwrap()),
-            seed: 3,
-            ..Default::default()
-        };
+        let opts = distill_options(n.parse().unwrap());
+        let began = std::time::Instant::now();
         let report = soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
-        eprintln!("{report}");
+        eprintln!("{report}; {:.0} s", began.elapsed().as_secs_f64());
         let student = Trained::load(&student_dir, &cpu()).unwrap();
         let s = shares(&student, &onsets, 16);
         eprintln!(

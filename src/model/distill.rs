@@ -5,6 +5,10 @@
 //! them, and the student maps the same noise, at the last diffusion step, straight to that
 //! result in one decoder pass. The loss is the MSE between the two; the encoders are
 //! frozen and shared, so only the decoder (step token, trajectory in/out, decoder) trains.
+//!
+//! The teacher's 30 decoder passes cost ten times the student's step, so its results are
+//! computed for a pool of batches at a time and each is trained on `reuse` times, in a
+//! fresh order each round (the precomputed pairs of Luhman & Luhman, 2021, bounded in memory).
 
 use std::path::Path;
 use std::time::Instant;
@@ -22,13 +26,40 @@ use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
 use crate::window::{shuffle, Batch};
 
-#[derive(Debug, Clone, Default)]
+/// Distillation steps when none are asked for: what a student needs to keep its teacher's
+/// sharp boundary between two futures (`tests/modes.rs`; at 1000 a fifth of its samples
+/// fell between them). With each teacher result used eight times they take about as long
+/// as 2500 steps with a fresh teacher result each.
+pub const DEFAULT_DISTILL_STEPS: usize = 10_000;
+
+#[derive(Debug, Clone)]
 pub struct DistillOptions {
+    /// Default [`DEFAULT_DISTILL_STEPS`].
     pub max_steps: Option<usize>,
     /// DDIM steps of the teacher's target (default: its config's, 30).
     pub teacher_steps: Option<usize>,
+    /// How many times each teacher result is trained on (1: a fresh noise draw every step).
+    pub reuse: usize,
+    /// Batches of teacher results held at a time.
+    pub pool: usize,
+    /// Peak learning rate (default: the teacher's).
+    pub lr: Option<f64>,
     pub seed: u64,
     pub progress: bool,
+}
+
+impl Default for DistillOptions {
+    fn default() -> Self {
+        DistillOptions {
+            max_steps: None,
+            teacher_steps: None,
+            reuse: 8,
+            pool: 64,
+            lr: None,
+            seed: 0,
+            progress: false,
+        }
+    }
 }
 
 /// Held-out comparison of student, teacher and the recorded future (MSE, rad²).
@@ -78,7 +109,7 @@ pub fn distill(
     let config = teacher.config.clone();
     let tc = &config.train;
     let images = config.model.use_images;
-    let total = opts.max_steps.unwrap_or(2000);
+    let total = opts.max_steps.unwrap_or(DEFAULT_DISTILL_STEPS);
     let teacher_steps = opts
         .teacher_steps
         .unwrap_or(config.model.sample_steps)
@@ -110,39 +141,64 @@ pub fn distill(
     state.losses.clear();
     let began = Instant::now();
     let (mut step, mut seen, mut running) = (0usize, 0usize, f64::NAN);
-    let per_epoch = data.train.len().div_ceil(tc.batch_size.max(1));
+    let mut stream = Epochs::new(&data.train, tc.batch_size, opts.seed);
+    let reuse = opts.reuse.max(1);
+    let peak_lr = opts.lr.unwrap_or(tc.lr);
     while step < total {
-        let mut order = data.train.clone();
-        shuffle(&mut order, opts.seed ^ (step / per_epoch.max(1)) as u64);
-        for batch in data.windows.batches_in_order(order, tc.batch_size) {
-            if step >= total {
-                break;
+        // The teacher's results for the next pool of batches, once each.
+        let wanted = (total - step).div_ceil(reuse).min(opts.pool.max(1));
+        let mut pool = Vec::with_capacity(wanted);
+        for k in 0..wanted {
+            let windows = stream.next_batch();
+            let batch = data.windows.batch(&windows)?;
+            let seed = opts.seed ^ ((step + k) as u64 + 1).wrapping_mul(0xA24B_AED4_963E_E407);
+            let latents = teacher_latents(&teacher, &batch, images);
+            let noise = seeded_noise(seed, &batch, &config);
+            let target = ddim_from_latents(
+                &teacher.net,
+                &schedule,
+                latents.as_ref(),
+                noise,
+                teacher_steps,
+            );
+            pool.push(Pair {
+                windows,
+                seed,
+                target,
+            });
+        }
+        for round in 0..reuse {
+            let mut order: Vec<usize> = (0..pool.len()).collect();
+            shuffle(&mut order, opts.seed ^ (step + round) as u64);
+            for pair in order.iter().map(|&i| &pool[i]) {
+                if step >= total {
+                    break;
+                }
+                let batch = data.windows.batch(&pair.windows)?;
+                let latents = teacher_latents(&teacher, &batch, images).map(|l| l.autodiff());
+                let noise = seeded_noise(pair.seed, &batch, &config).autodiff();
+                let pred = one_step(&student, &schedule, latents.as_ref(), noise);
+                let loss = (pred - pair.target.clone().autodiff())
+                    .powi_scalar(2)
+                    .mean();
+                let value = finite(&loss, "distillation", step)?;
+                let grads = GradientsParams::from_grads(loss.backward(), &student);
+                let lr = learning_rate(peak_lr, tc.warmup_steps.min(total / 10), total, step);
+                student = optim.step(lr, student, grads);
+                step += 1;
+                seen += batch.size;
+                running = smooth(running, value);
+                if step % 10 == 0 || step == total {
+                    state.losses.push(LossPoint {
+                        step,
+                        train: running,
+                        validation: None,
+                        lr,
+                    });
+                }
+                bar.set_message(format!("loss {running:.5} lr {lr:.2e}"));
+                bar.set_position(step as u64);
             }
-            let batch = batch?;
-            let mut rng =
-                SplitMix(opts.seed ^ (step as u64 + 1).wrapping_mul(0xA24B_AED4_963E_E407));
-            let (latents, noise, target) =
-                teacher_target(&teacher, &schedule, &batch, images, teacher_steps, &mut rng);
-            let latents = latents.map(|l| l.autodiff());
-            let pred = one_step(&student, &schedule, latents.as_ref(), noise.autodiff());
-            let loss = (pred - target.autodiff()).powi_scalar(2).mean();
-            let value = finite(&loss, "distillation", step)?;
-            let grads = GradientsParams::from_grads(loss.backward(), &student);
-            let lr = learning_rate(tc.lr, tc.warmup_steps.min(total / 10), total, step);
-            student = optim.step(lr, student, grads);
-            step += 1;
-            seen += batch.size;
-            running = smooth(running, value);
-            if step % 10 == 0 || step == total {
-                state.losses.push(LossPoint {
-                    step,
-                    train: running,
-                    validation: None,
-                    lr,
-                });
-            }
-            bar.set_message(format!("loss {running:.5} lr {lr:.2e}"));
-            bar.set_position(step as u64);
         }
     }
     bar.finish_and_clear();
@@ -174,28 +230,60 @@ pub fn distill(
     Ok(report)
 }
 
-/// The teacher's latents, the input noise and its DDIM result from that noise.
-fn teacher_target(
-    teacher: &Trained,
-    schedule: &NoiseSchedule,
-    batch: &Batch,
-    images: bool,
-    steps: usize,
-    rng: &mut SplitMix,
-) -> (Option<Tensor<3>>, Tensor<3>, Tensor<3>) {
-    let inner = super::cpu();
-    let inputs = teacher.norm.inputs(batch, images, &inner);
-    let latents = teacher.net.encode(&inputs);
-    let f = teacher.config.model.target;
-    let noise = gaussian(rng, [batch.size, f, JOINT_COUNT], &inner);
-    let target = ddim_from_latents(
-        &teacher.net,
-        schedule,
-        latents.as_ref(),
-        noise.clone(),
-        steps,
-    );
-    (latents, noise, target)
+/// One batch of the teacher's results: which windows, the seed of their noise, the result.
+struct Pair {
+    windows: Vec<usize>,
+    seed: u64,
+    target: Tensor<3>,
+}
+
+/// The training windows in a fresh order each epoch, a batch at a time, without end.
+struct Epochs<'a> {
+    train: &'a [usize],
+    order: Vec<usize>,
+    at: usize,
+    epoch: u64,
+    seed: u64,
+    size: usize,
+}
+
+impl<'a> Epochs<'a> {
+    fn new(train: &'a [usize], size: usize, seed: u64) -> Self {
+        Epochs {
+            train,
+            order: Vec::new(),
+            at: 0,
+            epoch: 0,
+            seed,
+            size: size.max(1),
+        }
+    }
+
+    /// The next batch's window indices (the last of an epoch may be short).
+    fn next_batch(&mut self) -> Vec<usize> {
+        if self.at >= self.order.len() {
+            self.order = self.train.to_vec();
+            shuffle(&mut self.order, self.seed ^ self.epoch);
+            self.epoch += 1;
+            self.at = 0;
+        }
+        let end = (self.at + self.size).min(self.order.len());
+        let batch = self.order[self.at..end].to_vec();
+        self.at = end;
+        batch
+    }
+}
+
+/// The teacher's (frozen, shared) encoders' memory for a batch.
+fn teacher_latents(teacher: &Trained, batch: &Batch, images: bool) -> Option<Tensor<3>> {
+    let inputs = teacher.norm.inputs(batch, images, &super::cpu());
+    teacher.net.encode(&inputs)
+}
+
+/// The input noise of a batch, from its seed.
+fn seeded_noise(seed: u64, batch: &Batch, config: &super::Config) -> Tensor<3> {
+    let shape = [batch.size, config.model.target, JOINT_COUNT];
+    gaussian(&mut SplitMix(seed), shape, &super::cpu())
 }
 
 /// Student vs. teacher vs. recorded, in radians, on the same noise.
@@ -211,9 +299,15 @@ fn compare(
     let images = teacher.config.model.use_images;
     let (mut st, mut sr, mut tr, mut n) = (0.0, 0.0, 0.0, 0usize);
     for (i, b) in batches.iter().enumerate() {
-        let mut rng = SplitMix(0xD157_1770 + i as u64);
-        let (latents, noise, target) =
-            teacher_target(teacher, schedule, b, images, teacher_steps, &mut rng);
+        let latents = teacher_latents(teacher, b, images);
+        let noise = seeded_noise(0xD157_1770 + i as u64, b, &teacher.config);
+        let target = ddim_from_latents(
+            &teacher.net,
+            schedule,
+            latents.as_ref(),
+            noise.clone(),
+            teacher_steps,
+        );
         let s = student.radians(one_step(&student.net, schedule, latents.as_ref(), noise));
         let t = teacher.radians(target);
         let w = b.size as f64;
@@ -233,5 +327,31 @@ fn compare(
         teacher_vs_recorded: tr,
         ratio: st / tr.max(1e-12),
         windows_per_s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Epochs;
+
+    #[test]
+    fn every_training_window_comes_once_an_epoch_in_a_new_order() {
+        let train: Vec<usize> = (100..170).collect();
+        let mut epochs = Epochs::new(&train, 16, 9);
+        let epoch = |e: &mut Epochs| {
+            let batches: Vec<Vec<usize>> = (0..5).map(|_| e.next_batch()).collect();
+            assert_eq!(
+                batches.iter().map(Vec::len).collect::<Vec<_>>(),
+                [16, 16, 16, 16, 6]
+            );
+            batches.concat()
+        };
+        let (first, second) = (epoch(&mut epochs), epoch(&mut epochs));
+        for order in [&first, &second] {
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, train);
+        }
+        assert_ne!(first, second);
     }
 }

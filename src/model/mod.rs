@@ -24,7 +24,7 @@ mod train;
 // Configure, train, distill, sample, replay.
 pub use checkpoint::{load_image_weights, LossPoint, ModelState, Trained};
 pub use config::{Config, ModelConfig, TrainConfig};
-pub use distill::{distill, DistillOptions, DistillReport};
+pub use distill::{distill, DistillOptions, DistillReport, DEFAULT_DISTILL_STEPS};
 pub use modes::{modes, Mode, Modes};
 pub use replay::{replay, ReplayOptions, ReplayReport};
 pub use sample::{mse, score, wrap_angle, SampleScore};
