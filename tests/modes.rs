@@ -219,16 +219,16 @@ fn distill_options(max_steps: usize) -> soccerdata::model::DistillOptions {
     }
 }
 
-/// Each test takes about 20 minutes and one core; the two run side by side.
+/// Each test takes about 27 minutes and one core; the two run side by side.
 #[test]
-#[ignore = "20 minutes on each of two cores; run with --ignored --nocapture"]
+#[ignore = "27 minutes on each of two cores; run with --ignored --nocapture"]
 fn even_gestures_sample_half_and_half() {
     let failures = teacher_and_student(0.5);
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 #[test]
-#[ignore = "20 minutes on each of two cores; run with --ignored --nocapture"]
+#[ignore = "27 minutes on each of two cores; run with --ignored --nocapture"]
 fn uneven_gestures_sample_four_to_one() {
     let failures = teacher_and_student(0.8);
     assert!(failures.is_empty(), "{}", failures.join("\n"));

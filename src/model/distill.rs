@@ -67,6 +67,8 @@ impl Default for DistillOptions {
 pub struct DistillReport {
     pub steps: usize,
     pub teacher_steps: usize,
+    /// Times each teacher result was trained on.
+    pub reuse: usize,
     pub windows: usize,
     pub student_vs_teacher: f64,
     pub student_vs_recorded: f64,
@@ -81,8 +83,9 @@ impl std::fmt::Display for DistillReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} steps; on {} held-out windows (MSE, rad^2): student vs teacher DDIM-{} {:.5}, student vs recorded {:.5}, teacher vs recorded {:.5} (ratio {:.3})",
+            "{} steps (each teacher result {}x); on {} held-out windows (MSE, rad^2): student vs teacher DDIM-{} {:.5}, student vs recorded {:.5}, teacher vs recorded {:.5} (ratio {:.3})",
             self.steps,
+            self.reuse,
             self.windows,
             self.teacher_steps,
             self.student_vs_teacher,
@@ -211,15 +214,18 @@ pub fn distill(
         state,
     };
     let batches = fixed_batches(&data.windows, held_out, tc.eval_batches, tc.batch_size)?;
-    let report = compare(
-        &teacher,
-        &student,
-        &schedule,
-        &batches,
-        teacher_steps,
-        step,
-        windows_per_s,
-    );
+    let report = DistillReport {
+        reuse,
+        ..compare(
+            &teacher,
+            &student,
+            &schedule,
+            &batches,
+            teacher_steps,
+            step,
+            windows_per_s,
+        )
+    };
     student.save(out)?;
     let svg = curve::svg(
         &student.state.losses,
@@ -321,6 +327,7 @@ fn compare(
     DistillReport {
         steps,
         teacher_steps,
+        reuse: 1,
         windows: n,
         student_vs_teacher: st,
         student_vs_recorded: sr,
