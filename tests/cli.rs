@@ -33,6 +33,46 @@ fn info_json_has_the_contracted_fields() {
     assert!(j["start_ns"].as_u64().unwrap() <= j["end_ns"].as_u64().unwrap());
 }
 
+/// A one-off or latched topic's few messages are no rate: `/tf_static` is sent once and
+/// latched, `/gamestate` latched at about 2 Hz (the offered QoS in the bag says so).
+#[test]
+fn info_says_once_and_latched_instead_of_a_rate() {
+    let bag = shared("soccerdiffusion/bitbots_raw_2s.mcap");
+    let text = cli(&["info", bag.to_str().unwrap()]);
+    let line = |topic: &str| {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(&format!("{topic} ")))
+            .unwrap_or_else(|| panic!("no {topic} in {text}"))
+            .to_string()
+    };
+    let tf_static = line("/tf_static");
+    assert!(
+        tf_static.contains(" once ") && tf_static.ends_with("(latched)"),
+        "{tf_static}"
+    );
+    assert!(!tf_static.contains("Hz"), "{tf_static}");
+    let game = line("/gamestate");
+    assert!(
+        game.contains(" Hz ") && game.ends_with("(latched)"),
+        "{game}"
+    );
+    assert!(!line("/joint_states").contains("latched"));
+    let j: J = serde_json::from_str(&cli(&["info", bag.to_str().unwrap(), "--json"])).unwrap();
+    let topic = |name: &str| {
+        j["topics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["topic"] == name)
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(topic("/tf_static")["rate_hz"], J::Null);
+    assert_eq!(topic("/tf_static")["latched"], true);
+    assert_eq!(topic("/joint_states")["latched"], false);
+    assert!(topic("/joint_states")["rate_hz"].as_f64().unwrap() > 100.0);
+}
+
 #[test]
 fn cat_json_prints_the_ground_truth_shape() {
     let bag = shared("robot/mcap_ros2_tiny_0.5s_jc2025.mcap");

@@ -65,6 +65,41 @@ fn counts_match_metadata_of_every_directory() {
     }
 }
 
+/// `info` marks these: rosbag2 wrote each topic's offered QoS into `metadata.yaml` as well as
+/// into the storage file, as a YAML string (durability `1`, up to Iron) or a list (Jazzy:
+/// `transient_local`).
+#[test]
+fn latched_topics_are_those_offered_transient_local() {
+    let (mut latched, mut checked) = (0, 0);
+    for dir in bag_dirs() {
+        let text = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+        let meta: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+        let bag = Bag::open(&dir).unwrap();
+        let topics = &meta["rosbag2_bagfile_information"]["topics_with_message_count"];
+        for t in topics.as_sequence().unwrap() {
+            let m = &t["topic_metadata"];
+            let qos = match &m["offered_qos_profiles"] {
+                serde_yaml::Value::String(s) => s.clone(),
+                v => serde_yaml::to_string(v).unwrap(),
+            };
+            let want = qos.lines().any(|l| {
+                let l = l.trim().trim_start_matches("- ");
+                l == "durability: 1" || l == "durability: transient_local"
+            });
+            let name = m["name"].as_str().unwrap();
+            if let Some(topic) = bag.topic(name) {
+                assert_eq!(topic.latched, want, "{}: {name}", dir.display());
+                latched += usize::from(want);
+                checked += 1;
+            }
+        }
+    }
+    assert!(
+        latched >= 3 && checked > latched,
+        "{latched} latched of {checked}"
+    );
+}
+
 #[test]
 fn split_bag_reads_all_files_in_order() {
     let bag = Bag::open(shared("rosbag2/rosbag2_py/test/resources/mcap/wbag")).unwrap();

@@ -43,17 +43,34 @@ impl Db3File {
         .map_err(sql)?;
         let mut channels = Vec::new();
         {
+            // Bags before Foxy have no QoS column.
+            let has_qos: bool = conn
+                .query_row(
+                    "SELECT count(*) > 0 FROM pragma_table_info('topics') WHERE name = 'offered_qos_profiles'",
+                    [],
+                    |r| r.get(0),
+                )
+                .map_err(sql)?;
+            let qos = if has_qos {
+                "offered_qos_profiles"
+            } else {
+                "''"
+            };
             let mut st = conn
-                .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
+                .prepare(&format!(
+                    "SELECT id, name, type, serialization_format, {qos} FROM topics ORDER BY id"
+                ))
                 .map_err(|e| BagError::NotABag {
                     path: path.to_path_buf(),
                     reason: format!("sqlite file without a rosbag2 topics table: {e}"),
                 })?;
             let rows = st
-                .query_map([], |r| <(i64, String, String, String)>::try_from(r))
+                .query_map([], |r| {
+                    <(i64, String, String, String, Option<String>)>::try_from(r)
+                })
                 .map_err(sql)?;
             for row in rows {
-                let (id, topic, type_name, format) = row.map_err(sql)?;
+                let (id, topic, type_name, format, qos) = row.map_err(sql)?;
                 let id = u16::try_from(id).map_err(|_| BagError::Corrupt {
                     path: path.to_path_buf(),
                     offset: 0,
@@ -67,6 +84,7 @@ impl Db3File {
                         message_encoding: format,
                         schema_encoding: String::new(),
                         schema: Arc::from(&[][..]),
+                        latched: qos.as_deref().is_some_and(super::latched),
                     },
                 ));
             }

@@ -39,6 +39,9 @@ pub struct ChannelSpec {
     /// `ros2msg` for the ROS 2 profile; empty for a `.db3` (definitions come from elsewhere).
     pub schema_encoding: String,
     pub schema: Arc<[u8]>,
+    /// Offered with transient-local durability: a late subscriber still gets the last
+    /// message, so a few messages say nothing about a rate.
+    pub latched: bool,
 }
 
 impl ChannelSpec {
@@ -47,7 +50,7 @@ impl ChannelSpec {
             .schema
             .as_ref()
             .map(|s| (&s.name, &s.encoding, &s.data[..]));
-        Self::new(&ch.topic, &ch.message_encoding, schema)
+        Self::new(&ch.topic, &ch.message_encoding, schema).with_qos(&ch.metadata)
     }
 
     fn from_records(
@@ -55,7 +58,15 @@ impl ChannelSpec {
         schema: Option<&(String, String, Vec<u8>)>,
     ) -> Self {
         let schema = schema.map(|(n, e, d)| (n, e, &d[..]));
-        Self::new(&ch.topic, &ch.message_encoding, schema)
+        Self::new(&ch.topic, &ch.message_encoding, schema).with_qos(&ch.metadata)
+    }
+
+    /// rosbag2 stores the offered QoS profiles in a channel's metadata.
+    fn with_qos(mut self, metadata: &BTreeMap<String, String>) -> Self {
+        self.latched = metadata
+            .get("offered_qos_profiles")
+            .is_some_and(|q| latched(q));
+        self
     }
 
     /// A channel and its schema (name, encoding, text), if it has one.
@@ -70,7 +81,28 @@ impl ChannelSpec {
             message_encoding: message_encoding.to_string(),
             schema_encoding,
             schema,
+            latched: false,
         }
+    }
+}
+
+/// Whether rosbag2's offered QoS profiles (YAML text of a list) offer transient-local
+/// durability, written `1` up to Iron and `transient_local` from Jazzy on.
+pub(crate) fn latched(offered_qos_profiles: &str) -> bool {
+    serde_yaml::from_str(offered_qos_profiles).is_ok_and(|v| latched_profiles(&v))
+}
+
+/// [`latched`] of profiles already parsed: `metadata.yaml` holds them as YAML text (up to
+/// Iron) or as a list (from Jazzy on).
+pub(crate) fn latched_profiles(profiles: &serde_yaml::Value) -> bool {
+    match profiles {
+        serde_yaml::Value::String(text) => latched(text),
+        serde_yaml::Value::Sequence(list) => list.iter().any(|p| match p.get("durability") {
+            Some(serde_yaml::Value::Number(n)) => n.as_u64() == Some(1),
+            Some(serde_yaml::Value::String(s)) => s == "transient_local",
+            _ => false,
+        }),
+        _ => false,
     }
 }
 
@@ -139,6 +171,8 @@ pub struct Topic {
     pub message_encoding: String,
     /// Messages in the files (from their statistics, or counted).
     pub count: u64,
+    /// Offered as transient-local (latched) in any of its files.
+    pub latched: bool,
     /// How to decode it, or why it cannot be.
     pub decoder: Result<Arc<DecodePlan>, String>,
 }
@@ -307,6 +341,7 @@ impl Bag {
                             ));
                         }
                         bag.topics[i].count += count;
+                        bag.topics[i].latched |= spec.latched;
                         i
                     }
                     None => {
@@ -332,6 +367,7 @@ impl Bag {
                             type_name: spec.type_name.clone(),
                             message_encoding: spec.message_encoding.clone(),
                             count,
+                            latched: spec.latched,
                             decoder,
                         });
                         bag.topics.len() - 1
@@ -340,6 +376,15 @@ impl Bag {
                 topic_of.insert(id, idx);
             }
             bag.files.push(BagFile { storage, topic_of });
+        }
+        // A directory's metadata.yaml has the QoS too, also where a converted file lost it.
+        let from_yaml: Vec<String> = bag
+            .metadata
+            .iter()
+            .flat_map(|m| m.latched_topics())
+            .collect();
+        for t in &mut bag.topics {
+            t.latched |= from_yaml.contains(&t.name);
         }
         Ok(bag)
     }

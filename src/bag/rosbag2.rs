@@ -38,9 +38,20 @@ pub struct TopicMetadata {
     #[serde(rename = "type")]
     pub type_name: String,
     pub serialization_format: String,
+    /// YAML text of a list of profiles (up to Iron), or the list itself (from Jazzy on).
+    pub offered_qos_profiles: serde_yaml::Value,
 }
 
 impl Metadata {
+    /// Topics offered with transient-local durability (latched).
+    pub fn latched_topics(&self) -> impl Iterator<Item = String> + '_ {
+        self.topics_with_message_count
+            .iter()
+            .map(|t| &t.topic_metadata)
+            .filter(|m| super::latched_profiles(&m.offered_qos_profiles))
+            .map(|m| m.name.clone())
+    }
+
     /// Reads `DIR/metadata.yaml`; a directory without one is not a bag we can trust.
     pub fn read_dir(dir: &Path) -> Result<Self, BagError> {
         let path = dir.join("metadata.yaml");

@@ -21,13 +21,8 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let bag = super::open_bag(&args.bag, args.msg_path)?;
     let (start, end) = bag.time_range().unwrap_or((0, 0));
     let seconds = (end.saturating_sub(start)) as f64 / 1e9;
-    let rate = |count: u64| {
-        if seconds > 0.0 {
-            count as f64 / seconds
-        } else {
-            0.0
-        }
-    };
+    // Over the bag's span; a topic sent once has none (it may be latched, or a one-off).
+    let rate = |count: u64| (count >= 2 && seconds > 0.0).then(|| count as f64 / seconds);
     let messages = bag.topics().iter().map(|t| t.count).sum::<u64>();
     if args.json {
         let topics: Vec<_> = bag
@@ -39,6 +34,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
                     "type": t.type_name,
                     "count": t.count,
                     "rate_hz": rate(t.count),
+                    "latched": t.latched,
                     "decodable": t.decoder.is_ok(),
                 })
             })
@@ -72,18 +68,21 @@ pub fn run(args: Args) -> Result<ExitCode> {
     writeln!(out, "topics:")?;
     let width = bag.topics().iter().map(|t| t.name.len()).max().unwrap_or(0);
     for t in bag.topics() {
-        let note = if t.decoder.is_ok() {
-            ""
-        } else {
-            "  (not decodable)"
+        let mut notes = String::new();
+        if t.latched {
+            notes.push_str("  (latched)");
+        }
+        if t.decoder.is_err() {
+            notes.push_str("  (not decodable)");
+        }
+        let rate = match rate(t.count) {
+            Some(hz) => format!("{hz:>8.1} Hz"),
+            None => format!("{:>11}", if t.count == 1 { "once" } else { "-" }),
         };
         writeln!(
             out,
-            "  {:width$}  {:>8} msgs  {:>8.1} Hz  {}{note}",
-            t.name,
-            t.count,
-            rate(t.count),
-            t.type_name
+            "  {:width$}  {:>8} msgs  {rate}  {}{notes}",
+            t.name, t.count, t.type_name
         )?;
     }
     Ok(ExitCode::SUCCESS)
