@@ -42,6 +42,53 @@ enum Bytes {
     Owned(Vec<u8>),
 }
 
+impl Bytes {
+    /// Drops the pages of `start..end` from this process (not from the page cache). Owned
+    /// bytes stay as they are.
+    fn release(&self, start: usize, end: usize) {
+        if let Bytes::Map(m) = self {
+            let end = end.min(m.len());
+            if start < end {
+                // SAFETY: the map is read-only and never written, so dropping its pages loses
+                // nothing: the next access reads them from the file again.
+                let _ = unsafe {
+                    m.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
+                };
+            }
+        }
+    }
+}
+
+/// Gives back the pages of a map that a front-to-back pass has read, 32 MiB at a time, so a
+/// pass over a bag of any size holds about that much of it (and the chunk at hand)
+/// resident, where the whole map used to stay.
+struct Release<'a> {
+    bytes: &'a Bytes,
+    done: usize,
+}
+
+impl<'a> Release<'a> {
+    const STEP: usize = 32 << 20;
+
+    fn new(bytes: &'a Bytes) -> Self {
+        Release { bytes, done: 0 }
+    }
+
+    /// Everything before `pos` has been read and is no longer borrowed.
+    fn read_up_to(&mut self, pos: usize) {
+        if pos >= self.done + Self::STEP {
+            self.bytes.release(self.done, pos);
+            self.done = pos;
+        }
+    }
+}
+
+impl Drop for Release<'_> {
+    fn drop(&mut self) {
+        self.bytes.release(self.done, usize::MAX);
+    }
+}
+
 impl std::ops::Deref for Bytes {
     type Target = [u8];
     fn deref(&self) -> &[u8] {
@@ -169,23 +216,29 @@ impl McapFile {
         let mut stats = FileStats::default();
         let mut channels = BTreeMap::new();
         let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
-        let end = walk(&self.path, &self.map[..], &mut |_, rec| {
-            match rec {
-                Record::Schema { header, data } => {
-                    schemas.entry(header.id).or_insert((
-                        header.name,
-                        header.encoding,
-                        data.into_owned(),
-                    ));
+        let mut release = Release::new(&self.map);
+        let end = walk(
+            &self.path,
+            &self.map[..],
+            &mut |p| release.read_up_to(p),
+            &mut |_, rec| {
+                match rec {
+                    Record::Schema { header, data } => {
+                        schemas.entry(header.id).or_insert((
+                            header.name,
+                            header.encoding,
+                            data.into_owned(),
+                        ));
+                    }
+                    Record::Channel(ch) => {
+                        channels.entry(ch.id).or_insert(ch);
+                    }
+                    Record::Message { header, .. } => stats.add(header.channel_id, header.log_time),
+                    _ => {}
                 }
-                Record::Channel(ch) => {
-                    channels.entry(ch.id).or_insert(ch);
-                }
-                Record::Message { header, .. } => stats.add(header.channel_id, header.log_time),
-                _ => {}
-            }
-            Ok(Flow::Continue)
-        })?;
+                Ok(Flow::Continue)
+            },
+        )?;
         stats.compressions = chunk_compressions(&self.map[..]);
         stats.chunks = stats.compressions.len() as u64;
         for (id, ch) in channels {
@@ -237,7 +290,13 @@ impl McapFile {
         &self,
         visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
     ) -> Result<WalkEnd, BagError> {
-        walk(&self.path, &self.map[..], visit)
+        let mut release = Release::new(&self.map);
+        walk(
+            &self.path,
+            &self.map[..],
+            &mut |p| release.read_up_to(p),
+            visit,
+        )
     }
 
     /// Messages that pass `filter`, in file order, each with the file offset of its record
@@ -277,8 +336,14 @@ impl McapFile {
             .summary
             .as_ref()
             .filter(|s| !s.chunk_indexes.is_empty() && (wanted.is_some() || filter.has_time()));
+        let mut release = Release::new(&self.map);
         let Some(summary) = indexed else {
-            walk(&self.path, &self.map[..], &mut on_message)?;
+            walk(
+                &self.path,
+                &self.map[..],
+                &mut |p| release.read_up_to(p),
+                &mut on_message,
+            )?;
             return Ok(());
         };
         let mut chunks: Vec<&records::ChunkIndex> = summary
@@ -302,6 +367,7 @@ impl McapFile {
             if let Flow::Stop = walk_chunk(&self.path, offset, &data, &mut on_message)? {
                 break;
             }
+            release.read_up_to(offset.saturating_add(ci.chunk_length) as usize);
         }
         Ok(())
     }
@@ -484,14 +550,17 @@ fn chunk_compressions(buf: &[u8]) -> BTreeSet<String> {
     out
 }
 
-/// Walks every record from the start magic on, expanding chunks.
+/// Walks every record from the start magic on, expanding chunks; tells `read_up_to` where
+/// each record visited ends.
 fn walk(
     path: &Path,
     buf: &[u8],
+    read_up_to: &mut dyn FnMut(usize),
     visit: &mut dyn FnMut(u64, Record<'_>) -> Result<Flow, BagError>,
 ) -> Result<WalkEnd, BagError> {
     let mut pos = MAGIC.len();
     loop {
+        read_up_to(pos);
         if pos == buf.len() {
             return Ok(WalkEnd::Truncated {
                 offset: pos as u64,

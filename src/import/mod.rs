@@ -94,11 +94,19 @@ pub fn content_hash(files: &[&Path]) -> Result<(String, u64), BagError> {
             path: f.to_path_buf(),
             source,
         };
-        let file = std::fs::File::open(f).map_err(io)?;
-        // SAFETY: read-only map of a file we only read; see McapFile::open.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-        h.update(&map);
-        total += map.len() as u64;
+        // Read, not mapped: a map of a 4 GB bag would stay resident after hashing.
+        let mut file = std::fs::File::open(f).map_err(io)?;
+        let mut buf = vec![0u8; 1 << 20];
+        loop {
+            let n = match std::io::Read::read(&mut file, &mut buf) {
+                Ok(0) => break,
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(io(e)),
+            };
+            h.update(&buf[..n]);
+            total += n as u64;
+        }
     }
     Ok((format!("{:032x}", h.digest128()), total))
 }
