@@ -159,3 +159,32 @@ fn window_and_stats_json_have_the_contracted_fields() {
     assert!(s["dataset"]["duration_minutes"]["total"].as_f64().unwrap() > 0.19);
     assert_eq!(s["recordings"].as_array().unwrap().len(), 1);
 }
+
+/// Every name `fixture --help` offers parses, the defaults included (a lost name once made
+/// `fixture` without `--command-layout` fail).
+#[test]
+fn fixture_takes_every_name_it_offers() {
+    let dir = scratch("fixture_names");
+    let out = dir.join("f.mcap");
+    let out = out.to_str().unwrap();
+    let mut runs: Vec<Vec<&str>> = vec![vec![]];
+    for layout in ["2024", "2025-01", "2026-04", "head"] {
+        runs.push(vec!["--command-layout", layout]);
+    }
+    for compression in ["none", "zstd", "lz4"] {
+        runs.push(vec!["--compression", compression]);
+    }
+    for images in ["raw", "jpeg", "none"] {
+        runs.push(vec!["--images", images]);
+    }
+    for task in ["walk", "visual-cue", "gestures"] {
+        runs.push(vec!["--task", task]);
+    }
+    for extra in runs {
+        let mut args = vec!["fixture", "--duration", "1", "-o", out];
+        args.extend(&extra);
+        cli(&args);
+        let j: J = serde_json::from_str(&cli(&["info", out, "--json"])).unwrap();
+        assert!(j["messages"].as_u64().unwrap() > 0, "{extra:?}: {j}");
+    }
+}

@@ -61,6 +61,9 @@ crate::names::named!(
 crate::names::named!(
     CommandLayout,
     "command layout",
+    "2024" => CommandLayout::Y2024,
+    "2025-01" => CommandLayout::Y2025,
+    "2026-04" => CommandLayout::Y2026,
     "head" => CommandLayout::Head,
 );
 
@@ -69,6 +72,7 @@ crate::names::named!(
     "chunk compression",
     "none" => ChunkCompression::None,
     "zstd" => ChunkCompression::Zstd,
+    "lz4" => ChunkCompression::Lz4,
 );
 
 /// Every knob of a generated bag.
