@@ -111,7 +111,6 @@ pub fn distill(
     }
     let config = teacher.config.clone();
     let tc = &config.train;
-    let images = config.model.use_images;
     let total = opts.max_steps.unwrap_or(DEFAULT_DISTILL_STEPS);
     let teacher_steps = opts
         .teacher_steps
@@ -155,15 +154,7 @@ pub fn distill(
             let windows = stream.next_batch();
             let batch = data.windows.batch(&windows)?;
             let seed = opts.seed ^ ((step + k) as u64 + 1).wrapping_mul(0xA24B_AED4_963E_E407);
-            let latents = teacher_latents(&teacher, &batch, images);
-            let noise = seeded_noise(seed, &batch, &config);
-            let target = ddim_from_latents(
-                &teacher.net,
-                &schedule,
-                latents.as_ref(),
-                noise,
-                teacher_steps,
-            );
+            let (_, _, target) = teacher_target(&teacher, &schedule, &batch, seed, teacher_steps);
             pool.push(Pair {
                 windows,
                 seed,
@@ -178,7 +169,7 @@ pub fn distill(
                     break;
                 }
                 let batch = data.windows.batch(&pair.windows)?;
-                let latents = teacher_latents(&teacher, &batch, images).map(|l| l.autodiff());
+                let latents = teacher_latents(&teacher, &batch).map(|l| l.autodiff());
                 let noise = seeded_noise(pair.seed, &batch, &config).autodiff();
                 let pred = one_step(&student, &schedule, latents.as_ref(), noise);
                 let loss = (pred - pair.target.clone().autodiff())
@@ -214,17 +205,17 @@ pub fn distill(
         state,
     };
     let batches = fixed_batches(&data.windows, held_out, tc.eval_batches, tc.batch_size)?;
+    let held = compare(&teacher, &student, &schedule, &batches, teacher_steps);
     let report = DistillReport {
+        steps: step,
+        teacher_steps,
         reuse,
-        ..compare(
-            &teacher,
-            &student,
-            &schedule,
-            &batches,
-            teacher_steps,
-            step,
-            windows_per_s,
-        )
+        windows: held.windows,
+        student_vs_teacher: held.student_vs_teacher,
+        student_vs_recorded: held.student_vs_recorded,
+        teacher_vs_recorded: held.teacher_vs_recorded,
+        ratio: held.student_vs_teacher / held.teacher_vs_recorded.max(1e-12),
+        windows_per_s,
     };
     student.save(out)?;
     let svg = curve::svg(
@@ -281,15 +272,45 @@ impl<'a> Epochs<'a> {
 }
 
 /// The teacher's (frozen, shared) encoders' memory for a batch.
-fn teacher_latents(teacher: &Trained, batch: &Batch, images: bool) -> Option<Tensor<3>> {
-    let inputs = teacher.norm.inputs(batch, images, &super::cpu());
-    teacher.net.encode(&inputs)
+fn teacher_latents(teacher: &Trained, batch: &Batch) -> Option<Tensor<3>> {
+    let images = teacher.config.model.use_images;
+    teacher
+        .net
+        .encode(&teacher.norm.inputs(batch, images, &super::cpu()))
+}
+
+/// The teacher's latents, the noise drawn from `seed` and its DDIM result from that noise.
+fn teacher_target(
+    teacher: &Trained,
+    schedule: &NoiseSchedule,
+    batch: &Batch,
+    seed: u64,
+    steps: usize,
+) -> (Option<Tensor<3>>, Tensor<3>, Tensor<3>) {
+    let latents = teacher_latents(teacher, batch);
+    let noise = seeded_noise(seed, batch, &teacher.config);
+    let target = ddim_from_latents(
+        &teacher.net,
+        schedule,
+        latents.as_ref(),
+        noise.clone(),
+        steps,
+    );
+    (latents, noise, target)
 }
 
 /// The input noise of a batch, from its seed.
 fn seeded_noise(seed: u64, batch: &Batch, config: &super::Config) -> Tensor<3> {
     let shape = [batch.size, config.model.target, JOINT_COUNT];
     gaussian(&mut SplitMix(seed), shape, &super::cpu())
+}
+
+/// Held-out MSEs (rad²) on the same noise, averaged over windows.
+struct HeldOut {
+    windows: usize,
+    student_vs_teacher: f64,
+    student_vs_recorded: f64,
+    teacher_vs_recorded: f64,
 }
 
 /// Student vs. teacher vs. recorded, in radians, on the same noise.
@@ -299,21 +320,11 @@ fn compare(
     schedule: &NoiseSchedule,
     batches: &[Batch],
     teacher_steps: usize,
-    steps: usize,
-    windows_per_s: f64,
-) -> DistillReport {
-    let images = teacher.config.model.use_images;
+) -> HeldOut {
     let (mut st, mut sr, mut tr, mut n) = (0.0, 0.0, 0.0, 0usize);
     for (i, b) in batches.iter().enumerate() {
-        let latents = teacher_latents(teacher, b, images);
-        let noise = seeded_noise(0xD157_1770 + i as u64, b, &teacher.config);
-        let target = ddim_from_latents(
-            &teacher.net,
-            schedule,
-            latents.as_ref(),
-            noise.clone(),
-            teacher_steps,
-        );
+        let (latents, noise, target) =
+            teacher_target(teacher, schedule, b, 0xD157_1770 + i as u64, teacher_steps);
         let s = student.radians(one_step(&student.net, schedule, latents.as_ref(), noise));
         let t = teacher.radians(target);
         let w = b.size as f64;
@@ -323,17 +334,11 @@ fn compare(
         n += b.size;
     }
     let c = n.max(1) as f64;
-    let (st, sr, tr) = (st / c, sr / c, tr / c);
-    DistillReport {
-        steps,
-        teacher_steps,
-        reuse: 1,
+    HeldOut {
         windows: n,
-        student_vs_teacher: st,
-        student_vs_recorded: sr,
-        teacher_vs_recorded: tr,
-        ratio: st / tr.max(1e-12),
-        windows_per_s,
+        student_vs_teacher: st / c,
+        student_vs_recorded: sr / c,
+        teacher_vs_recorded: tr / c,
     }
 }
 
