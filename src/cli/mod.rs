@@ -3,6 +3,7 @@
 
 mod bench;
 mod cat;
+mod config;
 mod convert;
 mod distill;
 mod export;
@@ -58,6 +59,8 @@ enum Command {
     Export(export::Args),
     /// Writes a deterministic Bit-Bots-shaped bag (for tests, benchmarks and the sample).
     Fixture(fixture::Args),
+    /// A model preset or config file, resolved: the network it builds, or `--json` the file.
+    Config(config::Args),
     /// Trains the diffusion policy on a dataset (DDPM, AdamW, checkpoints in MODEL_DIR).
     Train(train::Args),
     /// A sampled trajectory for one window, next to the recorded target.
@@ -85,6 +88,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Merge(a) => merge::run(a),
         Command::Export(a) => export::run(a),
         Command::Fixture(a) => fixture::run(a),
+        Command::Config(a) => config::run(a),
         Command::Train(a) => train::run(a),
         Command::Sample(a) => sample::run(a),
         Command::Distill(a) => distill::run(a),

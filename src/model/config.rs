@@ -1,5 +1,5 @@
-//! Model and training configuration, with the three shipped presets (`tiny`, `default`,
-//! `paper`). A config file is JSON of the same shape; missing fields take the preset named
+//! Model and training configuration, with the shipped presets (`tiny`, `default`, `paper`,
+//! `sd-default`, `sd-larger`). A config file is JSON of the same shape; missing fields take the preset named
 //! by its `base` field (`default` when absent).
 
 use std::path::Path;
@@ -16,7 +16,12 @@ use crate::window::{OrientationRep, Padding, WindowSpec};
 pub struct ModelConfig {
     /// Width of every token.
     pub hidden: usize,
+    /// Attention heads of the history encoders and the decoder.
     pub heads: usize,
+    /// Heads of the image-sequence transformer (`None`: `heads`). SoccerDiffusion's code
+    /// uses 8 there and 4 everywhere else.
+    #[serde(default)]
+    pub image_heads: Option<usize>,
     /// Feed-forward width as a multiple of `hidden`.
     pub ff_mult: usize,
     pub dropout: f64,
@@ -36,6 +41,11 @@ pub struct ModelConfig {
     pub image_history: usize,
     /// Side of the square frames fed to ResNet-18.
     pub image_size: u32,
+    /// What ResNet-18 hands the image-sequence transformer: `None`, its global average pool
+    /// (512 features); `Some(c)`, SoccerDiffusion's head: the pool replaced by a 1x1 conv to
+    /// `c` channels, flattened (`c x 7 x 7` at 224 px).
+    #[serde(default)]
+    pub frame_channels: Option<usize>,
     pub orientation: OrientationRep,
     pub use_joints: bool,
     pub use_commands: bool,
@@ -115,6 +125,7 @@ impl Config {
             model: ModelConfig {
                 hidden: 64,
                 heads: 4,
+                image_heads: None,
                 ff_mult: 2,
                 dropout: 0.0,
                 patch: 5,
@@ -127,6 +138,7 @@ impl Config {
                 target: 10,
                 image_history: 10,
                 image_size: 64,
+                frame_channels: None,
                 orientation: OrientationRep::Quaternion,
                 use_joints: true,
                 use_commands: true,
@@ -222,12 +234,64 @@ impl Config {
         }
     }
 
+    /// `sd-default`: SoccerDiffusion's published default model, shape for shape: hidden 128,
+    /// feed-forward = hidden, 4 heads (8 in the image-sequence transformer), two-layer
+    /// history encoders with patch 1 (100 tokens each), ResNet-18 with the 1x1 conv head to
+    /// 32 channels, a one-layer image-sequence transformer, a four-layer decoder, quaternion
+    /// orientation, noise prediction with the plain MSE. Training as `default`.
+    pub fn sd_default() -> Config {
+        Config {
+            base: Some("sd-default".into()),
+            model: ModelConfig {
+                hidden: 128,
+                heads: 4,
+                image_heads: Some(8),
+                ff_mult: 1,
+                patch: 1,
+                joint_layers: 2,
+                command_layers: 2,
+                rotation_layers: 2,
+                image_layers: 1,
+                decoder_layers: 4,
+                frame_channels: Some(32),
+                orientation: OrientationRep::Quaternion,
+                prediction: Prediction::Epsilon,
+                weighting: Weighting::Plain,
+                ..Config::default_preset().model
+            },
+            train: Config::default_preset().train,
+        }
+    }
+
+    /// `sd-larger`: SoccerDiffusion's larger model: `sd-default` at hidden 512 with
+    /// four-layer history encoders and an eight-layer decoder.
+    pub fn sd_larger() -> Config {
+        let base = Config::sd_default();
+        Config {
+            base: Some("sd-larger".into()),
+            model: ModelConfig {
+                hidden: 512,
+                joint_layers: 4,
+                command_layers: 4,
+                rotation_layers: 4,
+                decoder_layers: 8,
+                ..base.model
+            },
+            train: base.train,
+        }
+    }
+
+    /// The names [`Config::preset`] knows.
+    pub const PRESETS: [&'static str; 5] = ["tiny", "default", "paper", "sd-default", "sd-larger"];
+
     /// A preset by name.
     pub fn preset(name: &str) -> Option<Config> {
         match name {
             "tiny" => Some(Config::tiny()),
             "default" => Some(Config::default_preset()),
             "paper" => Some(Config::paper()),
+            "sd-default" => Some(Config::sd_default()),
+            "sd-larger" => Some(Config::sd_larger()),
             _ => None,
         }
     }
@@ -258,8 +322,12 @@ impl Config {
             .and_then(|b| b.as_str())
             .unwrap_or("default")
             .to_string();
-        let base = Config::preset(&base_name)
-            .ok_or_else(|| format!("unknown base preset {base_name:?} (tiny, default or paper)"))?;
+        let base = Config::preset(&base_name).ok_or_else(|| {
+            format!(
+                "unknown base preset {base_name:?} (one of {})",
+                Config::PRESETS.join(", ")
+            )
+        })?;
         let mut merged = serde_json::to_value(&base).map_err(|e| e.to_string())?;
         merge(&mut merged, value.take());
         let config: Config = serde_json::from_value(merged).map_err(|e| e.to_string())?;
@@ -285,6 +353,21 @@ impl Config {
 }
 
 impl ModelConfig {
+    /// Heads of the image-sequence transformer.
+    pub fn image_heads(&self) -> usize {
+        self.image_heads.unwrap_or(self.heads)
+    }
+
+    /// Width of one frame's features, as ResNet-18's head hands them on (and as the
+    /// inference engine caches them).
+    pub fn frame_features(&self) -> usize {
+        match self.frame_channels {
+            None => super::resnet::FEATURES,
+            // Every stride-2 stage of ResNet-18 rounds up: 224 px -> 7 x 7.
+            Some(c) => c * (self.image_size as usize).div_ceil(32).pow(2),
+        }
+    }
+
     /// Reject sizes the network cannot be built with.
     pub fn check(&self) -> Result<(), String> {
         if self.hidden == 0 || self.heads == 0 || self.hidden % self.heads != 0 {
@@ -292,6 +375,16 @@ impl ModelConfig {
                 "hidden ({}) must be a positive multiple of heads ({})",
                 self.hidden, self.heads
             ));
+        }
+        let image_heads = self.image_heads();
+        if image_heads == 0 || self.hidden % image_heads != 0 {
+            return Err(format!(
+                "hidden ({}) must be a positive multiple of image_heads ({image_heads})",
+                self.hidden
+            ));
+        }
+        if self.frame_channels == Some(0) {
+            return Err("frame_channels must be positive".into());
         }
         if self.hidden % 2 != 0 {
             return Err("hidden must be even (sinusoidal embeddings)".into());
@@ -391,10 +484,36 @@ mod tests {
         assert_eq!(c.model.weighting, Weighting::Plain);
     }
 
+    /// `sd-default` and `sd-larger` against SoccerDiffusion's published model code.
+    #[test]
+    fn sd_presets_are_soccerdiffusions_shapes() {
+        for (c, hidden, encoders, decoder) in [
+            (Config::sd_default(), 128, 2, 4),
+            (Config::sd_larger(), 512, 4, 8),
+        ] {
+            let m = &c.model;
+            assert_eq!(
+                (m.hidden, m.ff_mult, m.patch, m.dropout),
+                (hidden, 1, 1, 0.1)
+            );
+            assert_eq!((m.heads, m.image_heads()), (4, 8));
+            assert_eq!(
+                (m.joint_layers, m.command_layers, m.rotation_layers),
+                (encoders, encoders, encoders)
+            );
+            assert_eq!((m.image_layers, m.decoder_layers), (1, decoder));
+            assert_eq!(m.frame_features(), 32 * 7 * 7);
+            assert_eq!(m.orientation, OrientationRep::Quaternion);
+            assert_eq!(m.prediction, Prediction::Epsilon);
+        }
+    }
+
     #[test]
     fn presets_are_valid() {
-        for name in ["tiny", "default", "paper"] {
-            Config::preset(name).unwrap().model.check().unwrap();
+        for name in Config::PRESETS {
+            let c = Config::preset(name).unwrap();
+            c.model.check().unwrap();
+            assert_eq!(c.base.as_deref(), Some(name));
         }
     }
 }

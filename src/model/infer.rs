@@ -132,7 +132,7 @@ impl Engine {
         }
     }
 
-    /// Backbone features `[1, 512]` of one `side x side` RGB frame.
+    /// Backbone features `[1, frame features]` of one `side x side` RGB frame.
     fn encode_frame(&mut self, px: &[u8]) -> Tensor<2> {
         let side = self.trained.config.model.image_size as usize;
         let mut chw = vec![0f32; side * side * 3];
@@ -141,7 +141,10 @@ impl Engine {
         self.frames_encoded += 1;
         match &self.trained.net.images {
             Some(enc) => enc.frame_features(t),
-            None => Tensor::zeros([1, super::resnet::FEATURES], &self.device),
+            None => Tensor::zeros(
+                [1, self.trained.config.model.frame_features()],
+                &self.device,
+            ),
         }
     }
 
@@ -196,7 +199,7 @@ impl Engine {
             }
             list.extend(self.frames.iter().cloned());
             let f = Tensor::cat(list, 0);
-            FrameInput::Features(f.reshape([1, m.image_history, super::resnet::FEATURES]))
+            FrameInput::Features(f.reshape([1, m.image_history, m.frame_features()]))
         });
         let d = &self.device;
         Inputs {

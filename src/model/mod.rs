@@ -35,7 +35,7 @@ pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // The network and the diffusion, for benchmarks and for checking against other
 // implementations.
 pub use inputs::{host, tensor3, Normalization};
-pub use net::SoccerDiffusion;
+pub use net::{FrameInput, Inputs, SoccerDiffusion};
 pub use resnet::ResNet18;
 pub use sample::{ddim_from_latents, one_step};
 pub use schedule::{NoiseSchedule, Prediction, Weighting};

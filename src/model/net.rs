@@ -7,6 +7,7 @@
 //! the latents between teacher and student.
 
 use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::transformer::{
     TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder,
     TransformerEncoderInput,
@@ -26,17 +27,44 @@ pub const GAME_STATES: usize = 4;
 #[derive(Module, Debug)]
 pub struct ImageEncoder {
     pub backbone: ResNet18,
+    /// SoccerDiffusion's head in place of the average pool: a 1x1 conv whose map is
+    /// flattened (see `ModelConfig::frame_channels`).
+    pub squeeze: Option<Conv2d>,
     pub proj: Linear,
     pub temporal: TransformerEncoder,
 }
 
 impl ImageEncoder {
-    /// `[N, 3, S, S]` to `[N, 512]`: the per-frame part, computed once per distinct frame.
-    pub fn frame_features(&self, pixels: Tensor<4>) -> Tensor<2> {
-        self.backbone.forward(pixels)
+    fn new(cfg: &ModelConfig, device: &Device) -> ImageEncoder {
+        let squeeze = cfg
+            .frame_channels
+            .map(|c| Conv2dConfig::new([FEATURES, c], [1, 1]).init(device));
+        let temporal = ModelConfig {
+            heads: cfg.image_heads(),
+            ..cfg.clone()
+        };
+        ImageEncoder {
+            backbone: ResNet18::new(device),
+            squeeze,
+            proj: LinearConfig::new(cfg.frame_features(), cfg.hidden).init(device),
+            temporal: encoder(&temporal, cfg.image_layers, device),
+        }
     }
 
-    /// `[B, K, 512]` frame features to `[B, K, hidden]` tokens.
+    /// `[N, 3, S, S]` to `[N, frame features]`: the per-frame part, computed once per
+    /// distinct frame.
+    pub fn frame_features(&self, pixels: Tensor<4>) -> Tensor<2> {
+        match &self.squeeze {
+            None => self.backbone.forward(pixels),
+            Some(conv) => {
+                let map = conv.forward(self.backbone.feature_map(pixels));
+                let [n, c, h, w] = map.dims();
+                map.reshape([n, c * h * w])
+            }
+        }
+    }
+
+    /// `[B, K, features]` frame features to `[B, K, hidden]` tokens.
     pub fn tokens(&self, features: Tensor<3>) -> Tensor<3> {
         let x = self.proj.forward(features);
         let [_, k, h] = x.dims();
@@ -56,7 +84,7 @@ pub enum FrameInput {
         index: Tensor<1, Int>,
         batch: usize,
     },
-    /// Frame features already computed (the inference engine's cache): `[B, K, 512]`.
+    /// Frame features already computed (the inference engine's cache): `[B, K, features]`.
     Features(Tensor<3>),
 }
 
@@ -103,11 +131,7 @@ impl SoccerDiffusion {
             rotation: cfg
                 .use_rotation
                 .then(|| PatchEncoder::new(cfg, rot, cfg.rotation_layers, device)),
-            images: cfg.use_images.then(|| ImageEncoder {
-                backbone: ResNet18::new(device),
-                proj: LinearConfig::new(FEATURES, h).init(device),
-                temporal: encoder(cfg, cfg.image_layers, device),
-            }),
+            images: cfg.use_images.then(|| ImageEncoder::new(cfg, device)),
             game_state: cfg
                 .use_game_state
                 .then(|| EmbeddingConfig::new(GAME_STATES, h).init(device)),

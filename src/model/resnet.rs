@@ -102,6 +102,13 @@ impl ResNet18 {
 
     /// `[N, 3, S, S]` (ImageNet-normalised) to `[N, 512]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        let x = self.feature_map(x);
+        let [n, c, _, _] = x.dims();
+        self.avgpool.forward(x).reshape([n, c])
+    }
+
+    /// The last stage's map before the pool: `[N, 512, S/32, S/32]`.
+    pub fn feature_map(&self, x: Tensor<4>) -> Tensor<4> {
         let mut x = self
             .maxpool
             .forward(relu(self.bn1.forward(self.conv1.forward(x))));
@@ -114,7 +121,6 @@ impl ResNet18 {
         {
             x = block.forward(x);
         }
-        let [n, c, _, _] = x.dims();
-        self.avgpool.forward(x).reshape([n, c])
+        x
     }
 }

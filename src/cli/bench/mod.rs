@@ -2,6 +2,7 @@
 
 mod data;
 mod model;
+mod torch;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -56,6 +57,29 @@ enum Bench {
         #[arg(long, default_value_t = 100)]
         repeats: usize,
     },
+    /// Our network against a PyTorch implementation of it (bench/torch_reference.py)
+    /// loading our weights: outputs compared for every preset, then each row of the
+    /// SoccerDiffusion-shape table timed on both sides in alternating rounds.
+    VsTorch {
+        /// A Python with torch, numpy and safetensors (`bench/vs-torch` makes one).
+        #[arg(long, default_value = "python3")]
+        python: PathBuf,
+        /// Timed rounds per row, after one warm-up round.
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// Time only these rows (repeatable).
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(torch::row_ids()))]
+        only: Vec<String>,
+        /// Compare the outputs only; no timing.
+        #[arg(long)]
+        check_only: bool,
+        /// Threads on each side (ours: rayon's pool; PyTorch: set_num_threads).
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Where the models and inputs are written.
+        #[arg(long, default_value = "target/bench/vs-torch")]
+        scratch: PathBuf,
+    },
     /// Training steps per second of a model config on synthetic batches.
     Train {
         #[arg(long, default_value = "tiny")]
@@ -103,6 +127,35 @@ pub fn run(args: Args) -> Result<ExitCode> {
         } => {
             let config = Config::resolve(&config)?;
             report(json, &model::infer(&config, images, repeats)?)
+        }
+        Bench::VsTorch {
+            python,
+            rounds,
+            only,
+            check_only,
+            threads,
+            scratch,
+        } => {
+            // The pool is built here unless something already built it; the figures say
+            // which count ran.
+            let _ = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build_global();
+            let options = torch::Options {
+                python,
+                scratch,
+                rounds,
+                only,
+                check_only,
+                threads: rayon::current_num_threads(),
+            };
+            let figures = torch::run(&options)?;
+            report(json, &figures)?;
+            if figures.passed() {
+                Ok(ExitCode::SUCCESS)
+            } else {
+                anyhow::bail!("the PyTorch reference's outputs differ from ours")
+            }
         }
         Bench::Train {
             config,
