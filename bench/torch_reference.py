@@ -56,9 +56,16 @@ class Attention(nn.Module):
         b, n, d = x.shape
         return x.view(b, n, self.heads, d // self.heads).transpose(1, 2)
 
-    def forward(self, x, memory=None):
-        m = x if memory is None else memory
-        q, k, v = self.split(self.query(x)), self.split(self.key(m)), self.split(self.value(m))
+    def keys_values(self, memory):
+        return self.split(self.key(memory)), self.split(self.value(memory))
+
+    def forward(self, x, memory=None, cached=None):
+        """Attention of `x` to `memory` (itself when None), whose keys and values are
+        preceded by `cached` ones when given (the latents', kept across a DDIM run)."""
+        k, v = self.keys_values(x if memory is None else memory)
+        if cached is not None:
+            k, v = torch.cat([cached[0], k], 2), torch.cat([cached[1], v], 2)
+        q = self.split(self.query(x))
         p = self.dropout if self.training else 0.0
         y = F.scaled_dot_product_attention(q, k, v, dropout_p=p)
         b, h, n, dk = y.shape
@@ -104,9 +111,9 @@ class DecoderLayer(nn.Module):
         self.pwff = FeedForward(d, ff, dropout)
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, x, memory):
+    def forward(self, x, tail, cached):
         x = x + self.dropout(self.self_attn(self.norm_3(x)))
-        x = x + self.dropout(self.cross_attn(self.norm_1(x), memory))
+        x = x + self.dropout(self.cross_attn(self.norm_1(x), tail, cached))
         return x + self.dropout(self.pwff(self.norm_2(x)))
 
 
@@ -227,13 +234,22 @@ class SoccerDiffusion(nn.Module):
             parts.append(self.game_state(game_state)[:, None])
         return torch.cat(parts, 1) if parts else None
 
+    def memory(self, latents):
+        """Each decoder layer's cross-attention keys and values of the latents."""
+        if latents is None:
+            return [None] * len(self.decoder.layers)
+        return [layer.cross_attn.keys_values(latents) for layer in self.decoder.layers]
+
     def decode(self, latents, x_t, t):
+        return self.decode_with(self.memory(latents), x_t, t)
+
+    def decode_with(self, memory, x_t, t):
+        """The memory is the latents (keys and values in `memory`) and the step token."""
         f = x_t.shape[1]
         step = self.step(sinusoidal(t, self.hidden))[:, None]
         y = self.traj_in(x_t) + sinusoidal(torch.arange(f), self.hidden)[None] + step
-        memory = step if latents is None else torch.cat([latents, step], 1)
-        for layer in self.decoder.layers:
-            y = layer(y, memory)
+        for layer, cached in zip(self.decoder.layers, memory):
+            y = layer(y, step, cached)
         return self.traj_out(y)
 
 
@@ -258,24 +274,27 @@ def alphas_cumprod(steps):
 
 
 def ddim(net, config, latents, x, steps):
-    """Deterministic DDIM, leading spacing, x0 clipped as the model's `clip_sample`."""
+    """Deterministic DDIM, leading spacing, x0 clipped as the model's `clip_sample`; the
+    latents' keys and values computed once for all steps, as ours."""
     m = config["model"]
     ab = alphas_cumprod(m["diffusion_steps"])
     stride = m["diffusion_steps"] // steps
     ts = [k * stride for k in reversed(range(steps))]
     clip = m["clip_sample"]
     b = x.shape[0]
+    memory = net.memory(latents)
     for k, t in enumerate(ts):
-        out = net.decode(latents, x, torch.full((b,), t))
+        out = net.decode_with(memory, x, torch.full((b,), t))
         a, a_prev = ab[t], (ab[ts[k + 1]] if k + 1 < len(ts) else 1.0)
         if m["prediction"] == "epsilon":
             eps = out
-            x0 = (x - math.sqrt(1 - a) * eps) / math.sqrt(a)
         else:
-            x0 = out
-            eps = (x - math.sqrt(a) * x0) / max(math.sqrt(1 - a), 1e-6)
+            eps = (x - math.sqrt(a) * out) / max(math.sqrt(1 - a), 1e-6)
+        x0 = (x - math.sqrt(1 - a) * eps) / math.sqrt(a)
         if clip > 0:
+            # Clip x0 and take the noise consistent with it (as diffusers and ours).
             x0 = x0.clamp(-clip, clip)
+            eps = (x - math.sqrt(a) * x0) / math.sqrt(1 - a)
         x = math.sqrt(a_prev) * x0 + math.sqrt(1 - a_prev) * eps
     return x
 
@@ -309,7 +328,7 @@ class Server:
         return {"parameters": sum(p.numel() for p in net.parameters())}
 
     def check(self, name, case):
-        net, _ = self.models[name]
+        net, config = self.models[name]
         _, a = read_case(case)
         with torch.inference_mode():
             latents = net.encode(**encoder_inputs(a))
@@ -317,6 +336,7 @@ class Server:
             if latents is not None:
                 write(case, "latents", latents)
             write(case, "output", out)
+            write(case, "ddim", ddim(net, config, latents, a["x_t"], config["model"]["sample_steps"]))
             if net.images is not None and "pixels" in a:
                 write(case, "frame_features", net.images.frame_features(a["pixels"]))
         return {}

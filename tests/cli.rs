@@ -188,3 +188,53 @@ fn fixture_takes_every_name_it_offers() {
         assert!(j["messages"].as_u64().unwrap() > 0, "{extra:?}: {j}");
     }
 }
+
+/// `config NAME --json` prints a config file that `train --config` would read back as the
+/// same preset; a file's fields override its base; the summary counts the parameters.
+#[test]
+fn config_prints_presets_and_files_resolved() {
+    let j: J = serde_json::from_str(&cli(&["config", "sd-larger", "--json"])).unwrap();
+    assert_eq!(j["base"], "sd-larger");
+    let m = &j["model"];
+    assert_eq!(
+        (m["hidden"].as_u64(), m["ff_mult"].as_u64()),
+        (Some(512), Some(1))
+    );
+    assert_eq!(
+        (m["heads"].as_u64(), m["image_heads"].as_u64()),
+        (Some(4), Some(8))
+    );
+    assert_eq!(m["decoder_layers"].as_u64(), Some(8));
+    assert_eq!(m["frame_channels"].as_u64(), Some(32));
+    let dir = scratch("cli_config");
+    let file = dir.join("mine.json");
+    std::fs::write(
+        &file,
+        r#"{"base": "sd-default", "model": {"decoder_layers": 6}}"#,
+    )
+    .unwrap();
+    let mine: J =
+        serde_json::from_str(&cli(&["config", file.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(mine["model"]["decoder_layers"].as_u64(), Some(6));
+    assert_eq!(mine["model"]["hidden"].as_u64(), Some(128));
+    // The printed file reads back as itself.
+    let again = dir.join("again.json");
+    std::fs::write(&again, serde_json::to_string(&mine).unwrap()).unwrap();
+    let back: J =
+        serde_json::from_str(&cli(&["config", again.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(back, mine);
+    let summary = cli(&["config", "tiny"]);
+    assert!(
+        summary.contains("parameters") && summary.contains("patches of 5"),
+        "{summary}"
+    );
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_soccerdata"))
+        .args(["config", "no-such-preset"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("no-such-preset") && err.contains("sd-larger"),
+        "{err}"
+    );
+}

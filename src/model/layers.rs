@@ -2,8 +2,9 @@
 //! patch-embedding transformer encoder used for every 50 Hz history.
 
 use burn::module::Module;
+use burn::nn::attention::{MhaInput, MultiHeadAttention};
 use burn::nn::transformer::{
-    TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
+    TransformerDecoderLayer, TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
 };
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -68,9 +69,99 @@ impl PatchEncoder {
     }
 }
 
+/// `[B, N, d]` to the heads of `mha`: `[B, heads, N, d_k]`.
+pub fn split_heads(mha: &MultiHeadAttention, x: Tensor<3>) -> Tensor<4> {
+    let [b, n, _] = x.dims();
+    x.reshape([b, n, mha.n_heads, mha.d_k]).swap_dims(1, 2)
+}
+
+/// Keys and values of one attention's memory, split into heads.
+pub type KeysValues = (Tensor<4>, Tensor<4>);
+
+/// The keys and values `mha` computes from `memory`.
+pub fn keys_values(mha: &MultiHeadAttention, memory: Tensor<3>) -> KeysValues {
+    (
+        split_heads(mha, mha.key.forward(memory.clone())),
+        split_heads(mha, mha.value.forward(memory)),
+    )
+}
+
+/// `mha(query, memory, memory)` with the memory's keys and values given as the
+/// concatenation of `cached` and those of `tail`: burn's multi-head attention, term for
+/// term, with the part of the memory that does not change across a DDIM run projected once.
+fn attend_cached(
+    mha: &MultiHeadAttention,
+    query: Tensor<3>,
+    cached: Option<&KeysValues>,
+    tail: Tensor<3>,
+) -> Tensor<3> {
+    let [b, n, d] = query.dims();
+    let q = split_heads(mha, mha.query.forward(query));
+    let (mut k, mut v) = keys_values(mha, tail);
+    if let Some((ck, cv)) = cached {
+        k = Tensor::cat(vec![ck.clone(), k], 2);
+        v = Tensor::cat(vec![cv.clone(), v], 2);
+    }
+    let scores = q.matmul(k.transpose()).div_scalar((mha.d_k as f32).sqrt());
+    let weights = mha
+        .dropout
+        .forward(burn::tensor::activation::softmax(scores, 3));
+    let context = weights.matmul(v).swap_dims(1, 2).reshape([b, n, d]);
+    mha.output.forward(context)
+}
+
+/// One pre-norm decoder layer (burn's `TransformerDecoderLayer` with `norm_first`: its
+/// norm_3 before self-attention, norm_1 before cross-attention, norm_2 before the
+/// feed-forward), attending to a memory of `cached` keys and values followed by `tail`.
+pub fn decoder_layer(
+    layer: &TransformerDecoderLayer,
+    x: Tensor<3>,
+    cached: Option<&KeysValues>,
+    tail: Tensor<3>,
+) -> Tensor<3> {
+    let r = layer
+        .self_attn
+        .forward(MhaInput::self_attn(layer.norm_3.forward(x.clone())))
+        .context;
+    let x = x + layer.dropout.forward(r);
+    let r = attend_cached(
+        &layer.cross_attn,
+        layer.norm_1.forward(x.clone()),
+        cached,
+        tail,
+    );
+    let x = x + layer.dropout.forward(r);
+    let r = layer.pwff.forward(layer.norm_2.forward(x.clone()));
+    x + layer.dropout.forward(r)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The decoder layer with a cached part of the memory equals burn's layer over the
+    /// whole memory.
+    #[test]
+    fn decoder_layer_with_cached_keys_is_burns_layer() {
+        use burn::nn::transformer::{TransformerDecoderConfig, TransformerDecoderInput};
+        let device = Device::flex();
+        device.seed(3);
+        let decoder = TransformerDecoderConfig::new(16, 24, 4, 1)
+            .with_norm_first(true)
+            .with_dropout(0.0)
+            .init(&device);
+        let layer = &decoder.layers[0];
+        let rand = |shape: [usize; 3]| {
+            Tensor::<3>::random(shape, burn::tensor::Distribution::Normal(0.0, 1.0), &device)
+        };
+        let (x, cached, tail) = (rand([2, 5, 16]), rand([2, 7, 16]), rand([2, 1, 16]));
+        let kv = keys_values(&layer.cross_attn, cached.clone());
+        let ours = decoder_layer(layer, x.clone(), Some(&kv), tail.clone());
+        let memory = Tensor::cat(vec![cached, tail], 1);
+        let burns = decoder.forward(TransformerDecoderInput::new(x, memory));
+        let diff: f32 = (ours - burns).abs().max().into_scalar();
+        assert!(diff < 1e-5, "{diff}");
+    }
 
     #[test]
     fn sinusoidal_rows_are_sin_then_cos() {

@@ -35,7 +35,7 @@ pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // The network and the diffusion, for benchmarks and for checking against other
 // implementations.
 pub use inputs::{host, tensor3, Normalization};
-pub use net::{FrameInput, Inputs, SoccerDiffusion};
+pub use net::{FrameInput, Inputs, Memory, SoccerDiffusion};
 pub use resnet::ResNet18;
 pub use sample::{ddim_from_latents, one_step};
 pub use schedule::{NoiseSchedule, Prediction, Weighting};
@@ -85,7 +85,9 @@ pub enum ModelError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{given}: neither a preset (tiny, default, paper) nor a config file")]
+    #[error(
+        "{given}: neither a preset (tiny, default, paper, sd-default, sd-larger) nor a config file"
+    )]
     UnknownConfig { given: String },
     #[error("{path}: {reason}")]
     BadConfig { path: PathBuf, reason: String },

@@ -9,14 +9,14 @@
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::transformer::{
-    TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoder,
-    TransformerEncoderInput,
+    TransformerDecoder, TransformerDecoderConfig, TransformerEncoder, TransformerEncoderInput,
 };
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor};
 
 use super::config::ModelConfig;
-use super::layers::{encoder, positions, sinusoidal, PatchEncoder};
+use super::layers::{decoder_layer, encoder, keys_values, positions, sinusoidal};
+use super::layers::{KeysValues, PatchEncoder};
 use super::resnet::{ResNet18, FEATURES};
 use crate::joints::JOINT_COUNT;
 
@@ -72,6 +72,13 @@ impl ImageEncoder {
         let x = x + positions(k, h, &device);
         self.temporal.forward(TransformerEncoderInput::new(x))
     }
+}
+
+/// The decoder's cross-attention keys and values of one batch's latents, per layer (see
+/// [`SoccerDiffusion::memory`]); empty when the model has no encoders.
+#[derive(Debug, Clone)]
+pub struct Memory {
+    layers: Vec<KeysValues>,
 }
 
 /// What the image encoder is given for a batch.
@@ -201,8 +208,29 @@ impl SoccerDiffusion {
         (!parts.is_empty()).then(|| Tensor::cat(parts, 1))
     }
 
-    /// The predicted noise `[B, F, 20]` of the noisy trajectory `x_t` at diffusion steps `t`.
+    /// The decoder's output `[B, F, 20]` for the noisy trajectory `x_t` at diffusion steps
+    /// `t`, read as the noise or the clean trajectory (the model's `prediction`).
     pub fn decode(&self, latents: Option<&Tensor<3>>, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        self.decode_with(&self.memory(latents), x_t, t)
+    }
+
+    /// What every decoder pass over the same latents shares: each layer's cross-attention
+    /// keys and values of the latents. A DDIM run computes them once instead of per step
+    /// (at patch 1 they are most of a pass: ~310 memory tokens against 10 queries).
+    pub fn memory(&self, latents: Option<&Tensor<3>>) -> Memory {
+        Memory {
+            layers: latents.map_or_else(Vec::new, |l| {
+                self.decoder
+                    .layers
+                    .iter()
+                    .map(|layer| keys_values(&layer.cross_attn, l.clone()))
+                    .collect()
+            }),
+        }
+    }
+
+    /// `decode` from the latents' keys and values.
+    pub fn decode_with(&self, memory: &Memory, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
         let device = x_t.device();
         let [_, f, _] = x_t.dims();
         let steps: Vec<f64> = t.iter().map(|&t| t as f64).collect();
@@ -213,14 +241,12 @@ impl SoccerDiffusion {
         // The step is a token of the memory (as in Diffusion Policy's transformer) and is also
         // added to every trajectory token, so the noise level reaches each token directly
         // instead of only through one of ~60 attended keys.
-        let y = self.traj_in.forward(x_t) + positions(f, self.hidden, &device) + step.clone();
-        let memory = match latents {
-            Some(l) => Tensor::cat(vec![l.clone(), step], 1),
-            None => step,
-        };
-        let y = self
-            .decoder
-            .forward(TransformerDecoderInput::new(y, memory));
+        let mut y = self.traj_in.forward(x_t) + positions(f, self.hidden, &device) + step.clone();
+        // The memory is the latents followed by the step token; only the token changes
+        // from step to step.
+        for (i, layer) in self.decoder.layers.iter().enumerate() {
+            y = decoder_layer(layer, y, memory.layers.get(i), step.clone());
+        }
         // No final layer norm: it normalises away the magnitude of the trajectory tokens,
         // which the head has to reproduce. On the two-mode task (400 steps, epsilon
         // prediction) dropping it took the samples landing between the modes from 48 of 64

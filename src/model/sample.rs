@@ -36,9 +36,10 @@ pub fn ddim_eta_from_latents(
 ) -> Tensor<3> {
     let [b, _, _] = noise.dims();
     let ts = schedule.ddim_timesteps(steps);
+    let memory = net.memory(latents);
     schedule.ddim_eta(noise, &ts, eta, rng, |x, t| {
         let t = vec![t; b];
-        schedule.noise_from_output(x.clone(), net.decode(latents, x, &t), &t)
+        schedule.noise_from_output(x.clone(), net.decode_with(&memory, x, &t), &t)
     })
 }
 

@@ -107,50 +107,60 @@ pub fn python(script: &str, args: &[&std::ffi::OsStr]) {
 /// while that file is unchanged, so `cargo test` needs nothing installed by hand.
 fn interpreter() -> &'static Path {
     static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    PYTHON.get_or_init(|| {
-        let requirements =
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/requirements.txt");
-        let wanted = std::fs::read(&requirements).unwrap();
-        let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("python-venv");
-        let (python, stamp) = (venv.join("bin/python3"), venv.join("requirements.txt"));
-        if python.is_file() && std::fs::read(&stamp).ok() == Some(wanted.clone()) {
-            return python;
-        }
-        // Built aside and renamed into place, so an interrupted install is never taken.
-        let partial = venv.with_extension(format!("partial-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&partial);
-        let step = |program: &Path, args: &[&std::ffi::OsStr]| {
-            let out = std::process::Command::new(program)
-                .args(args)
-                .output()
-                .unwrap_or_else(|e| panic!("{}: {e}", program.display()));
-            assert!(
-                out.status.success(),
-                "making the test venv: {} {args:?}: {}",
-                program.display(),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        step(
-            Path::new("python3"),
-            &["-m".as_ref(), "venv".as_ref(), partial.as_os_str()],
+    PYTHON.get_or_init(|| venv("python-venv", "tests/python/requirements.txt"))
+}
+
+/// The Python of the PyTorch reference (`bench/torch-requirements.txt`, about 5 GB), made
+/// as `interpreter`'s.
+pub fn torch_interpreter() -> &'static Path {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(|| venv("torch-venv", "bench/torch-requirements.txt"))
+}
+
+/// `target/tmp/NAME` holding the requirements file at `requirements` (relative to the
+/// crate), installed unless an earlier install of the same file is there; its python.
+fn venv(name: &str, requirements: &str) -> PathBuf {
+    let requirements = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(requirements);
+    let wanted = std::fs::read(&requirements).unwrap();
+    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let (python, stamp) = (venv.join("bin/python3"), venv.join("requirements.txt"));
+    if python.is_file() && std::fs::read(&stamp).ok() == Some(wanted.clone()) {
+        return python;
+    }
+    // Built aside and renamed into place, so an interrupted install is never taken.
+    let partial = venv.with_extension(format!("partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&partial);
+    let step = |program: &Path, args: &[&std::ffi::OsStr]| {
+        let out = std::process::Command::new(program)
+            .args(args)
+            .output()
+            .unwrap_or_else(|e| panic!("{}: {e}", program.display()));
+        assert!(
+            out.status.success(),
+            "making the test venv: {} {args:?}: {}",
+            program.display(),
+            String::from_utf8_lossy(&out.stderr)
         );
-        let pip = [
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            "-r",
-        ];
-        let mut args: Vec<&std::ffi::OsStr> = pip.iter().map(|a| a.as_ref()).collect();
-        args.push(requirements.as_os_str());
-        step(&partial.join("bin/python3"), &args);
-        std::fs::write(partial.join("requirements.txt"), &wanted).unwrap();
-        let _ = std::fs::remove_dir_all(&venv);
-        std::fs::rename(&partial, &venv).unwrap();
-        python
-    })
+    };
+    step(
+        Path::new("python3"),
+        &["-m".as_ref(), "venv".as_ref(), partial.as_os_str()],
+    );
+    let pip = [
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "--disable-pip-version-check",
+        "-r",
+    ];
+    let mut args: Vec<&std::ffi::OsStr> = pip.iter().map(|a| a.as_ref()).collect();
+    args.push(requirements.as_os_str());
+    step(&partial.join("bin/python3"), &args);
+    std::fs::write(partial.join("requirements.txt"), &wanted).unwrap();
+    let _ = std::fs::remove_dir_all(&venv);
+    std::fs::rename(&partial, &venv).unwrap();
+    python
 }
 
 /// Runs the `soccerdata` binary; fails the test unless it succeeds; returns its stdout.

@@ -13,8 +13,9 @@ use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use burn::module::{Module, ModuleMapper, Param};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
 use serde_json::{json, Value};
 
 use soccerdata::joints::JOINT_COUNT;
@@ -504,6 +505,26 @@ impl fmt::Display for VsTorch {
     }
 }
 
+/// Every parameter scaled by its own noise, and every vector (norm scales and shifts,
+/// biases) shifted too, so no two norms are alike: as initialised, every norm is the
+/// identity and swapping two would go unseen. Weight matrices keep their scale (shifting
+/// them would blow up the activations through ResNet-18).
+struct Jitter;
+
+impl ModuleMapper for Jitter {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        p.map(|t| {
+            let noise = |t: &Tensor<D>| t.random_like(Distribution::Normal(0.0, 1.0));
+            let scaled = t.clone() * noise(&t).mul_scalar(0.2).add_scalar(1.0);
+            if D == 1 {
+                scaled + noise(&t).mul_scalar(0.05)
+            } else {
+                scaled
+            }
+        })
+    }
+}
+
 /// A network of `net`'s shape with seeded random weights, saved where the reference loads it.
 fn make(net: Net, dir: &Path) -> Result<Trained> {
     let mut config = Config::preset(net.preset).context("preset")?;
@@ -512,7 +533,7 @@ fn make(net: Net, dir: &Path) -> Result<Trained> {
     device.seed(7);
     let trained = Trained {
         norm: Normalization::identity(config.model.orientation.dims()),
-        net: SoccerDiffusion::new(&config.model, &device),
+        net: SoccerDiffusion::new(&config.model, &device).map(&mut Jitter),
         state: ModelState::new(7),
         config,
     };
@@ -561,10 +582,19 @@ fn check(
     let latents = net.encode(&x.inputs);
     let out = net.decode(latents.as_ref(), x.x_t.clone(), &case.t);
     let mut outputs = Vec::new();
-    if let Some(l) = latents {
-        outputs.push(("latents", soccerdata::model::host(l)));
+    if let Some(l) = &latents {
+        outputs.push(("latents", soccerdata::model::host(l.clone())));
     }
     outputs.push(("output", soccerdata::model::host(out)));
+    let m = &trained.config.model;
+    let sampled = ddim_from_latents(
+        net,
+        &NoiseSchedule::for_model(m),
+        latents.as_ref(),
+        x.x_t.clone(),
+        m.sample_steps,
+    );
+    outputs.push(("ddim", soccerdata::model::host(sampled)));
     if let (Some(enc), Some(soccerdata::model::FrameInput::Pixels { pixels, .. })) =
         (&net.images, &x.inputs.frames)
     {
