@@ -1,15 +1,20 @@
-//! Building blocks shared by the encoders and the decoder: sinusoidal embeddings and the
-//! patch-embedding transformer encoder used for every 50 Hz history.
+//! Building blocks shared by the encoders and the decoder: sinusoidal embeddings, the
+//! patch-embedding transformer encoder used for every 50 Hz history, and the forward pass
+//! of burn's pre-norm transformer layers (their modules hold the weights), written out so
+//! the decoder can reuse the latents' keys and values and dropout draws its masks fast.
 
 use burn::module::Module;
-use burn::nn::attention::{MhaInput, MultiHeadAttention};
+use burn::nn::attention::MultiHeadAttention;
 use burn::nn::transformer::{
-    TransformerDecoderLayer, TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
+    PositionWiseFeedForward, TransformerDecoderLayer, TransformerEncoder,
+    TransformerEncoderConfig,
 };
-use burn::nn::{Linear, LinearConfig};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::nn::{Dropout, Linear, LinearConfig};
+use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
 use super::config::ModelConfig;
+use crate::rng::SplitMix;
 
 /// `[len, dim]` sinusoidal table of `positions` (Vaswani et al.): sin on the first half of
 /// the features, cos on the second, frequencies from 1 down to 1/10000.
@@ -65,7 +70,7 @@ impl PatchEncoder {
         let [_, _, h] = x.dims();
         let device = x.device();
         let x = x + positions(tokens, h, &device);
-        self.encoder.forward(TransformerEncoderInput::new(x))
+        encode(&self.encoder, x)
     }
 }
 
@@ -86,10 +91,45 @@ pub fn keys_values(mha: &MultiHeadAttention, memory: Tensor<3>) -> KeysValues {
     )
 }
 
-/// `mha(query, memory, memory)` with the memory's keys and values given as the
-/// concatenation of `cached` and those of `tail`: burn's multi-head attention, term for
-/// term, with the part of the memory that does not change across a DDIM run projected once.
-fn attend_cached(
+/// burn's `Dropout`, with the mask drawn on the host: burn's flex backend draws a mask one
+/// element at a time through a distribution sampler, which was a fifth of a training step.
+/// Active, as burn's, only in a training module on an autodiff device; the seed comes
+/// from the device's generator, so `device.seed` still makes a run repeat.
+pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
+    if d.prob == 0.0 || !d.training.is_enabled() || !x.device().is_autodiff() {
+        return x;
+    }
+    let device = x.device();
+    let seed: Vec<f32> = Tensor::<1>::random([2], Distribution::Default, &device)
+        .into_data()
+        .try_to_vec()
+        .unwrap_or_default();
+    let seed = seed
+        .iter()
+        .fold(0u64, |acc, v| (acc << 32) | u64::from(v.to_bits()));
+    let shape = x.shape();
+    let n = shape.num_elements();
+    let keep = 1.0 - d.prob;
+    // 16 bits per element: the drop probability is resolved to 1/65536.
+    let threshold = (d.prob * 65536.0).round() as u64;
+    let scale = (1.0 / keep) as f32;
+    let mut rng = SplitMix(seed);
+    let mut mask = Vec::with_capacity(n + 3);
+    while mask.len() < n {
+        let word = rng.next_u64();
+        for lane in 0..4 {
+            let r = (word >> (16 * lane)) & 0xffff;
+            mask.push(if r >= threshold { scale } else { 0.0 });
+        }
+    }
+    mask.truncate(n);
+    x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
+}
+
+/// `mha(query, memory, memory)` where the memory's keys and values are `cached` (when
+/// given) followed by those of `tail`: burn's multi-head attention, term for term, with the
+/// part of the memory that does not change across a DDIM run projected once.
+pub fn attention(
     mha: &MultiHeadAttention,
     query: Tensor<3>,
     cached: Option<&KeysValues>,
@@ -103,11 +143,27 @@ fn attend_cached(
         v = Tensor::cat(vec![cv.clone(), v], 2);
     }
     let scores = q.matmul(k.transpose()).div_scalar((mha.d_k as f32).sqrt());
-    let weights = mha
-        .dropout
-        .forward(burn::tensor::activation::softmax(scores, 3));
+    let weights = dropout(&mha.dropout, softmax(scores, 3));
     let context = weights.matmul(v).swap_dims(1, 2).reshape([b, n, d]);
     mha.output.forward(context)
+}
+
+/// burn's position-wise feed-forward.
+fn feed_forward(ff: &PositionWiseFeedForward, x: Tensor<3>) -> Tensor<3> {
+    let x = ff.activation.forward(ff.linear_inner.forward(x));
+    ff.linear_outer.forward(dropout(&ff.dropout, x))
+}
+
+/// A pre-norm encoder (burn's `TransformerEncoder` with `norm_first`: each layer's norm_2
+/// before self-attention, norm_1 before the feed-forward).
+pub fn encode(encoder: &TransformerEncoder, mut x: Tensor<3>) -> Tensor<3> {
+    for layer in &encoder.layers {
+        let h = layer.norm_2.forward(x.clone());
+        x = x + dropout(&layer.dropout, attention(&layer.mha, h.clone(), None, h));
+        let r = feed_forward(&layer.pwff, layer.norm_1.forward(x.clone()));
+        x = x + dropout(&layer.dropout, r);
+    }
+    x
 }
 
 /// One pre-norm decoder layer (burn's `TransformerDecoderLayer` with `norm_first`: its
@@ -119,20 +175,12 @@ pub fn decoder_layer(
     cached: Option<&KeysValues>,
     tail: Tensor<3>,
 ) -> Tensor<3> {
-    let r = layer
-        .self_attn
-        .forward(MhaInput::self_attn(layer.norm_3.forward(x.clone())))
-        .context;
-    let x = x + layer.dropout.forward(r);
-    let r = attend_cached(
-        &layer.cross_attn,
-        layer.norm_1.forward(x.clone()),
-        cached,
-        tail,
-    );
-    let x = x + layer.dropout.forward(r);
-    let r = layer.pwff.forward(layer.norm_2.forward(x.clone()));
-    x + layer.dropout.forward(r)
+    let h = layer.norm_3.forward(x.clone());
+    let x = x + dropout(&layer.dropout, attention(&layer.self_attn, h.clone(), None, h));
+    let r = attention(&layer.cross_attn, layer.norm_1.forward(x.clone()), cached, tail);
+    let x = x + dropout(&layer.dropout, r);
+    let r = feed_forward(&layer.pwff, layer.norm_2.forward(x.clone()));
+    x + dropout(&layer.dropout, r)
 }
 
 #[cfg(test)]
@@ -161,6 +209,42 @@ mod tests {
         let burns = decoder.forward(TransformerDecoderInput::new(x, memory));
         let diff: f32 = (ours - burns).abs().max().into_scalar();
         assert!(diff < 1e-5, "{diff}");
+    }
+
+    /// The encoder written out equals burn's.
+    #[test]
+    fn encode_is_burns_encoder() {
+        use burn::nn::transformer::TransformerEncoderInput;
+        let device = Device::flex();
+        device.seed(4);
+        let enc = TransformerEncoderConfig::new(16, 24, 4, 2)
+            .with_norm_first(true)
+            .with_dropout(0.0)
+            .init(&device);
+        let x = Tensor::<3>::random([2, 6, 16], Distribution::Normal(0.0, 1.0), &device);
+        let burns = enc.forward(TransformerEncoderInput::new(x.clone()));
+        let diff: f32 = (encode(&enc, x) - burns).abs().max().into_scalar();
+        assert!(diff < 1e-5, "{diff}");
+    }
+
+    /// Dropout drops its share, scales what it keeps, draws a new mask each call, and does
+    /// nothing off an autodiff device. (That a seed repeats a mask is not asserted here:
+    /// the generator is global and other tests draw from it at the same time.)
+    #[test]
+    fn dropout_drops_a_share_and_scales_the_rest() {
+        let d = burn::nn::DropoutConfig::new(0.25).init();
+        let device = Device::flex().autodiff();
+        let ones = || Tensor::<2>::ones([100, 1000], &device);
+        let values = |t: Tensor<2>| -> Vec<f32> { t.into_data().try_to_vec().unwrap() };
+        device.seed(9);
+        let a = values(dropout(&d, ones()));
+        let zeros = a.iter().filter(|&&v| v == 0.0).count() as f64 / a.len() as f64;
+        assert!((zeros - 0.25).abs() < 0.01, "{zeros}");
+        assert!(a.iter().all(|&v| v == 0.0 || (v - 4.0 / 3.0).abs() < 1e-6));
+        assert!(values(dropout(&d, ones())) != a, "the same mask twice");
+        let plain = Device::flex();
+        let kept = values(dropout(&d, Tensor::<2>::ones([10, 10], &plain)));
+        assert!(kept.iter().all(|&v| v == 1.0));
     }
 
     #[test]

@@ -9,13 +9,13 @@
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::transformer::{
-    TransformerDecoder, TransformerDecoderConfig, TransformerEncoder, TransformerEncoderInput,
+    TransformerDecoder, TransformerDecoderConfig, TransformerEncoder,
 };
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor};
 
 use super::config::ModelConfig;
-use super::layers::{decoder_layer, encoder, keys_values, positions, sinusoidal};
+use super::layers::{decoder_layer, encode, encoder, keys_values, positions, sinusoidal};
 use super::layers::{KeysValues, PatchEncoder};
 use super::resnet::{ResNet18, FEATURES};
 use crate::joints::JOINT_COUNT;
@@ -70,7 +70,7 @@ impl ImageEncoder {
         let [_, k, h] = x.dims();
         let device = x.device();
         let x = x + positions(k, h, &device);
-        self.temporal.forward(TransformerEncoderInput::new(x))
+        encode(&self.temporal, x)
     }
 }
 

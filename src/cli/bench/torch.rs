@@ -640,23 +640,25 @@ struct Ours {
 }
 
 impl Ours {
-    fn new(trained: Trained, case: &Case, kind: Kind, dir: &Path) -> Result<Ours> {
+    fn new(trained: Trained, case: &Case, kind: Kind) -> Ours {
         let tensors = case.tensors(&cpu());
         let latents = trained.net.encode(&tensors.inputs);
         let train = if kind == Kind::Train {
+            // A fresh network on the training device: a step costs the same whatever the
+            // weights (the reference trains from the saved ones).
             let device = cpu().autodiff();
-            let copy = Trained::load(dir, &device)?;
-            Some((copy.net, case.tensors(&device), AdamWConfig::new().init()))
+            let net = SoccerDiffusion::new(&trained.config.model, &device);
+            Some((net, case.tensors(&device), AdamWConfig::new().init()))
         } else {
             None
         };
-        Ok(Ours {
+        Ours {
             trained,
             tensors,
             t: case.t.clone(),
             latents,
             train,
-        })
+        }
     }
 
     fn time(&mut self, kind: Kind, reps: usize) -> Vec<f64> {
@@ -782,7 +784,7 @@ pub fn run(o: &Options) -> Result<VsTorch> {
             23,
         );
         case.write()?;
-        sides.push((Ours::new(trained, &case, spec.kind, &dir)?, case));
+        sides.push((Ours::new(trained, &case, spec.kind), case));
     }
     let bar = soccerdata::model::progress(
         true,
