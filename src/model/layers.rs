@@ -96,7 +96,7 @@ pub fn keys_values(mha: &MultiHeadAttention, memory: Tensor<3>) -> KeysValues {
 /// Active, as burn's, only in a training module on an autodiff device; the seed comes
 /// from the device's generator, so `device.seed` still makes a run repeat.
 pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
-    if d.prob == 0.0 || !d.training.is_enabled() || !x.device().is_autodiff() {
+    if !drops(d, &x.device()) {
         return x;
     }
     let device = x.device();
@@ -126,6 +126,11 @@ pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
     x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
 }
 
+/// Whether `d` drops anything on `device`.
+fn drops(d: &Dropout, device: &Device) -> bool {
+    d.prob > 0.0 && d.training.is_enabled() && device.is_autodiff()
+}
+
 /// `mha(query, memory, memory)` where the memory's keys and values are `cached` (when
 /// given) followed by those of `tail`: burn's multi-head attention, term for term, with the
 /// part of the memory that does not change across a DDIM run projected once.
@@ -142,9 +147,11 @@ pub fn attention(
         k = Tensor::cat(vec![ck.clone(), k], 2);
         v = Tensor::cat(vec![cv.clone(), v], 2);
     }
+    // burn's fused `module::attention` measured slower at these sizes (10-312 keys):
+    // DDIM-30 of sd-default 43 ms against 29 ms.
     let scores = q.matmul(k.transpose()).div_scalar((mha.d_k as f32).sqrt());
-    let weights = dropout(&mha.dropout, softmax(scores, 3));
-    let context = weights.matmul(v).swap_dims(1, 2).reshape([b, n, d]);
+    let context = dropout(&mha.dropout, softmax(scores, 3)).matmul(v);
+    let context = context.swap_dims(1, 2).reshape([b, n, d]);
     mha.output.forward(context)
 }
 

@@ -220,11 +220,17 @@ impl SoccerDiffusion {
     pub fn memory(&self, latents: Option<&Tensor<3>>) -> Memory {
         Memory {
             layers: latents.map_or_else(Vec::new, |l| {
-                self.decoder
-                    .layers
-                    .iter()
-                    .map(|layer| keys_values(&layer.cross_attn, l.clone()))
-                    .collect()
+                let kv = |layer: &burn::nn::transformer::TransformerDecoderLayer| {
+                    keys_values(&layer.cross_attn, l.clone())
+                };
+                if l.is_autodiff() {
+                    self.decoder.layers.iter().map(kv).collect()
+                } else {
+                    // Layer by layer side by side: one multiply of this size gains little
+                    // from a second thread (PERF-NOTES), two at once keep both cores busy.
+                    use rayon::prelude::*;
+                    self.decoder.layers.par_iter().map(kv).collect()
+                }
             }),
         }
     }
