@@ -6,8 +6,7 @@
 use burn::module::Module;
 use burn::nn::attention::MultiHeadAttention;
 use burn::nn::transformer::{
-    PositionWiseFeedForward, TransformerDecoderLayer, TransformerEncoder,
-    TransformerEncoderConfig,
+    PositionWiseFeedForward, TransformerDecoderLayer, TransformerEncoder, TransformerEncoderConfig,
 };
 use burn::nn::{Dropout, Linear, LinearConfig};
 use burn::tensor::activation::softmax;
@@ -183,8 +182,16 @@ pub fn decoder_layer(
     tail: Tensor<3>,
 ) -> Tensor<3> {
     let h = layer.norm_3.forward(x.clone());
-    let x = x + dropout(&layer.dropout, attention(&layer.self_attn, h.clone(), None, h));
-    let r = attention(&layer.cross_attn, layer.norm_1.forward(x.clone()), cached, tail);
+    let x = x + dropout(
+        &layer.dropout,
+        attention(&layer.self_attn, h.clone(), None, h),
+    );
+    let r = attention(
+        &layer.cross_attn,
+        layer.norm_1.forward(x.clone()),
+        cached,
+        tail,
+    );
     let x = x + dropout(&layer.dropout, r);
     let r = feed_forward(&layer.pwff, layer.norm_2.forward(x.clone()));
     x + dropout(&layer.dropout, r)

@@ -8,9 +8,7 @@
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::transformer::{
-    TransformerDecoder, TransformerDecoderConfig, TransformerEncoder,
-};
+use burn::nn::transformer::{TransformerDecoder, TransformerDecoderConfig, TransformerEncoder};
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor};
 
@@ -188,19 +186,15 @@ impl SoccerDiffusion {
             (Some(e), Some(frames)) => Some(self.image_tokens(e, frames)),
             _ => None,
         };
-        // The encoders are independent. At inference (batch 1, 20 tokens) one operation is
-        // too small to keep every core busy, so they run side by side: the paper-size step
-        // went from 95 to 69 ms on 2 cores. In training the batch fills the cores and side
-        // by side measured slightly slower, so there they run in turn.
-        let (j, c, r, i) = if x.joint_state.is_autodiff() {
-            (joints(), commands(), rotation(), images())
-        } else {
-            let ((j, c), (r, i)) = rayon::join(
-                || rayon::join(joints, commands),
-                || rayon::join(rotation, images),
-            );
-            (j, c, r, i)
-        };
+        // The encoders are independent and run side by side. At inference (batch 1, 20
+        // tokens) one operation is too small to keep both cores busy: the paper-size step
+        // went from 95 to 69 ms on 2 cores. In training, since dropout masks are drawn fast,
+        // it also gains: sd-default's step (batch 16, no images) 295-304 ms in turn,
+        // 265-273 ms side by side (`bench vs-torch --only train`).
+        let ((j, c), (r, i)) = rayon::join(
+            || rayon::join(joints, commands),
+            || rayon::join(rotation, images),
+        );
         let mut parts: Vec<Tensor<3>> = [j, c, r, i].into_iter().flatten().collect();
         if let Some(e) = &self.game_state {
             parts.push(e.forward(x.game_state.clone().unsqueeze_dim(1)));
