@@ -186,15 +186,21 @@ impl SoccerDiffusion {
             (Some(e), Some(frames)) => Some(self.image_tokens(e, frames)),
             _ => None,
         };
-        // The encoders are independent and run side by side. At inference (batch 1, 20
-        // tokens) one operation is too small to keep both cores busy: the paper-size step
-        // went from 95 to 69 ms on 2 cores. In training, since dropout masks are drawn fast,
-        // it also gains: sd-default's step (batch 16, no images) 295-304 ms in turn,
-        // 265-273 ms side by side (`bench vs-torch --only train`).
-        let ((j, c), (r, i)) = rayon::join(
-            || rayon::join(joints, commands),
-            || rayon::join(rotation, images),
-        );
+        // The encoders are independent. At inference (batch 1, 20 tokens) one operation is
+        // too small to keep both cores busy, so they run side by side: the paper-size step
+        // went from 95 to 69 ms on 2 cores. In training they run in turn: side by side
+        // measured 10% faster (sd-default, batch 16: 265-273 against 295-304 ms), but the
+        // dropout masks would then be drawn in whichever order the threads reach them, and
+        // a seed would no longer repeat a run (nor a resumed run the straight one).
+        let (j, c, r, i) = if x.joint_state.is_autodiff() {
+            (joints(), commands(), rotation(), images())
+        } else {
+            let ((j, c), (r, i)) = rayon::join(
+                || rayon::join(joints, commands),
+                || rayon::join(rotation, images),
+            );
+            (j, c, r, i)
+        };
         let mut parts: Vec<Tensor<3>> = [j, c, r, i].into_iter().flatten().collect();
         if let Some(e) = &self.game_state {
             parts.push(e.forward(x.game_state.clone().unsqueeze_dim(1)));
