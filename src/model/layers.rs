@@ -99,13 +99,15 @@ pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
         return x;
     }
     let device = x.device();
-    let seed: Vec<f32> = Tensor::<1>::random([2], Distribution::Default, &device)
-        .into_data()
-        .try_to_vec()
-        .unwrap_or_default();
-    let seed = seed
-        .iter()
-        .fold(0u64, |acc, v| (acc << 32) | u64::from(v.to_bits()));
+    let seed = STREAM.with(|s| match s.get() {
+        Some(state) => {
+            let mut stream = SplitMix(state);
+            let seed = stream.next_u64();
+            s.set(Some(stream.0));
+            seed
+        }
+        None => device_seed(&device),
+    });
     let shape = x.shape();
     let n = shape.num_elements();
     let keep = 1.0 - d.prob;
@@ -123,6 +125,36 @@ pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
     }
     mask.truncate(n);
     x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
+}
+
+std::thread_local! {
+    /// The state of the dropout stream `with_dropout_stream` set on this thread.
+    static STREAM: std::cell::Cell<Option<u64>> = const { std::cell::Cell::new(None) };
+}
+
+/// A seed from the device's generator (what `device.seed` fixes).
+pub fn device_seed(device: &Device) -> u64 {
+    let bits: Vec<f32> = Tensor::<1>::random([2], Distribution::Default, device)
+        .into_data()
+        .try_to_vec()
+        .unwrap_or_default();
+    bits.iter()
+        .fold(0u64, |acc, v| (acc << 32) | u64::from(v.to_bits()))
+}
+
+/// Runs `f` with the dropout on this thread seeded from a stream of its own, starting at
+/// `seed`, instead of the device's shared generator: work run side by side then draws the
+/// same masks whatever order the threads reach them in. Nested uses (a thread that steals
+/// another task while it waits) restore the outer stream when they end.
+pub fn with_dropout_stream<T>(seed: u64, f: impl FnOnce() -> T) -> T {
+    struct Restore(Option<u64>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            STREAM.set(self.0);
+        }
+    }
+    let _restore = Restore(STREAM.replace(Some(seed)));
+    f()
 }
 
 /// Whether `d` drops anything on `device`.
@@ -259,6 +291,30 @@ mod tests {
         let plain = Device::flex();
         let kept = values(dropout(&d, Tensor::<2>::ones([10, 10], &plain)));
         assert!(kept.iter().all(|&v| v == 1.0));
+    }
+
+    /// A stream repeats its masks, whatever ran in between, and a nested stream hands the
+    /// outer one back where it left it.
+    #[test]
+    fn a_dropout_stream_repeats_its_masks() {
+        let d = burn::nn::DropoutConfig::new(0.5).init();
+        let device = Device::flex().autodiff();
+        let mask = || -> Vec<f32> {
+            dropout(&d, Tensor::<2>::ones([4, 64], &device))
+                .into_data()
+                .try_to_vec()
+                .unwrap()
+        };
+        let (a1, a2) = with_dropout_stream(11, || (mask(), mask()));
+        let (b1, inner, b2) = with_dropout_stream(11, || {
+            let b1 = mask();
+            let inner = with_dropout_stream(12, mask);
+            (b1, inner, mask())
+        });
+        assert_eq!((&a1, &a2), (&b1, &b2));
+        assert_ne!(a1, a2);
+        assert_ne!(inner, a2);
+        assert_eq!(with_dropout_stream(12, mask), inner);
     }
 
     #[test]

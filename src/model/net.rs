@@ -13,7 +13,8 @@ use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor};
 
 use super::config::ModelConfig;
-use super::layers::{decoder_layer, encode, encoder, keys_values, positions, sinusoidal};
+use super::layers::{decoder_layer, device_seed, encode, encoder, keys_values, positions};
+use super::layers::{sinusoidal, with_dropout_stream};
 use super::layers::{KeysValues, PatchEncoder};
 use super::resnet::{ResNet18, FEATURES};
 use crate::joints::JOINT_COUNT;
@@ -176,31 +177,35 @@ impl SoccerDiffusion {
 
     /// The latent sequence `[B, L, hidden]`; `None` when every modality is switched off.
     pub fn encode(&self, x: &Inputs) -> Option<Tensor<3>> {
-        let run = |e: &Option<PatchEncoder>, input: &Tensor<3>| {
+        // The encoders are independent and run side by side: at inference (batch 1, 20
+        // tokens) one operation is too small to keep both cores busy (the paper-size step
+        // went from 95 to 69 ms on 2 cores), and in training it measured 10% faster
+        // (sd-default, batch 16: 265-273 against 295-304 ms in turn). In training each
+        // encoder draws its dropout masks from its own stream, seeded here in a fixed
+        // order, so a seed repeats a run whatever order the threads run in.
+        let seeds: [Option<u64>; 4] = std::array::from_fn(|_| {
+            x.joint_state
+                .is_autodiff()
+                .then(|| device_seed(&x.joint_state.device()))
+        });
+        let run = |seed: Option<u64>, f: &(dyn Fn() -> Option<Tensor<3>> + Sync)| match seed {
+            Some(s) => with_dropout_stream(s, f),
+            None => f(),
+        };
+        let history = |e: &Option<PatchEncoder>, input: &Tensor<3>| {
             e.as_ref().map(|e| e.forward(input.clone()))
         };
-        let joints = || run(&self.joints, &x.joint_state);
-        let commands = || run(&self.commands, &x.commands);
-        let rotation = || run(&self.rotation, &x.rotation);
+        let joints = || history(&self.joints, &x.joint_state);
+        let commands = || history(&self.commands, &x.commands);
+        let rotation = || history(&self.rotation, &x.rotation);
         let images = || match (&self.images, &x.frames) {
             (Some(e), Some(frames)) => Some(self.image_tokens(e, frames)),
             _ => None,
         };
-        // The encoders are independent. At inference (batch 1, 20 tokens) one operation is
-        // too small to keep both cores busy, so they run side by side: the paper-size step
-        // went from 95 to 69 ms on 2 cores. In training they run in turn: side by side
-        // measured 10% faster (sd-default, batch 16: 265-273 against 295-304 ms), but the
-        // dropout masks would then be drawn in whichever order the threads reach them, and
-        // a seed would no longer repeat a run (nor a resumed run the straight one).
-        let (j, c, r, i) = if x.joint_state.is_autodiff() {
-            (joints(), commands(), rotation(), images())
-        } else {
-            let ((j, c), (r, i)) = rayon::join(
-                || rayon::join(joints, commands),
-                || rayon::join(rotation, images),
-            );
-            (j, c, r, i)
-        };
+        let ((j, c), (r, i)) = rayon::join(
+            || rayon::join(|| run(seeds[0], &joints), || run(seeds[1], &commands)),
+            || rayon::join(|| run(seeds[2], &rotation), || run(seeds[3], &images)),
+        );
         let mut parts: Vec<Tensor<3>> = [j, c, r, i].into_iter().flatten().collect();
         if let Some(e) = &self.game_state {
             parts.push(e.forward(x.game_state.clone().unsqueeze_dim(1)));
