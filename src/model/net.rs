@@ -202,9 +202,19 @@ impl SoccerDiffusion {
             (Some(e), Some(frames)) => Some(self.image_tokens(e, frames)),
             _ => None,
         };
+        // ResNet-18 over a batch's frames keeps both cores busy on its own, and beside the
+        // history encoders measured slower (a training step with images 33.5 -> 40.4 s):
+        // when there are pixels, the image encoder runs first, alone.
+        let early =
+            matches!(x.frames, Some(FrameInput::Pixels { .. })).then(|| run(seeds[3], &images));
         let ((j, c), (r, i)) = rayon::join(
             || rayon::join(|| run(seeds[0], &joints), || run(seeds[1], &commands)),
-            || rayon::join(|| run(seeds[2], &rotation), || run(seeds[3], &images)),
+            || {
+                rayon::join(
+                    || run(seeds[2], &rotation),
+                    || early.unwrap_or_else(|| run(seeds[3], &images)),
+                )
+            },
         );
         let mut parts: Vec<Tensor<3>> = [j, c, r, i].into_iter().flatten().collect();
         if let Some(e) = &self.game_state {
