@@ -41,7 +41,7 @@ impl fmt::Display for Summary {
         let on = |b: bool| if b { "" } else { " (off)" };
         writeln!(
             f,
-            "  history {} ticks in patches of {} ({} tokens): joints {} layers{}, commands {}{}, {:?} orientation {}{}",
+            "  history {} ticks in patches of {} ({} tokens), encoder layers: joints {}{}, commands {}{}, orientation {}{} ({:?})",
             m.history,
             m.patch,
             m.history / m.patch,
@@ -49,9 +49,9 @@ impl fmt::Display for Summary {
             on(m.use_joints),
             m.command_layers,
             on(m.use_commands),
-            m.orientation,
             m.rotation_layers,
-            on(m.use_rotation)
+            on(m.use_rotation),
+            m.orientation
         )?;
         let head = match m.frame_channels {
             None => "average pool".to_string(),
@@ -59,7 +59,7 @@ impl fmt::Display for Summary {
         };
         writeln!(
             f,
-            "  images{}: {} frames of {} px, ResNet-18 with {head} ({} features), {} layers over frames",
+            "  images{}: {} frames of {} px, ResNet-18 with {head} ({} features), encoder layers over frames: {}",
             on(m.use_images),
             m.image_history,
             m.image_size,
