@@ -140,7 +140,8 @@ impl fmt::Display for InferFigures {
     }
 }
 
-fn timed(mut f: impl FnMut()) -> f64 {
+/// Milliseconds `f` takes.
+pub fn timed(mut f: impl FnMut()) -> f64 {
     let began = Instant::now();
     f();
     began.elapsed().as_secs_f64() * 1e3

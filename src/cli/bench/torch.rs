@@ -25,6 +25,8 @@ use soccerdata::model::{
 };
 use soccerdata::rng::SplitMix;
 
+use super::model::timed;
+
 /// The reference, carried in the binary so the command needs only a Python with torch.
 const REFERENCE: &str = include_str!("../../../bench/torch_reference.py");
 
@@ -621,12 +623,6 @@ fn check(
         worst,
         pass: worst <= tolerance,
     })
-}
-
-fn timed(mut f: impl FnMut()) -> f64 {
-    let began = Instant::now();
-    f();
-    began.elapsed().as_secs_f64() * 1e3
 }
 
 /// Our side of a row: `reps` calls, in ms each.
