@@ -74,7 +74,7 @@ impl PatchEncoder {
 }
 
 /// `[B, N, d]` to the heads of `mha`: `[B, heads, N, d_k]`.
-pub fn split_heads(mha: &MultiHeadAttention, x: Tensor<3>) -> Tensor<4> {
+fn split_heads(mha: &MultiHeadAttention, x: Tensor<3>) -> Tensor<4> {
     let [b, n, _] = x.dims();
     x.reshape([b, n, mha.n_heads, mha.d_k]).swap_dims(1, 2)
 }

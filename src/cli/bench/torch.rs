@@ -631,7 +631,7 @@ struct Ours {
     tensors: Tensors,
     t: Vec<usize>,
     latents: Option<Tensor<3>>,
-    /// The autodiff copy and its optimizer, for training rows.
+    /// A network on the training device and its optimizer, for training rows.
     train: Option<(SoccerDiffusion, Tensors, ModuleOptimizer)>,
 }
 
