@@ -7,8 +7,9 @@ use std::collections::VecDeque;
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::checkpoint::Trained;
-use super::inputs::{frame_chw, game_state_index, tensor3};
-use super::net::{FrameInput, Inputs};
+use super::frame_encoder::FrameEncoder;
+use super::inputs::{frame_chw, game_state_index, host};
+use super::packed_net::{OneWindow, PackedNet};
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::frame::{resize, Rgb};
@@ -52,9 +53,13 @@ pub struct Engine {
     steps: usize,
     rng: SplitMix,
     ticks: VecDeque<TickInput>,
-    /// ResNet-18 features `[1, 512]` of the newest frames, oldest first.
-    frames: VecDeque<Tensor<2>>,
-    black: Option<Tensor<2>>,
+    /// The network for one window at a time (a copy of `trained.net`'s weights).
+    packed: PackedNet,
+    /// The image encoder's per-frame part, folded for one frame at a time.
+    frame_encoder: Option<FrameEncoder>,
+    /// Frame features of the newest frames, oldest first.
+    frames: VecDeque<Vec<f32>>,
+    black: Option<Vec<f32>>,
     /// Frames that went through the backbone (each new frame once).
     pub frames_encoded: usize,
 }
@@ -65,6 +70,8 @@ impl Engine {
         let device = super::cpu();
         let steps = trained.steps_for(steps);
         let schedule = NoiseSchedule::for_model(&trained.config.model);
+        let packed = PackedNet::new(&trained.net);
+        let frame_encoder = trained.net.images.as_ref().map(FrameEncoder::new);
         Engine {
             trained,
             schedule,
@@ -72,6 +79,8 @@ impl Engine {
             steps,
             rng: SplitMix(seed),
             ticks: VecDeque::new(),
+            packed,
+            frame_encoder,
             frames: VecDeque::new(),
             black: None,
             frames_encoded: 0,
@@ -133,24 +142,20 @@ impl Engine {
     }
 
     /// Backbone features `[1, frame features]` of one `side x side` RGB frame.
-    fn encode_frame(&mut self, px: &[u8]) -> Tensor<2> {
+    fn encode_frame(&mut self, px: &[u8]) -> Vec<f32> {
         let side = self.trained.config.model.image_size as usize;
         let mut chw = vec![0f32; side * side * 3];
         frame_chw(px, &mut chw);
-        let t = Tensor::<4>::from_data(TensorData::new(chw, [1, 3, side, side]), &self.device);
         self.frames_encoded += 1;
-        match &self.trained.net.images {
-            Some(enc) => enc.frame_features(t),
-            None => Tensor::zeros(
-                [1, self.trained.config.model.frame_features()],
-                &self.device,
-            ),
+        match &self.frame_encoder {
+            Some(enc) => enc.features(&chw, side),
+            None => vec![0.0; self.trained.config.model.frame_features()],
         }
     }
 
     /// The conditioning of "now": the buffers, padded in front as the training windows are
     /// (zeros, the identity orientation, black frames).
-    fn inputs(&mut self) -> Inputs {
+    fn window(&mut self) -> OneWindow {
         let m = self.trained.config.model.clone();
         let h = m.history;
         let dims = m.orientation.dims();
@@ -187,26 +192,24 @@ impl Engine {
             .map_or(GameState::Unknown, |t| t.game_state);
         let frames = m.use_images.then(|| {
             let missing = m.image_history - self.frames.len();
-            let mut list = Vec::with_capacity(m.image_history);
+            let mut list = Vec::with_capacity(m.image_history * m.frame_features());
             if missing > 0 {
                 let side = m.image_size as usize;
                 if self.black.is_none() {
                     let black = self.encode_frame(&vec![0u8; side * side * 3]);
                     self.black = Some(black);
                 }
-                let black = self.black.clone().expect("set above");
-                list.extend(std::iter::repeat_n(black, missing));
+                let black = self.black.as_deref().unwrap_or_default();
+                (0..missing).for_each(|_| list.extend_from_slice(black));
             }
-            list.extend(self.frames.iter().cloned());
-            let f = Tensor::cat(list, 0);
-            FrameInput::Features(f.reshape([1, m.image_history, m.frame_features()]))
+            self.frames.iter().for_each(|f| list.extend_from_slice(f));
+            list
         });
-        let d = &self.device;
-        Inputs {
-            joint_state: tensor3(js, [1, h, JOINT_COUNT], d),
-            commands: tensor3(cs, [1, h, JOINT_COUNT], d),
-            rotation: tensor3(rs, [1, h, dims], d),
-            game_state: Tensor::from_data(TensorData::new(vec![game_state_index(game)], [1]), d),
+        OneWindow {
+            joint_state: js,
+            commands: cs,
+            rotation: rs,
+            game_state: game_state_index(game) as usize,
             frames,
         }
     }
@@ -214,18 +217,18 @@ impl Engine {
     /// A trajectory from now: `[F * 20]` radians; point k is for tick `newest + 1 + k` (the
     /// window's target, which starts one tick after its history ends).
     pub fn infer(&mut self) -> Vec<f32> {
-        let inputs = self.inputs();
-        let net = &self.trained.net;
-        let latents = net.encode(&inputs);
+        let window = self.window();
+        let latents = self.packed.encode(&window);
+        let memory = self.packed.memory(latents.as_deref());
         let f = self.trained.config.model.target;
         let noise = gaussian(&mut self.rng, [1, f, JOINT_COUNT], &self.device);
-        let x = self.trained.denoise(
-            &self.schedule,
-            latents.as_ref(),
-            noise,
-            self.steps,
-            &mut self.rng,
-        );
+        let (packed, device) = (&self.packed, &self.device);
+        let x =
+            self.trained
+                .denoise_with(&self.schedule, noise, self.steps, &mut self.rng, |x, t| {
+                    let out = packed.decode_with(&memory, &host(x), t);
+                    Tensor::from_data(TensorData::new(out, [1, f, JOINT_COUNT]), device)
+                });
         self.trained.radians(x)
     }
 }

@@ -196,7 +196,7 @@ pub fn tensor3(v: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
 }
 
 /// A tensor's values, on the host.
-pub fn host(t: Tensor<3>) -> Vec<f32> {
+pub fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().try_to_vec::<f32>().unwrap_or_default()
 }
 

@@ -18,6 +18,12 @@ use crate::rng::SplitMix;
 /// `[len, dim]` sinusoidal table of `positions` (Vaswani et al.): sin on the first half of
 /// the features, cos on the second, frequencies from 1 down to 1/10000.
 pub fn sinusoidal(positions: &[f64], dim: usize, device: &Device) -> Tensor<2> {
+    let out = sinusoidal_table(positions, dim);
+    Tensor::from_data(TensorData::new(out, [positions.len(), dim]), device)
+}
+
+/// `sinusoidal`'s table on the host, row-major.
+pub fn sinusoidal_table(positions: &[f64], dim: usize) -> Vec<f32> {
     let half = dim / 2;
     let mut out = Vec::with_capacity(positions.len() * dim);
     for &p in positions {
@@ -26,7 +32,7 @@ pub fn sinusoidal(positions: &[f64], dim: usize, device: &Device) -> Tensor<2> {
         out.extend((0..half).map(|i| (p * freq(i)).cos() as f32));
         out.extend(std::iter::repeat_n(0.0, dim - 2 * half));
     }
-    Tensor::from_data(TensorData::new(out, [positions.len(), dim]), device)
+    out
 }
 
 /// `sinusoidal` at positions `0..len`, broadcast over a batch: `[1, len, dim]`.

@@ -7,11 +7,14 @@ mod checkpoint;
 mod config;
 mod curve;
 mod distill;
+mod frame_encoder;
 mod infer;
 mod inputs;
 mod layers;
 mod modes;
 mod net;
+mod packed;
+mod packed_net;
 mod player;
 mod plot;
 mod replay;
@@ -34,12 +37,14 @@ pub use infer::{Engine, TickInput};
 pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // The network and the diffusion, for benchmarks and for checking against other
 // implementations.
+pub use frame_encoder::FrameEncoder;
 pub use inputs::{host, tensor3, Normalization};
 pub use net::{FrameInput, Inputs, Memory, SoccerDiffusion};
+pub use packed_net::{OneWindow, PackedMemory, PackedNet};
 pub use resnet::ResNet18;
-pub use sample::{ddim_from_latents, one_step};
+pub use sample::{ddim_from_latents, ddim_with, one_step};
 pub use schedule::{NoiseSchedule, Prediction, Weighting};
-pub use synthetic::batch as synthetic_batch;
+pub use synthetic::{batch as synthetic_batch, Jitter};
 pub use train::{diffusion_loss, gaussian};
 // Pictures.
 pub use plot::trajectories;

@@ -34,7 +34,7 @@ pub struct ImageEncoder {
 }
 
 impl ImageEncoder {
-    fn new(cfg: &ModelConfig, device: &Device) -> ImageEncoder {
+    pub(super) fn new(cfg: &ModelConfig, device: &Device) -> ImageEncoder {
         let squeeze = cfg
             .frame_channels
             .map(|c| Conv2dConfig::new([FEATURES, c], [1, 1]).init(device));

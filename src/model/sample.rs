@@ -35,11 +35,27 @@ pub fn ddim_eta_from_latents(
     rng: &mut SplitMix,
 ) -> Tensor<3> {
     let [b, _, _] = noise.dims();
-    let ts = schedule.ddim_timesteps(steps);
     let memory = net.memory(latents);
+    ddim_with(schedule, noise, steps, eta, rng, |x, t| {
+        net.decode_with(&memory, x, &vec![t; b])
+    })
+}
+
+/// DDIM at stochasticity `eta` where `decode(x, t)` is the network's output for `x` at step
+/// `t` (whichever implementation of the network computes it).
+pub fn ddim_with(
+    schedule: &NoiseSchedule,
+    noise: Tensor<3>,
+    steps: usize,
+    eta: f64,
+    rng: &mut SplitMix,
+    mut decode: impl FnMut(Tensor<3>, usize) -> Tensor<3>,
+) -> Tensor<3> {
+    let [b, _, _] = noise.dims();
+    let ts = schedule.ddim_timesteps(steps);
     schedule.ddim_eta(noise, &ts, eta, rng, |x, t| {
-        let t = vec![t; b];
-        schedule.noise_from_output(x.clone(), net.decode_with(&memory, x, &t), &t)
+        let out = decode(x.clone(), t);
+        schedule.noise_from_output(x, out, &vec![t; b])
     })
 }
 
@@ -112,11 +128,28 @@ impl Trained {
         steps: usize,
         rng: &mut SplitMix,
     ) -> Tensor<3> {
+        let [b, _, _] = noise.dims();
+        let memory = self.net.memory(latents);
+        self.denoise_with(schedule, noise, steps, rng, |x, t| {
+            self.net.decode_with(&memory, x, &vec![t; b])
+        })
+    }
+
+    /// `denoise` where `decode(x, t)` is the network's output for `x` at step `t`.
+    pub fn denoise_with(
+        &self,
+        schedule: &NoiseSchedule,
+        noise: Tensor<3>,
+        steps: usize,
+        rng: &mut SplitMix,
+        mut decode: impl FnMut(Tensor<3>, usize) -> Tensor<3>,
+    ) -> Tensor<3> {
         if self.state.distilled {
-            one_step(&self.net, schedule, latents, noise)
+            // The student: noise at the last diffusion step straight to the trajectory.
+            decode(noise, schedule.steps() - 1)
         } else {
             let eta = self.config.model.sample_eta;
-            ddim_eta_from_latents(&self.net, schedule, latents, noise, steps, eta, rng)
+            ddim_with(schedule, noise, steps, eta, rng, decode)
         }
     }
 

@@ -1,5 +1,8 @@
-//! Batches of a config's shapes filled with noise: for benchmarks and for tests that need a
-//! batch without a dataset.
+//! Batches of a config's shapes filled with noise, and weights unlike their initial values:
+//! for benchmarks and for tests that need a batch or a network without a dataset.
+
+use burn::module::{ModuleMapper, Param};
+use burn::tensor::{Distribution, Tensor};
 
 use super::config::Config;
 use crate::joints::JOINT_COUNT;
@@ -32,5 +35,25 @@ pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
         target: noise(size * m.target * JOINT_COUNT),
         tick_time_ns: vec![0; size],
         positions: (0..size).map(|i| (i, 0)).collect(),
+    }
+}
+
+/// Every parameter scaled by its own noise, and every vector (norm scales and shifts,
+/// biases) shifted too, so no two norms are alike: as initialised, every norm is the
+/// identity and swapping two would go unseen. Weight matrices keep their scale (shifting
+/// them would blow up the activations through ResNet-18).
+pub struct Jitter;
+
+impl ModuleMapper for Jitter {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        p.map(|t| {
+            let noise = |t: &Tensor<D>| t.random_like(Distribution::Normal(0.0, 1.0));
+            let scaled = t.clone() * noise(&t).mul_scalar(0.2).add_scalar(1.0);
+            if D == 1 {
+                scaled + noise(&t).mul_scalar(0.05)
+            } else {
+                scaled
+            }
+        })
     }
 }

@@ -13,15 +13,15 @@ use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use burn::module::{Module, ModuleMapper, Param};
+use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use serde_json::{json, Value};
 
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::{
-    cpu, ddim_from_latents, gaussian, quantile, Config, ModelState, NoiseSchedule, Normalization,
-    SoccerDiffusion, Trained,
+    cpu, ddim_from_latents, ddim_with, gaussian, host, quantile, Config, Jitter, ModelState,
+    NoiseSchedule, Normalization, OneWindow, PackedNet, SoccerDiffusion, Trained,
 };
 use soccerdata::rng::SplitMix;
 
@@ -507,26 +507,6 @@ impl fmt::Display for VsTorch {
     }
 }
 
-/// Every parameter scaled by its own noise, and every vector (norm scales and shifts,
-/// biases) shifted too, so no two norms are alike: as initialised, every norm is the
-/// identity and swapping two would go unseen. Weight matrices keep their scale (shifting
-/// them would blow up the activations through ResNet-18).
-struct Jitter;
-
-impl ModuleMapper for Jitter {
-    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        p.map(|t| {
-            let noise = |t: &Tensor<D>| t.random_like(Distribution::Normal(0.0, 1.0));
-            let scaled = t.clone() * noise(&t).mul_scalar(0.2).add_scalar(1.0);
-            if D == 1 {
-                scaled + noise(&t).mul_scalar(0.05)
-            } else {
-                scaled
-            }
-        })
-    }
-}
-
 /// A network of `net`'s shape with seeded random weights, saved where the reference loads it.
 fn make(net: Net, dir: &Path) -> Result<Trained> {
     let mut config = Config::preset(net.preset).context("preset")?;
@@ -631,6 +611,8 @@ struct Ours {
     tensors: Tensors,
     t: Vec<usize>,
     latents: Option<Tensor<3>>,
+    /// The inference engine's network and this case's window, for rows of batch one.
+    packed: Option<(PackedNet, OneWindow)>,
     /// A network on the training device and its optimizer, for training rows.
     train: Option<(SoccerDiffusion, Tensors, ModuleOptimizer)>,
 }
@@ -648,11 +630,17 @@ impl Ours {
         } else {
             None
         };
+        // Rows of batch one time the inference engine's network.
+        let packed = (kind != Kind::Train).then(|| {
+            let window = one_window(&trained, &tensors.inputs);
+            (PackedNet::new(&trained.net), window)
+        });
         Ours {
             trained,
             tensors,
             t: case.t.clone(),
             latents,
+            packed,
             train,
         }
     }
@@ -677,26 +665,35 @@ impl Ours {
                 self.train = Some((net, x, optim));
                 ms
             }
-            Kind::Decoder => timed(|| {
-                drop(
-                    net.decode(self.latents.as_ref(), x.x_t.clone(), t)
-                        .into_data(),
-                )
-            }),
+            Kind::Decoder => {
+                let (packed, _) = self.packed.as_ref().expect("an inference row has it");
+                let latents = self.latents.clone().map(host);
+                let x_t = host(x.x_t.clone());
+                timed(|| {
+                    let memory = packed.memory(latents.as_deref());
+                    drop(packed.decode_with(&memory, &x_t, t[0]))
+                })
+            }
             Kind::Ddim => {
+                let (packed, _) = self.packed.as_ref().expect("an inference row has it");
                 let schedule = NoiseSchedule::for_model(&self.trained.config.model);
                 let steps = self.trained.config.model.sample_steps;
+                let latents = self.latents.clone().map(host);
                 timed(|| {
-                    drop(
-                        ddim_from_latents(
-                            net,
-                            &schedule,
-                            self.latents.as_ref(),
-                            x.x_t.clone(),
-                            steps,
-                        )
-                        .into_data(),
-                    )
+                    let memory = packed.memory(latents.as_deref());
+                    let x = ddim_with(
+                        &schedule,
+                        x.x_t.clone(),
+                        steps,
+                        0.0,
+                        &mut SplitMix(0),
+                        |x, t| {
+                            let shape = x.dims();
+                            let out = packed.decode_with(&memory, &host(x), t);
+                            Tensor::from_data(TensorData::new(out, shape), &cpu())
+                        },
+                    );
+                    drop(x.into_data())
                 })
             }
             Kind::Frame => {
@@ -706,13 +703,47 @@ impl Ours {
                     }
                     _ => return f64::NAN,
                 };
-                timed(|| drop(enc.frame_features(px.clone()).into_data()))
+                // The inference engine's path: folded once, then one frame per call.
+                let folded = soccerdata::model::FrameEncoder::new(enc);
+                let side = px.dims()[2];
+                let chw = host(px);
+                timed(|| drop(folded.features(&chw, side)))
             }
-            Kind::Student => timed(|| {
-                let latents = net.encode(&x.inputs);
-                drop(net.decode(latents.as_ref(), x.x_t.clone(), t).into_data())
-            }),
+            Kind::Student => {
+                let (packed, window) = self.packed.as_ref().expect("an inference row has it");
+                let x_t = host(x.x_t.clone());
+                timed(|| {
+                    let latents = packed.encode(window);
+                    let memory = packed.memory(latents.as_deref());
+                    drop(packed.decode_with(&memory, &x_t, t[0]))
+                })
+            }
         }
+    }
+}
+
+/// A case's one window on the host, as the inference engine hands it to its network.
+fn one_window(trained: &Trained, inputs: &soccerdata::model::Inputs) -> OneWindow {
+    let game: Vec<i64> = inputs
+        .game_state
+        .clone()
+        .into_data()
+        .convert::<i64>()
+        .try_to_vec()
+        .unwrap_or_default();
+    let frames = match (&inputs.frames, &trained.net.images) {
+        (Some(soccerdata::model::FrameInput::Features(f)), _) => Some(host(f.clone())),
+        (Some(soccerdata::model::FrameInput::Pixels { pixels, index, .. }), Some(enc)) => Some(
+            host(enc.frame_features(pixels.clone()).select(0, index.clone())),
+        ),
+        _ => None,
+    };
+    OneWindow {
+        joint_state: host(inputs.joint_state.clone()),
+        commands: host(inputs.commands.clone()),
+        rotation: host(inputs.rotation.clone()),
+        game_state: game.first().map_or(0, |&g| g as usize),
+        frames,
     }
 }
 
