@@ -4,8 +4,8 @@
 //! two equal on every preset), computed the way a frame at a time wants it: every batch norm
 //! folded into the convolution before it (at inference a batch norm is a per-channel scale
 //! and shift), maps kept channels-last so that a convolution is one matrix multiply of
-//! patches (im2col) by weights laid out once, and the bias, the residual and the ReLU applied
-//! to each tile of the product while it is still in cache. burn's convolution repacks the
+//! patches (im2col) by weights packed once ([`PackedLinear`]), and the residual and the ReLU
+//! applied to each tile of the product while it is still in cache. burn's convolution repacks the
 //! weights, converts the layout and scatters the product on every call.
 
 use burn::nn::conv::Conv2d;
@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use super::inputs::host;
 use super::net::ImageEncoder;
+use super::packed::PackedLinear;
 use super::resnet::BasicBlock;
 
 /// A channels-last feature map of one frame: `data[(y * w + x) * c + channel]`.
@@ -24,15 +25,15 @@ struct Map {
     data: Vec<f32>,
 }
 
-/// A convolution with its batch norm folded in, weights as `[k * k * cin, cout]`.
+/// A convolution with its batch norm folded in: patches `[k * k * cin]` (ky, kx, channel
+/// order) times packed weights `[k * k * cin, cout]`, plus the bias.
 struct Conv {
     k: usize,
     stride: usize,
     pad: usize,
     cin: usize,
     cout: usize,
-    weight: Vec<f32>,
-    bias: Vec<f32>,
+    weight: PackedLinear,
 }
 
 impl Conv {
@@ -58,9 +59,9 @@ impl Conv {
             }
         }
         let mut weight = vec![0.0; k * k * cin * cout];
-        for o in 0..cout {
+        for t in 0..k * k {
             for i in 0..cin {
-                for t in 0..k * k {
+                for o in 0..cout {
                     weight[(t * cin + i) * cout + o] = w[(o * cin + i) * k * k + t] * scale[o];
                 }
             }
@@ -76,8 +77,7 @@ impl Conv {
             },
             cin,
             cout,
-            weight,
-            bias,
+            weight: PackedLinear::new(&weight, k * k * cin, cout, Some(&bias)),
         }
     }
 
@@ -107,40 +107,11 @@ impl Conv {
                 self.im2col(x, ow, first, patches);
                 &patches[..]
             };
-            let threads = if split {
-                1
-            } else {
-                rayon::current_num_threads()
-            };
-            // SAFETY: `lhs` is `n x depth`, `weight` `depth x cout`, `dst` `n x cout`, all
-            // row-major and contiguous, as the strides below say.
-            unsafe {
-                gemm::gemm(
-                    n,
-                    self.cout,
-                    depth,
-                    dst.as_mut_ptr(),
-                    1,
-                    self.cout as isize,
-                    false,
-                    lhs.as_ptr(),
-                    1,
-                    depth as isize,
-                    self.weight.as_ptr(),
-                    1,
-                    self.cout as isize,
-                    0.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    parallelism(threads),
-                );
-            }
+            self.weight.forward_into(lhs, dst);
             let residual = residual.map(|r| &r.data[first * self.cout..(first + n) * self.cout]);
             for (i, row) in dst.chunks_exact_mut(self.cout).enumerate() {
                 for (o, v) in row.iter_mut().enumerate() {
-                    let mut y = *v + self.bias[o];
+                    let mut y = *v;
                     if let Some(r) = residual {
                         y += r[i * self.cout + o];
                     }
@@ -195,13 +166,6 @@ impl Conv {
                 }
             }
         }
-    }
-}
-
-fn parallelism(threads: usize) -> gemm::Parallelism {
-    match threads {
-        0 | 1 => gemm::Parallelism::None,
-        n => gemm::Parallelism::Rayon(n),
     }
 }
 

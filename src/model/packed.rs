@@ -4,16 +4,18 @@
 //! repacks the whole weight on every call, about as much work as the product itself. Here
 //! the weight is laid out once in panels of [`PANEL`] columns, each panel `k` rows deep and
 //! contiguous, and an AVX-512 kernel (where the CPU has it; a portable loop elsewhere) runs
-//! up to eight rows against one panel with the accumulators in registers. Panels are shared
-//! out over the cores when the product is large enough to pay for it.
+//! up to six rows against one panel with its 24 accumulators in registers: per step of the
+//! inner loop 4 panel loads and 6 broadcasts feed 24 multiply-adds, enough independent ones
+//! to hide their latency. Panels are shared out over the cores when the product is large
+//! enough to pay for it.
 
 use burn::nn::Linear;
 use rayon::prelude::*;
 
-/// Columns per panel: two AVX-512 registers.
-const PANEL: usize = 32;
-/// Rows per kernel call.
-const ROWS: usize = 8;
+/// Columns per panel: four AVX-512 registers.
+const PANEL: usize = 64;
+/// Rows per kernel call, at most.
+const ROWS: usize = 6;
 
 /// `y = x W + b` with `W` `[k, n]` in panels.
 #[derive(Debug, Clone)]
@@ -58,19 +60,28 @@ impl PackedLinear {
 
     /// `x` `[m, k]` row-major to `[m, n]`.
     pub fn forward(&self, x: &[f32]) -> Vec<f32> {
+        let mut y = vec![0.0; x.len() / self.k * self.n];
+        self.forward_into(x, &mut y);
+        y
+    }
+
+    /// `forward` into `y` (`[m, n]`, overwritten).
+    pub fn forward_into(&self, x: &[f32], y: &mut [f32]) {
         let m = x.len() / self.k;
-        let mut y = vec![0.0; m * self.n];
         let panel_len = self.k * PANEL;
         let count = self.panels.len() / panel_len.max(1);
         let run = |p: usize, out: &mut [f32]| {
             let panel = &self.panels[p * panel_len..][..panel_len];
             let cols = (self.n - p * PANEL).min(PANEL);
             let mut tile = [0.0f32; ROWS * PANEL];
-            for (block, rows) in x.chunks(ROWS * self.k).enumerate() {
+            // Blocks of equal size (10 rows: 5 + 5, not 6 + 4): a small block has too few
+            // accumulators to keep the multiply-add units busy.
+            let per = m.div_ceil(m.div_ceil(ROWS).max(1)).max(1);
+            for (block, rows) in x.chunks(per * self.k).enumerate() {
                 let r = rows.len() / self.k;
                 kernel(rows, r, self.k, panel, &mut tile);
                 for i in 0..r {
-                    let dst = &mut out[(block * ROWS + i) * self.n + p * PANEL..][..cols];
+                    let dst = &mut out[(block * per + i) * self.n + p * PANEL..][..cols];
                     let bias = &self.bias[p * PANEL..][..cols];
                     for ((d, t), b) in dst.iter_mut().zip(&tile[i * PANEL..]).zip(bias) {
                         *d = t + b;
@@ -80,14 +91,13 @@ impl PackedLinear {
         };
         // Below about a million multiply-adds the hand-off costs more than a core gains.
         if m * self.k * self.n < (1 << 20) || count < 2 {
-            (0..count).for_each(|p| run(p, &mut y));
+            (0..count).for_each(|p| run(p, y));
         } else {
             let (len, out) = (y.len(), SharedOut(y.as_mut_ptr()));
             (0..count)
                 .into_par_iter()
                 .for_each(|p| run(p, out.slice(len)));
         }
-        y
     }
 }
 
@@ -143,8 +153,6 @@ mod avx512 {
         tile: &mut [f32; ROWS * PANEL],
     ) {
         match r {
-            8 => block::<8>(rows, k, panel, tile),
-            7 => block::<7>(rows, k, panel, tile),
             6 => block::<6>(rows, k, panel, tile),
             5 => block::<5>(rows, k, panel, tile),
             4 => block::<4>(rows, k, panel, tile),
@@ -163,28 +171,30 @@ mod avx512 {
         tile: &mut [f32; ROWS * PANEL],
     ) {
         assert!(rows.len() >= R * k && panel.len() >= k * PANEL);
-        let mut acc = [[_mm512_setzero_ps(); 2]; R];
+        let mut acc = [[_mm512_setzero_ps(); 4]; R];
         let (a, b) = (rows.as_ptr(), panel.as_ptr());
         for kk in 0..k {
-            // SAFETY: kk < k, so both loads stay inside the slices (asserted above).
-            let (b0, b1) = unsafe {
-                (
-                    _mm512_loadu_ps(b.add(kk * PANEL)),
-                    _mm512_loadu_ps(b.add(kk * PANEL + 16)),
-                )
-            };
+            // The panel streams from memory at batch one (the weights outgrow the caches):
+            // ask for it 16 KiB ahead, past the pages the hardware prefetcher stops at.
+            let ahead = b.wrapping_add((kk + 64) * PANEL) as *const i8;
+            for line in 0..4 {
+                _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
+            }
+            // SAFETY: kk < k, so the loads stay inside the panel (asserted above).
+            let w: [__m512; 4] =
+                std::array::from_fn(|v| unsafe { _mm512_loadu_ps(b.add(kk * PANEL + 16 * v)) });
             for (i, acc) in acc.iter_mut().enumerate() {
                 // SAFETY: i < R and kk < k.
                 let x = _mm512_set1_ps(unsafe { *a.add(i * k + kk) });
-                acc[0] = _mm512_fmadd_ps(x, b0, acc[0]);
-                acc[1] = _mm512_fmadd_ps(x, b1, acc[1]);
+                for v in 0..4 {
+                    acc[v] = _mm512_fmadd_ps(x, w[v], acc[v]);
+                }
             }
         }
         for (i, acc) in acc.iter().enumerate() {
-            // SAFETY: i < R <= ROWS, so both stores stay inside the tile.
-            unsafe {
-                _mm512_storeu_ps(tile.as_mut_ptr().add(i * PANEL), acc[0]);
-                _mm512_storeu_ps(tile.as_mut_ptr().add(i * PANEL + 16), acc[1]);
+            for (v, acc) in acc.iter().enumerate() {
+                // SAFETY: i < R <= ROWS and v < 4, so the store stays inside the tile.
+                unsafe { _mm512_storeu_ps(tile.as_mut_ptr().add(i * PANEL + 16 * v), *acc) };
             }
         }
     }

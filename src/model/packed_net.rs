@@ -21,6 +21,13 @@ use super::layers::{sinusoidal_table, PatchEncoder};
 use super::net::{ImageEncoder, SoccerDiffusion};
 use super::packed::PackedLinear;
 
+/// Runs `f` on one of rayon's worker threads. Called from outside the pool, every parallel
+/// product would be handed to the pool and the caller put to sleep until it is done, two
+/// thread wake-ups per product; from a worker the other worker steals half of it instead.
+fn on_workers<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::scope(|_| f())
+}
+
 /// One window's conditioning on the host, normalised as the network takes it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OneWindow {
@@ -96,42 +103,54 @@ impl Attention {
         (self.key.forward(memory), self.value.forward(memory))
     }
 
-    /// Attention of `query` rows to the keys and values of `cached` (if given) followed by
-    /// those of `tail`.
-    fn forward(&self, query: &[f32], cached: Option<&KeysValues>, tail: &[f32]) -> Vec<f32> {
+    /// Attention of `query` rows to the keys and values of `memory`'s parts, in turn.
+    fn forward(&self, query: &[f32], memory: &[&KeysValues]) -> Vec<f32> {
         let d = self.query.outputs();
         let q = self.query.forward(query);
-        let (mut k, mut v) = self.keys_values(tail);
-        if let Some((ck, cv)) = cached {
-            k.splice(0..0, ck.iter().copied());
-            v.splice(0..0, cv.iter().copied());
-        }
-        let context = heads_attention(&q, &k, &v, d, self.heads);
+        let memory: Vec<(&[f32], &[f32])> = memory.iter().map(|(k, v)| (&k[..], &v[..])).collect();
+        let context = heads_attention(&q, &memory, d, self.heads);
         self.output.forward(&context)
+    }
+
+    /// Self-attention of `x`'s rows.
+    fn itself(&self, x: &[f32]) -> Vec<f32> {
+        self.forward(x, &[&self.keys_values(x)])
     }
 }
 
-/// Scaled dot-product attention of every head: `q` `[n, d]`, `k` and `v` `[keys, d]`, head
-/// `h` in columns `h * d / heads..`; the context `[n, d]` in the same columns.
-fn heads_attention(q: &[f32], k: &[f32], v: &[f32], d: usize, heads: usize) -> Vec<f32> {
+/// Scaled dot-product attention of every head: `q` `[n, d]` against the keys and values of
+/// `memory`'s parts in turn (each `[keys, d]`: the cached part, then the new one, without
+/// copying them together); head `h` in columns `h * d / heads..`; the context `[n, d]`.
+fn heads_attention(q: &[f32], memory: &[(&[f32], &[f32])], d: usize, heads: usize) -> Vec<f32> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU has AVX-512F (checked above).
-        return unsafe { heads_attention_avx512(q, k, v, d, heads) };
+        return unsafe { heads_attention_avx512(q, memory, d, heads) };
     }
-    heads_attention_body(q, k, v, d, heads)
+    heads_attention_body(q, memory, d, heads)
 }
 
 /// The same loops compiled for AVX-512 (16 lanes a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn heads_attention_avx512(q: &[f32], k: &[f32], v: &[f32], d: usize, heads: usize) -> Vec<f32> {
-    heads_attention_body(q, k, v, d, heads)
+fn heads_attention_avx512(
+    q: &[f32],
+    memory: &[(&[f32], &[f32])],
+    d: usize,
+    heads: usize,
+) -> Vec<f32> {
+    heads_attention_body(q, memory, d, heads)
 }
 
 #[inline(always)]
-fn heads_attention_body(q: &[f32], k: &[f32], v: &[f32], d: usize, heads: usize) -> Vec<f32> {
-    let (n, keys, dk) = (q.len() / d, k.len() / d, d / heads);
+fn heads_attention_body(
+    q: &[f32],
+    memory: &[(&[f32], &[f32])],
+    d: usize,
+    heads: usize,
+) -> Vec<f32> {
+    let (n, dk) = (q.len() / d, d / heads);
+    let keys: usize = memory.iter().map(|(k, _)| k.len() / d).sum();
     let scale = 1.0 / (dk as f32).sqrt();
     let mut context = vec![0.0; n * d];
     let mut scores = vec![0.0; keys];
@@ -139,8 +158,9 @@ fn heads_attention_body(q: &[f32], k: &[f32], v: &[f32], d: usize, heads: usize)
         let cols = h * dk..(h + 1) * dk;
         for i in 0..n {
             let qi = &q[i * d..][cols.clone()];
-            for (j, s) in scores.iter_mut().enumerate() {
-                *s = dot(qi, &k[j * d..][cols.clone()]) * scale;
+            let rows = memory.iter().flat_map(|(k, _)| k.chunks_exact(d));
+            for (s, kj) in scores.iter_mut().zip(rows) {
+                *s = dot(qi, &kj[cols.clone()]) * scale;
             }
             let max = scores.iter().fold(f32::NEG_INFINITY, |m, s| m.max(*s));
             let mut sum = 0.0;
@@ -149,10 +169,12 @@ fn heads_attention_body(q: &[f32], k: &[f32], v: &[f32], d: usize, heads: usize)
                 sum += *s;
             });
             let out = &mut context[i * d..][cols.clone()];
-            for (j, s) in scores.iter().enumerate() {
+            let rows = memory.iter().flat_map(|(_, v)| v.chunks_exact(d));
+            for (s, vj) in scores.iter().zip(rows) {
                 let w = s / sum;
-                let vj = &v[j * d..][cols.clone()];
-                out.iter_mut().zip(vj).for_each(|(o, x)| *o += w * x);
+                out.iter_mut()
+                    .zip(&vj[cols.clone()])
+                    .for_each(|(o, x)| *o += w * x);
             }
         }
     }
@@ -233,7 +255,7 @@ impl EncoderLayer {
 
     fn forward(&self, x: &mut [f32]) {
         let h = self.norm_attention.forward(x);
-        add(x, &self.attention.forward(&h, None, &h));
+        add(x, &self.attention.itself(&h));
         add(x, &self.ff.forward(&self.norm_ff.forward(x)));
     }
 }
@@ -264,11 +286,13 @@ impl DecoderLayer {
         }
     }
 
-    fn forward(&self, x: &mut [f32], cached: Option<&KeysValues>, tail: &[f32]) {
+    /// Attending to the memory's `cached` keys and values (if any) and then `tail`'s.
+    fn forward(&self, x: &mut [f32], cached: Option<&KeysValues>, tail: &KeysValues) {
         let h = self.norm_self.forward(x);
-        add(x, &self.self_attention.forward(&h, None, &h));
+        add(x, &self.self_attention.itself(&h));
         let h = self.norm_cross.forward(x);
-        add(x, &self.cross_attention.forward(&h, cached, tail));
+        let memory: Vec<&KeysValues> = cached.into_iter().chain([tail]).collect();
+        add(x, &self.cross_attention.forward(&h, &memory));
         add(x, &self.ff.forward(&self.norm_ff.forward(x)));
     }
 }
@@ -350,6 +374,10 @@ impl PackedNet {
 
     /// The latent sequence `[L, hidden]`; `None` when every modality is switched off.
     pub fn encode(&self, x: &OneWindow) -> Option<Vec<f32>> {
+        on_workers(|| self.encode_here(x))
+    }
+
+    fn encode_here(&self, x: &OneWindow) -> Option<Vec<f32>> {
         let history = |e: &Option<History>, input: &[f32]| e.as_ref().map(|e| e.forward(input));
         let images = || match (&self.images, &x.frames) {
             (Some(e), Some(f)) => {
@@ -379,26 +407,36 @@ impl PackedNet {
 
     /// What every decoder pass over the same latents shares (see `SoccerDiffusion::memory`).
     pub fn memory(&self, latents: Option<&[f32]>) -> PackedMemory {
-        PackedMemory {
-            layers: latents.map_or_else(Vec::new, |l| {
+        let layers = on_workers(|| {
+            latents.map_or_else(Vec::new, |l| {
                 self.decoder
                     .par_iter()
                     .map(|layer| layer.cross_attention.keys_values(l))
                     .collect()
-            }),
-        }
+            })
+        });
+        PackedMemory { layers }
     }
 
     /// The decoder's output `[F, 20]` for the noisy trajectory `x_t` `[F, 20]` at step `t`.
     pub fn decode_with(&self, memory: &PackedMemory, x_t: &[f32], t: usize) -> Vec<f32> {
-        let h = self.hidden;
-        let step = self.step.forward(&sinusoidal_table(&[t as f64], h));
-        let mut y = with_positions(self.traj_in.forward(x_t), h);
-        y.chunks_exact_mut(h).for_each(|row| add(row, &step));
-        for (i, layer) in self.decoder.iter().enumerate() {
-            layer.forward(&mut y, memory.layers.get(i), &step);
-        }
-        self.traj_out.forward(&y)
+        on_workers(|| {
+            let h = self.hidden;
+            let step = self.step.forward(&sinusoidal_table(&[t as f64], h));
+            let mut y = with_positions(self.traj_in.forward(x_t), h);
+            y.chunks_exact_mut(h).for_each(|row| add(row, &step));
+            // The step token's keys and values in every layer, all at once: they do not
+            // depend on the layers before, and one row is too little work to share out.
+            let tails: Vec<KeysValues> = self
+                .decoder
+                .par_iter()
+                .map(|l| l.cross_attention.keys_values(&step))
+                .collect();
+            for (i, (layer, tail)) in self.decoder.iter().zip(&tails).enumerate() {
+                layer.forward(&mut y, memory.layers.get(i), tail);
+            }
+            self.traj_out.forward(&y)
+        })
     }
 }
 
