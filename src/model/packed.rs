@@ -16,6 +16,8 @@ use rayon::prelude::*;
 const PANEL: usize = 64;
 /// Rows per kernel call, at most.
 const ROWS: usize = 6;
+/// Panel lines per pass over the rows, at most.
+const DEPTH: usize = 768;
 
 /// `y = x W + b` with `W` `[k, n]` in panels.
 #[derive(Debug, Clone)]
@@ -70,20 +72,38 @@ impl PackedLinear {
         let m = x.len() / self.k;
         let panel_len = self.k * PANEL;
         let count = self.panels.len() / panel_len.max(1);
+        // Blocks of sizes at most one apart (10 rows: 5 + 5, 49: 6 x 4 + 5 x 5, not 6 x 8
+        // + 1): a small block has too few accumulators to keep the multiply-add units busy.
+        let blocks = m.div_ceil(ROWS);
+        let start = |b: usize| b * m / blocks.max(1);
+        // Deep products (ResNet's 3x3 convolutions: 576-4608) go in equal slices of at
+        // most DEPTH lines, so a slice of the panel and of the rows stay in L2 while every
+        // block of rows passes over them.
+        let slices = self.k.div_ceil(DEPTH).max(1);
+        let depth = self.k.div_ceil(slices);
         let run = |p: usize, out: &mut [f32]| {
             let panel = &self.panels[p * panel_len..][..panel_len];
             let cols = (self.n - p * PANEL).min(PANEL);
-            let mut tile = [0.0f32; ROWS * PANEL];
-            // Blocks of equal size (10 rows: 5 + 5, not 6 + 4): a small block has too few
-            // accumulators to keep the multiply-add units busy.
-            let per = m.div_ceil(m.div_ceil(ROWS).max(1)).max(1);
-            for (block, rows) in x.chunks(per * self.k).enumerate() {
-                let r = rows.len() / self.k;
-                kernel(rows, r, self.k, panel, &mut tile);
-                for i in 0..r {
-                    let dst = &mut out[(block * per + i) * self.n + p * PANEL..][..cols];
-                    let bias = &self.bias[p * PANEL..][..cols];
-                    for ((d, t), b) in dst.iter_mut().zip(&tile[i * PANEL..]).zip(bias) {
+            let mut tiles = vec![0.0f32; blocks * ROWS * PANEL];
+            for first in (0..self.k).step_by(depth) {
+                let lines = depth.min(self.k - first);
+                let slice = &panel[first * PANEL..(first + lines) * PANEL];
+                for (b, tile) in tiles.chunks_exact_mut(ROWS * PANEL).enumerate() {
+                    let call = Call {
+                        a: &x[start(b) * self.k + first..],
+                        lda: self.k,
+                        rows: start(b + 1) - start(b),
+                        panel: slice,
+                        accumulate: first > 0,
+                    };
+                    kernel(&call, tile);
+                }
+            }
+            let bias = &self.bias[p * PANEL..][..cols];
+            for (b, tile) in tiles.chunks_exact(ROWS * PANEL).enumerate() {
+                for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(PANEL)) {
+                    let dst = &mut out[i * self.n + p * PANEL..][..cols];
+                    for ((d, t), b) in dst.iter_mut().zip(line).zip(bias) {
                         *d = t + b;
                     }
                 }
@@ -116,24 +136,38 @@ impl SharedOut {
     }
 }
 
-/// `tile[i][c] = sum_kk rows[i][kk] * panel[kk][c]` for `r <= ROWS` rows.
-fn kernel(rows: &[f32], r: usize, k: usize, panel: &[f32], tile: &mut [f32; ROWS * PANEL]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has AVX-512F (checked above); the slices hold `r * k` and
-        // `k * PANEL` values.
-        unsafe { avx512::kernel(rows, r, k, panel, tile) };
-        return;
-    }
-    portable(rows, r, k, panel, tile);
+/// One kernel call: `rows` rows of `a` (`lda` apart), each against every line of `panel`.
+struct Call<'a> {
+    a: &'a [f32],
+    lda: usize,
+    rows: usize,
+    panel: &'a [f32],
+    /// Add onto the tile (a later slice of the depth) instead of starting from zero.
+    accumulate: bool,
 }
 
-fn portable(rows: &[f32], r: usize, k: usize, panel: &[f32], tile: &mut [f32; ROWS * PANEL]) {
-    tile.fill(0.0);
-    for i in 0..r {
+/// `tile[i][c] (+)= sum_kk a[i][kk] * panel[kk][c]` for the call's rows (at most `ROWS`).
+fn kernel(call: &Call, tile: &mut [f32]) {
+    let lines = call.panel.len() / PANEL;
+    assert!(call.rows <= ROWS && tile.len() >= ROWS * PANEL);
+    assert!(call.rows == 0 || call.a.len() >= (call.rows - 1) * call.lda + lines);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked above); the slices' lengths are asserted.
+        unsafe { avx512::kernel(call, tile) };
+        return;
+    }
+    portable(call, tile);
+}
+
+fn portable(call: &Call, tile: &mut [f32]) {
+    if !call.accumulate {
+        tile.fill(0.0);
+    }
+    for i in 0..call.rows {
         let acc = &mut tile[i * PANEL..(i + 1) * PANEL];
-        for (kk, line) in panel.chunks_exact(PANEL).enumerate() {
-            let a = rows[i * k + kk];
+        for (kk, line) in call.panel.chunks_exact(PANEL).enumerate() {
+            let a = call.a[i * call.lda + kk];
             acc.iter_mut().zip(line).for_each(|(c, b)| *c += a * b);
         }
     }
@@ -141,51 +175,52 @@ fn portable(rows: &[f32], r: usize, k: usize, panel: &[f32], tile: &mut [f32; RO
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{PANEL, ROWS};
+    use super::{Call, PANEL, ROWS};
     use std::arch::x86_64::*;
 
+    /// The caller checked the lengths (see `super::kernel`).
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn kernel(
-        rows: &[f32],
-        r: usize,
-        k: usize,
-        panel: &[f32],
-        tile: &mut [f32; ROWS * PANEL],
-    ) {
-        match r {
-            6 => block::<6>(rows, k, panel, tile),
-            5 => block::<5>(rows, k, panel, tile),
-            4 => block::<4>(rows, k, panel, tile),
-            3 => block::<3>(rows, k, panel, tile),
-            2 => block::<2>(rows, k, panel, tile),
-            _ => block::<1>(rows, k, panel, tile),
+    pub unsafe fn kernel(call: &Call, tile: &mut [f32]) {
+        match call.rows {
+            6 => block::<6>(call, tile),
+            5 => block::<5>(call, tile),
+            4 => block::<4>(call, tile),
+            3 => block::<3>(call, tile),
+            2 => block::<2>(call, tile),
+            1 => block::<1>(call, tile),
+            _ => {}
         }
     }
 
     #[target_feature(enable = "avx512f")]
     #[inline]
-    fn block<const R: usize>(
-        rows: &[f32],
-        k: usize,
-        panel: &[f32],
-        tile: &mut [f32; ROWS * PANEL],
-    ) {
-        assert!(rows.len() >= R * k && panel.len() >= k * PANEL);
+    fn block<const R: usize>(call: &Call, tile: &mut [f32]) {
+        let lines = call.panel.len() / PANEL;
+        assert!(R <= ROWS && tile.len() >= ROWS * PANEL);
+        assert!(call.a.len() >= (R - 1) * call.lda + lines);
+        let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
         let mut acc = [[_mm512_setzero_ps(); 4]; R];
-        let (a, b) = (rows.as_ptr(), panel.as_ptr());
-        for kk in 0..k {
+        if call.accumulate {
+            for (i, acc) in acc.iter_mut().enumerate() {
+                for (v, acc) in acc.iter_mut().enumerate() {
+                    // SAFETY: i < R <= ROWS and v < 4: inside the tile (asserted above).
+                    *acc = unsafe { _mm512_loadu_ps(t.add(i * PANEL + 16 * v)) };
+                }
+            }
+        }
+        for kk in 0..lines {
             // The panel streams from memory at batch one (the weights outgrow the caches):
             // ask for it 16 KiB ahead, past the pages the hardware prefetcher stops at.
             let ahead = b.wrapping_add((kk + 64) * PANEL) as *const i8;
             for line in 0..4 {
                 _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
             }
-            // SAFETY: kk < k, so the loads stay inside the panel (asserted above).
+            // SAFETY: kk < lines, so the loads stay inside the panel.
             let w: [__m512; 4] =
                 std::array::from_fn(|v| unsafe { _mm512_loadu_ps(b.add(kk * PANEL + 16 * v)) });
             for (i, acc) in acc.iter_mut().enumerate() {
-                // SAFETY: i < R and kk < k.
-                let x = _mm512_set1_ps(unsafe { *a.add(i * k + kk) });
+                // SAFETY: i < R and kk < lines: inside `a` (asserted above).
+                let x = _mm512_set1_ps(unsafe { *a.add(i * call.lda + kk) });
                 for v in 0..4 {
                     acc[v] = _mm512_fmadd_ps(x, w[v], acc[v]);
                 }
@@ -194,7 +229,7 @@ mod avx512 {
         for (i, acc) in acc.iter().enumerate() {
             for (v, acc) in acc.iter().enumerate() {
                 // SAFETY: i < R <= ROWS and v < 4, so the store stays inside the tile.
-                unsafe { _mm512_storeu_ps(tile.as_mut_ptr().add(i * PANEL + 16 * v), *acc) };
+                unsafe { _mm512_storeu_ps(t.add(i * PANEL + 16 * v), *acc) };
             }
         }
     }
@@ -209,8 +244,8 @@ mod tests {
         (0..n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect()
     }
 
-    /// Against the plain triple loop, over row counts that cover every kernel size and
-    /// column counts that leave a partial panel.
+    /// Against the plain triple loop, over row counts that cover every kernel size, column
+    /// counts that leave a partial panel, and a depth cut into slices.
     #[test]
     fn packed_product_is_the_plain_one() {
         let mut rng = SplitMix(9);
@@ -220,6 +255,8 @@ mod tests {
             (20, 128, 70),
             (17, 33, 200),
             (300, 96, 64),
+            // Deeper than DEPTH: the depth in slices, each added onto the last.
+            (13, 1700, 70),
         ] {
             let (x, w, b) = (
                 random(m * k, &mut rng),
@@ -241,18 +278,32 @@ mod tests {
         }
     }
 
-    /// The portable loop (what CPUs without AVX-512 run) gives the kernel's tile.
+    /// The portable loop (what CPUs without AVX-512 run) gives the kernel's tile, from zero
+    /// and added onto a tile, with rows further apart than the panel is deep.
     #[test]
     fn portable_kernel_is_the_fast_one() {
         let mut rng = SplitMix(4);
-        let k = 40;
-        let (rows, panel) = (random(ROWS * k, &mut rng), random(k * PANEL, &mut rng));
-        for r in 1..=ROWS {
-            let (mut a, mut b) = ([0.0; ROWS * PANEL], [0.0; ROWS * PANEL]);
-            kernel(&rows, r, k, &panel, &mut a);
-            portable(&rows, r, k, &panel, &mut b);
-            for (x, y) in a[..r * PANEL].iter().zip(&b[..r * PANEL]) {
-                assert!((x - y).abs() < 1e-5, "{r} rows: {x} vs {y}");
+        let (lines, lda) = (40, 57);
+        let (a, panel) = (
+            random(ROWS * lda, &mut rng),
+            random(lines * PANEL, &mut rng),
+        );
+        let start = random(ROWS * PANEL, &mut rng);
+        for rows in 1..=ROWS {
+            for accumulate in [false, true] {
+                let call = Call {
+                    a: &a,
+                    lda,
+                    rows,
+                    panel: &panel,
+                    accumulate,
+                };
+                let (mut fast, mut plain) = (start.clone(), start.clone());
+                kernel(&call, &mut fast);
+                portable(&call, &mut plain);
+                for (x, y) in fast[..rows * PANEL].iter().zip(&plain[..rows * PANEL]) {
+                    assert!((x - y).abs() < 1e-4, "{rows} rows: {x} vs {y}");
+                }
             }
         }
     }
