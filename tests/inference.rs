@@ -87,7 +87,7 @@ fn the_engine_fed_live_predicts_what_the_window_predicts() {
         for i in [7usize, 33, 260] {
             while pushed < i {
                 engine.push_tick(TickInput::from_ticks(tk, pushed));
-                if images && pushed % 5 == 0 {
+                if images && pushed.is_multiple_of(5) {
                     // Image tick pushed / 5 becomes visible once tick pushed + 1 is "now".
                     match rec.images.frame[pushed / 5] {
                         Some(f) if pushed >= 5 && rec.images.frame[pushed / 5 - 1] == Some(f) => {

@@ -368,7 +368,7 @@ impl DecodePlan {
 
 /// Pads `out` to an `n`-byte boundary of the payload (after the 4-byte header).
 fn pad(out: &mut Vec<u8>, n: usize) {
-    while (out.len() - 4) % n != 0 {
+    while !(out.len() - 4).is_multiple_of(n) {
         out.push(0);
     }
 }
@@ -987,7 +987,7 @@ mod tests {
             W(vec![0, 1, 0, 0])
         }
         fn align(&mut self, n: usize) {
-            while (self.0.len() - 4) % n != 0 {
+            while !(self.0.len() - 4).is_multiple_of(n) {
                 self.0.push(0);
             }
         }

@@ -232,7 +232,7 @@ pub fn read_streams(
         },
         |m| -> Result<Flow, ImportError> {
             read += 1;
-            if read % 1024 == 0 {
+            if read.is_multiple_of(1024) {
                 progress(read);
             }
             pass.visit(&m)?;

@@ -370,14 +370,14 @@ impl ModelConfig {
 
     /// Reject sizes the network cannot be built with.
     pub fn check(&self) -> Result<(), String> {
-        if self.hidden == 0 || self.heads == 0 || self.hidden % self.heads != 0 {
+        if self.hidden == 0 || self.heads == 0 || !self.hidden.is_multiple_of(self.heads) {
             return Err(format!(
                 "hidden ({}) must be a positive multiple of heads ({})",
                 self.hidden, self.heads
             ));
         }
         let image_heads = self.image_heads();
-        if image_heads == 0 || self.hidden % image_heads != 0 {
+        if image_heads == 0 || !self.hidden.is_multiple_of(image_heads) {
             return Err(format!(
                 "hidden ({}) must be a positive multiple of image_heads ({image_heads})",
                 self.hidden
@@ -386,10 +386,10 @@ impl ModelConfig {
         if self.frame_channels == Some(0) {
             return Err("frame_channels must be positive".into());
         }
-        if self.hidden % 2 != 0 {
+        if !self.hidden.is_multiple_of(2) {
             return Err("hidden must be even (sinusoidal embeddings)".into());
         }
-        if self.patch == 0 || self.history == 0 || self.history % self.patch != 0 {
+        if self.patch == 0 || self.history == 0 || !self.history.is_multiple_of(self.patch) {
             return Err(format!(
                 "history ({}) must be a positive multiple of patch ({})",
                 self.history, self.patch

@@ -625,10 +625,12 @@ impl<'a> Run<'a> {
                 let batch = batch?;
                 let lr;
                 (net, lr) = self.take_step(net, &batch)?;
-                let eval_now =
-                    self.step % self.config.train.eval_every.max(1) == 0 || self.step == self.total;
+                let eval_now = self
+                    .step
+                    .is_multiple_of(self.config.train.eval_every.max(1))
+                    || self.step == self.total;
                 let validation = if eval_now { self.evaluate(&net) } else { None };
-                if eval_now || self.step % 10 == 0 {
+                if eval_now || self.step.is_multiple_of(10) {
                     self.trained.state.losses.push(LossPoint {
                         step: self.step,
                         train: self.running,
