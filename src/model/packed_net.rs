@@ -15,10 +15,11 @@ use burn::nn::transformer::{
 };
 use burn::nn::LayerNorm;
 use rayon::prelude::*;
+use std::sync::OnceLock;
 
 use super::inputs::host;
 use super::layers::{sinusoidal_table, PatchEncoder};
-use super::net::{ImageEncoder, SoccerDiffusion};
+use super::net::SoccerDiffusion;
 use super::packed::PackedLinear;
 
 /// Runs `f` on one of rayon's worker threads. Called from outside the pool, every parallel
@@ -297,16 +298,34 @@ impl DecoderLayer {
     }
 }
 
-/// `x` plus the sinusoidal positions of its rows.
-fn with_positions(mut x: Vec<f32>, d: usize) -> Vec<f32> {
-    let positions: Vec<f64> = (0..x.len() / d).map(|i| i as f64).collect();
-    add(&mut x, &sinusoidal_table(&positions, d));
-    x
+/// The sinusoidal positions added to one place's rows, computed on first use: each place
+/// sees the same number of rows every call, and the table (a sine or cosine per value)
+/// would otherwise be recomputed on every step.
+#[derive(Default)]
+struct Positions(OnceLock<Vec<f32>>);
+
+impl Positions {
+    /// `x` (rows of `d`) plus the positions of its rows.
+    fn add(&self, mut x: Vec<f32>, d: usize) -> Vec<f32> {
+        let table = |rows: usize| {
+            let positions: Vec<f64> = (0..rows).map(|i| i as f64).collect();
+            sinusoidal_table(&positions, d)
+        };
+        let rows = x.len() / d;
+        let cached = self.0.get_or_init(|| table(rows));
+        if cached.len() == x.len() {
+            add(&mut x, cached);
+        } else {
+            add(&mut x, &table(rows));
+        }
+        x
+    }
 }
 
 /// A history's patch embedding and encoder (see `PatchEncoder::forward`).
 struct History {
     embed: PackedLinear,
+    positions: Positions,
     layers: Vec<EncoderLayer>,
 }
 
@@ -314,13 +333,16 @@ impl History {
     fn new(p: &PatchEncoder) -> History {
         History {
             embed: PackedLinear::from_linear(&p.embed),
+            positions: Positions::default(),
             layers: encoder_layers(&p.encoder),
         }
     }
 
     /// `[T, dims]` rows, read as `[T / patch, patch * dims]` (the same memory).
     fn forward(&self, x: &[f32]) -> Vec<f32> {
-        let mut y = with_positions(self.embed.forward(x), self.embed.outputs());
+        let mut y = self
+            .positions
+            .add(self.embed.forward(x), self.embed.outputs());
         self.layers.iter().for_each(|l| l.forward(&mut y));
         y
     }
@@ -329,6 +351,7 @@ impl History {
 /// The image encoder's per-window part (see `ImageEncoder::tokens`).
 struct Images {
     proj: PackedLinear,
+    positions: Positions,
     layers: Vec<EncoderLayer>,
 }
 
@@ -342,6 +365,7 @@ pub struct PackedNet {
     game_state: Option<Vec<f32>>,
     step: PackedLinear,
     traj_in: PackedLinear,
+    trajectory_positions: Positions,
     decoder: Vec<DecoderLayer>,
     traj_out: PackedLinear,
     hidden: usize,
@@ -359,13 +383,15 @@ impl PackedNet {
             joints: history(&net.joints),
             commands: history(&net.commands),
             rotation: history(&net.rotation),
-            images: net.images.as_ref().map(|e: &ImageEncoder| Images {
+            images: net.images.as_ref().map(|e| Images {
                 proj: PackedLinear::from_linear(&e.proj),
+                positions: Positions::default(),
                 layers: encoder_layers(&e.temporal),
             }),
             game_state: net.game_state.as_ref().map(|e| host(e.weight.val())),
             step: PackedLinear::from_linear(&net.step),
             traj_in: PackedLinear::from_linear(&net.traj_in),
+            trajectory_positions: Positions::default(),
             decoder: net.decoder.layers.iter().map(DecoderLayer::new).collect(),
             traj_out: PackedLinear::from_linear(&net.traj_out),
             hidden: net.hidden,
@@ -381,7 +407,7 @@ impl PackedNet {
         let history = |e: &Option<History>, input: &[f32]| e.as_ref().map(|e| e.forward(input));
         let images = || match (&self.images, &x.frames) {
             (Some(e), Some(f)) => {
-                let mut y = with_positions(e.proj.forward(f), self.hidden);
+                let mut y = e.positions.add(e.proj.forward(f), self.hidden);
                 e.layers.iter().for_each(|l| l.forward(&mut y));
                 Some(y)
             }
@@ -423,7 +449,7 @@ impl PackedNet {
         on_workers(|| {
             let h = self.hidden;
             let step = self.step.forward(&sinusoidal_table(&[t as f64], h));
-            let mut y = with_positions(self.traj_in.forward(x_t), h);
+            let mut y = self.trajectory_positions.add(self.traj_in.forward(x_t), h);
             y.chunks_exact_mut(h).for_each(|row| add(row, &step));
             // The step token's keys and values in every layer, all at once: they do not
             // depend on the layers before, and one row is too little work to share out.
