@@ -130,9 +130,15 @@ fn venv(name: &str, requirements: &str) -> PathBuf {
     // Built aside and renamed into place, so an interrupted install is never taken.
     let partial = venv.with_extension(format!("partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&partial);
+    // pip unpacks in TMPDIR and caches every wheel in ~/.cache: torch's ~5 GB would be
+    // there twice more. Its scratch goes beside the venv (removed after) and no cache is
+    // kept, so the install needs the disk once, on the target's filesystem.
+    let scratch = venv.with_extension(format!("scratch-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch).unwrap();
     let step = |program: &Path, args: &[&std::ffi::OsStr]| {
         let out = std::process::Command::new(program)
             .args(args)
+            .env("TMPDIR", &scratch)
             .output()
             .unwrap_or_else(|e| panic!("{}: {e}", program.display()));
         assert!(
@@ -152,11 +158,13 @@ fn venv(name: &str, requirements: &str) -> PathBuf {
         "install",
         "--quiet",
         "--disable-pip-version-check",
+        "--no-cache-dir",
         "-r",
     ];
     let mut args: Vec<&std::ffi::OsStr> = pip.iter().map(|a| a.as_ref()).collect();
     args.push(requirements.as_os_str());
     step(&partial.join("bin/python3"), &args);
+    let _ = std::fs::remove_dir_all(&scratch);
     std::fs::write(partial.join("requirements.txt"), &wanted).unwrap();
     let _ = std::fs::remove_dir_all(&venv);
     std::fs::rename(&partial, &venv).unwrap();
@@ -190,4 +198,64 @@ pub fn import_fixtures(dir: &Path, bags: &[soccerdata::synth::Fixture]) -> PathB
     }
     cli(&args.iter().map(String::as_str).collect::<Vec<_>>());
     out
+}
+
+/// Rewrites an MCAP bag message for message; `edit` may replace the payload of each message
+/// published after `after` (ns).
+pub fn rewrite_after(
+    src: &Path,
+    dst: &Path,
+    after: u64,
+    edit: impl Fn(&soccerdata::bag::Topic, &[u8]) -> Option<Vec<u8>>,
+) {
+    use std::collections::BTreeMap;
+    let bag = soccerdata::bag::Bag::open(src).unwrap();
+    let file = soccerdata::bag::McapFile::open(src).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(std::io::BufWriter::new(std::fs::File::create(dst).unwrap()))
+        .unwrap();
+    let mut schemas = BTreeMap::new();
+    let mut channels = BTreeMap::new();
+    let mut topic_of = BTreeMap::new();
+    file.walk(&mut |_, rec| {
+        use mcap::records::Record;
+        match rec {
+            Record::Schema { header, data } => {
+                schemas.insert(
+                    header.id,
+                    w.add_schema(&header.name, &header.encoding, &data).unwrap(),
+                );
+            }
+            Record::Channel(c) => {
+                channels.insert(
+                    c.id,
+                    w.add_channel(
+                        schemas[&c.schema_id],
+                        &c.topic,
+                        &c.message_encoding,
+                        &c.metadata,
+                    )
+                    .unwrap(),
+                );
+                topic_of.insert(c.id, c.topic.clone());
+            }
+            Record::Message { header, data } => {
+                let topic = bag.topic(&topic_of[&header.channel_id]).unwrap();
+                let payload = match header.publish_time > after {
+                    true => edit(topic, &data).unwrap_or_else(|| data.to_vec()),
+                    false => data.to_vec(),
+                };
+                let header = mcap::records::MessageHeader {
+                    channel_id: channels[&header.channel_id],
+                    ..header
+                };
+                w.write_to_known_channel(&header, &payload).unwrap();
+            }
+            _ => {}
+        }
+        Ok(soccerdata::bag::Flow::Continue)
+    })
+    .unwrap();
+    w.finish().unwrap();
 }
