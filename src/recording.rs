@@ -9,10 +9,34 @@ pub use crate::resample::Anomalies;
 
 /// The grid of joints, commands and IMU (DESIGN §3): one tick every 20 ms.
 pub const TICK_HZ: f64 = 50.0;
-/// The grid of camera frames: one every 100 ms.
+/// The most camera frames kept per second: a faster camera is thinned to about this rate
+/// (`FrameThinning`); a camera at or below it keeps every frame, each at its own time.
 pub const IMAGE_HZ: f64 = 10.0;
-/// Ticks per image tick (5).
-pub const TICKS_PER_IMAGE: i64 = (TICK_HZ / IMAGE_HZ) as i64;
+
+/// Which camera frames are kept, decided one frame at a time in time order, so import and
+/// the live engine keep the same frames: a frame is kept when at least `1 / IMAGE_HZ` less
+/// a quarter of that has passed since the last kept one. A 10 Hz camera's jitter (a few
+/// ms) never drops a frame; a 30 Hz camera keeps one in three, evenly.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameThinning {
+    last_kept_ns: Option<i64>,
+}
+
+impl FrameThinning {
+    /// The least time between two kept frames: 75 ms.
+    pub const MIN_GAP_NS: i64 = (0.75e9 / IMAGE_HZ) as i64;
+
+    /// Whether the frame at `time_ns` (not earlier than the last one offered) is kept.
+    pub fn keep(&mut self, time_ns: i64) -> bool {
+        let keep = self
+            .last_kept_ns
+            .is_none_or(|last| time_ns - last >= Self::MIN_GAP_NS);
+        if keep {
+            self.last_kept_ns = Some(time_ns);
+        }
+        keep
+    }
+}
 
 /// The simplified game state (SoccerDiffusion's four).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -70,16 +94,6 @@ impl Ticks {
     }
 }
 
-/// The 10 Hz image grid on the same origin.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct ImageTicks {
-    pub time_ns: Vec<i64>,
-    /// The held frame's own time; `None` before the first frame.
-    pub source_time_ns: Vec<Option<i64>>,
-    /// Index into the recording's unique frames.
-    pub frame: Vec<Option<u32>>,
-}
-
 /// Per modality: how many samples went in and how many ticks came out.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counts {
@@ -95,8 +109,12 @@ pub struct Counts {
 pub struct ImportReport {
     /// Messages read per modality (within this recording's segment).
     pub input: Counts,
-    /// Rows stored: ticks for the 50 Hz modalities, unique frames for images.
+    /// Rows stored: ticks for the 50 Hz modalities, kept camera frames for images.
     pub stored: Counts,
+    /// Camera frames left out because the camera runs faster than `IMAGE_HZ`
+    /// (`FrameThinning`); the others not stored lie outside the synchronized span.
+    #[serde(default)]
+    pub frames_thinned: u64,
     /// Messages dropped or skipped, by reason.
     pub dropped: BTreeMap<String, u64>,
     pub anomalies: Anomalies,
@@ -136,10 +154,48 @@ pub struct RecordingMeta {
 pub struct Recording {
     pub meta: RecordingMeta,
     pub ticks: Ticks,
-    pub images: ImageTicks,
-    /// Times of the unique frames, in frame order.
+    /// The kept camera frames' own times (their source time), ascending: frame `f` is the
+    /// `f`-th kept frame.
     pub frame_times_ns: Vec<i64>,
-    /// Per unique frame: its ordinal among the image topic's messages (what import reads in
+    /// Per kept frame: its ordinal among the image topic's messages (what import reads in
     /// its second pass; empty for a recording loaded from a store).
     pub frame_ordinals: Vec<u64>,
+}
+
+impl Recording {
+    /// How many kept frames lie at or before `time_ns`: the frames a window whose newest
+    /// history tick is at `time_ns` may show are those below this index.
+    pub fn frames_until(&self, time_ns: i64) -> usize {
+        self.frame_times_ns.partition_point(|&t| t <= time_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FrameThinning;
+
+    fn kept(times: impl Iterator<Item = i64>) -> Vec<i64> {
+        let mut thin = FrameThinning::default();
+        times.filter(|&t| thin.keep(t)).collect()
+    }
+
+    #[test]
+    fn a_jittery_10_hz_camera_keeps_every_frame() {
+        // 100 ms +- 4 ms.
+        let times =
+            (0..100i64).map(|k| k * 100_000_000 + [0, 4, -4, 3][k as usize % 4] * 1_000_000);
+        assert_eq!(kept(times.clone()), times.collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_30_hz_camera_keeps_one_in_three() {
+        let times: Vec<i64> = (0..90i64).map(|k| k * 1_000_000_000 / 30).collect();
+        let want: Vec<i64> = times.iter().copied().step_by(3).collect();
+        assert_eq!(kept(times.into_iter()), want);
+    }
+
+    #[test]
+    fn a_repeated_stamp_is_kept_once() {
+        assert_eq!(kept([0, 0, 100_000_000].into_iter()), vec![0, 100_000_000]);
+    }
 }

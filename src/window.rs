@@ -1,7 +1,7 @@
 //! Training windows over a stored dataset (DESIGN §6): for a window at tick `i`, the history
-//! is ticks `[i-H, i)` (joint states, commands, orientation), image ticks `(j-K, j]` with
-//! `j = floor((i-1)/5)`, the game state at `i-1`, and the target is the commands at
-//! `[i, i+F)`. Joint data are held as contiguous `f32` columns, so a window without images
+//! is ticks `[i-H, i)` (joint states, commands, orientation), the newest K kept camera
+//! frames at or before tick `i-1` (at their own times, not on a grid), the game state at
+//! `i-1`, and the target is the commands at `[i, i+F)`. Joint data are held as contiguous `f32` columns, so a window without images
 //! is a few memory copies.
 
 use std::collections::HashMap;
@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::frame::{resize, Rgb};
 use crate::joints::JOINT_COUNT;
-use crate::recording::{GameState, TICKS_PER_IMAGE};
+use crate::recording::GameState;
 use crate::rng::SplitMix;
 use crate::store::Dataset;
 use crate::store::StoreError;
@@ -106,7 +106,7 @@ pub struct WindowSpec {
     pub history: usize,
     /// Target length in ticks (10 = 0.2 s).
     pub target: usize,
-    /// Image history length in image ticks (10 = 1 s at 10 Hz).
+    /// Image history length in kept frames (10 = 1 s of a 10 Hz camera).
     pub image_history: usize,
     /// Ticks between consecutive windows.
     pub stride: usize,
@@ -151,7 +151,8 @@ pub struct Window {
     /// Per history step: true where the step lies before the recording (padding).
     pub pad: Vec<bool>,
     pub game_state: GameState,
-    /// Per image step: the source time of the frame shown, `None` where padded.
+    /// Per image step: the own time of the frame shown (the newest kept frames at or before
+    /// the newest history tick, oldest first), `None` where padded.
     pub image_times_ns: Vec<Option<i64>>,
     /// `image_history x size x size x 3`, RGB (empty when images are off).
     pub images: Vec<u8>,
@@ -424,20 +425,21 @@ impl Windows {
                 }
             }
         }
-        // Image ticks (j - K, j] with j = floor((tick - 1) / 5).
-        let j = (tick as i64 - 1).div_euclid(TICKS_PER_IMAGE);
-        let k = spec.image_history as i64;
-        let im = &rec.images;
-        let mut frames: Vec<Option<u32>> = Vec::with_capacity(spec.image_history);
-        let first_frame = im.frame.iter().position(Option::is_some);
-        for (s, m) in (j - k + 1..=j).enumerate() {
-            let at = usize::try_from(m).ok().filter(|&m| m < im.time_ns.len());
-            let mut f = at.and_then(|m| im.frame[m].map(|f| (f, im.source_time_ns[m])));
-            if f.is_none() && spec.padding == Padding::Edge {
-                f = first_frame.and_then(|m| im.frame[m].map(|f| (f, im.source_time_ns[m])));
-            }
-            w.image_times_ns[s] = f.and_then(|(_, t)| t);
-            frames.push(f.map(|(f, _)| f));
+        // The K newest kept frames at or before the newest history tick (none at tick 0),
+        // oldest first, padded in front; Edge padding repeats the oldest frame shown.
+        let k = spec.image_history;
+        let seen = match tick {
+            0 => 0,
+            _ => rec.frames_until(rec.ticks.time_ns[tick - 1]),
+        };
+        let shown = seen.min(k);
+        let mut frames: Vec<Option<u32>> = vec![None; k - shown];
+        if spec.padding == Padding::Edge && shown > 0 {
+            frames.fill(Some((seen - shown) as u32));
+        }
+        frames.extend((seen - shown..seen).map(|f| Some(f as u32)));
+        for (slot, f) in w.image_times_ns.iter_mut().zip(&frames) {
+            *slot = f.map(|f| rec.frame_times_ns[f as usize]);
         }
         if spec.images {
             let side = spec.image_size as usize;

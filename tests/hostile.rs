@@ -61,7 +61,6 @@ fn content(path: &Path) -> Vec<(String, Recording, usize)> {
 
 fn same(a: &Recording, b: &Recording) -> bool {
     a.ticks.time_ns == b.ticks.time_ns
-        && a.images == b.images
         && a.frame_times_ns == b.frame_times_ns
         && a.ticks
             .joint_command

@@ -3,11 +3,10 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use common::{scratch, shared};
-use soccerdata::bag::{Bag, BagError, Filter, Flow, McapFile, Value};
+use soccerdata::bag::{Bag, BagError, Filter, Flow, Value};
 use soccerdata::import::{BagImport, ImportOptions, ImportProfile};
 use soccerdata::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use soccerdata::recording::Recording;
@@ -250,80 +249,35 @@ fn tf_only_orientation_matches_an_independent_reconstruction() {
 
 /// Rewrites a bag, adding `delta` to every joint position of messages published after `after`.
 fn perturb_after(src: &Path, dst: &Path, after: u64, delta: f64) {
-    let bag = Bag::open(src).unwrap();
-    let file = McapFile::open(src).unwrap();
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .create(std::io::BufWriter::new(std::fs::File::create(dst).unwrap()))
-        .unwrap();
-    let mut schemas = BTreeMap::new();
-    let mut channels = BTreeMap::new();
-    let mut topic_of = BTreeMap::new();
-    file.walk(&mut |_, rec| {
-        use mcap::records::Record;
-        match rec {
-            Record::Schema { header, data } => {
-                schemas.insert(
-                    header.id,
-                    w.add_schema(&header.name, &header.encoding, &data).unwrap(),
-                );
-            }
-            Record::Channel(c) => {
-                channels.insert(
-                    c.id,
-                    w.add_channel(
-                        schemas[&c.schema_id],
-                        &c.topic,
-                        &c.message_encoding,
-                        &c.metadata,
-                    )
-                    .unwrap(),
-                );
-                topic_of.insert(c.id, c.topic.clone());
-            }
-            Record::Message { header, data } => {
-                let topic = bag.topic(&topic_of[&header.channel_id]).unwrap();
-                let mut payload = data.to_vec();
-                if header.publish_time > after
-                    && (topic.name == "/joint_states" || topic.name.ends_with("command"))
-                {
-                    let plan = topic.decoder.as_ref().unwrap();
-                    let v = plan.decode(&data).unwrap();
-                    let Value::Struct(fields) = v else { panic!() };
-                    let fields = fields
-                        .into_iter()
-                        .map(|(k, v)| match (k, v) {
-                            ("position" | "positions", Value::Array(a)) => (
-                                k,
-                                Value::Array(
-                                    a.into_iter()
-                                        .map(|x| {
-                                            if let Value::Float(f) = x {
-                                                Value::Float(f + delta)
-                                            } else {
-                                                x
-                                            }
-                                        })
-                                        .collect(),
-                                ),
-                            ),
-                            (k, v) => (k, v),
-                        })
-                        .collect();
-                    payload = plan.encode(&Value::Struct(fields)).unwrap();
-                }
-                let header = mcap::records::MessageHeader {
-                    channel_id: channels[&header.channel_id],
-                    ..header
-                };
-                w.write_to_known_channel(&header, &payload).unwrap();
-            }
-            _ => {}
+    common::rewrite_after(src, dst, after, |topic, data| {
+        if !(topic.name == "/joint_states" || topic.name.ends_with("command")) {
+            return None;
         }
-        Ok(Flow::Continue)
-    })
-    .unwrap();
-    w.finish().unwrap();
+        let plan = topic.decoder.as_ref().unwrap();
+        let v = plan.decode(data).unwrap();
+        let Value::Struct(fields) = v else { panic!() };
+        let fields = fields
+            .into_iter()
+            .map(|(k, v)| match (k, v) {
+                ("position" | "positions", Value::Array(a)) => (
+                    k,
+                    Value::Array(
+                        a.into_iter()
+                            .map(|x| {
+                                if let Value::Float(f) = x {
+                                    Value::Float(f + delta)
+                                } else {
+                                    x
+                                }
+                            })
+                            .collect(),
+                    ),
+                ),
+                (k, v) => (k, v),
+            })
+            .collect();
+        Some(plan.encode(&Value::Struct(fields)).unwrap())
+    });
 }
 
 #[test]
@@ -404,7 +358,6 @@ fn both_writers_give_identical_datasets() {
     let ((ra, fa), (rb, fb)) = (&a[0], &b[0]);
     assert!(!ra.ticks.is_empty());
     assert_eq!(ra.ticks, rb.ticks);
-    assert_eq!(ra.images, rb.images);
     assert_eq!(ra.frame_times_ns, rb.frame_times_ns);
     assert_eq!(fa, fb);
     assert!(!fa.is_empty());
@@ -483,4 +436,107 @@ fn a_bag_without_a_required_topic_fails_naming_it() {
         err.contains("joint states") && err.contains("/joint_states"),
         "{err}"
     );
+}
+
+/// The camera's frame times as the profile orders them (publish time), ascending.
+fn camera_times(bag: &Path) -> Vec<i64> {
+    let bag = Bag::open(bag).unwrap();
+    let mut times = Vec::new();
+    bag.read(&Filter::topics(["/camera/image_proc"]), |m| {
+        times.push(m.publish_time as i64);
+        Ok::<_, BagError>(Flow::Continue)
+    })
+    .unwrap();
+    times.sort();
+    times
+}
+
+#[test]
+fn every_camera_frame_is_kept_at_its_own_time_and_a_fast_camera_thinned_evenly() {
+    use soccerdata::store::Dataset;
+    use soccerdata::window::{WindowSpec, Windows};
+    let root = scratch("import_frames");
+    // The camera's phase on the grid (0 ms), just off it (1 ms: the frames' 0-5 ms publish
+    // jitter carries them across image-tick boundaries) and away from it (50 ms).
+    for (rate, offset_ms) in [
+        (10.0, 0.0),
+        (10.0, 1.0),
+        (10.0, 50.0),
+        (30.0, 0.0),
+        (30.0, 17.0),
+    ] {
+        let dir = root.join(format!("{rate}-{offset_ms}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut bag = Fixture::new(dir.join("cam.mcap"));
+        bag.duration = 6.0;
+        bag.camera_rate = rate;
+        bag.camera_offset_ms = offset_ms;
+        let ds = std::sync::Arc::new(
+            Dataset::open(common::import_fixtures(&dir, std::slice::from_ref(&bag))).unwrap(),
+        );
+        let rec = &ds.recordings()[0];
+        let case = format!("{rate} Hz camera, {offset_ms} ms off the grid");
+        let (t0, last_tick) = (rec.ticks.time_ns[0], *rec.ticks.time_ns.last().unwrap());
+        let all = camera_times(&bag.output);
+        // 10 Hz: every frame; 30 Hz: every third of the camera's frames; from the newest at
+        // or before the origin up to the last tick.
+        let every = if rate == 10.0 { 1 } else { 3 };
+        let from = |times: &[i64]| {
+            let start = times.iter().rposition(|&t| t <= t0).unwrap_or(0);
+            times[start..]
+                .iter()
+                .copied()
+                .filter(|&t| t <= last_tick)
+                .collect::<Vec<i64>>()
+        };
+        let want = from(&all.iter().copied().step_by(every).collect::<Vec<_>>());
+        assert_eq!(rec.frame_times_ns, want, "{case}");
+        let report = &rec.meta.report;
+        assert_eq!(report.input.images, all.len() as u64, "{case}");
+        assert_eq!(report.stored.images, want.len() as u64, "{case}");
+        let offered = all
+            .iter()
+            .filter(|&&t| t >= want[0] && t <= last_tick)
+            .count();
+        assert_eq!(
+            report.frames_thinned,
+            (offered - want.len()) as u64,
+            "{case}"
+        );
+        // Stats see the camera cover the recording.
+        let cover = &soccerdata::tools::stats(&ds).recordings[0].frames;
+        assert!((cover.per_second - 10.0).abs() < 0.3, "{case}: {cover:?}");
+        assert!(
+            cover.fresh_share > 0.97 && cover.longest_gap_s < 0.11,
+            "{case}: {cover:?}"
+        );
+        // In every window the frames are distinct, in time order, at or before its newest
+        // history tick; over all windows every kept frame up to the last one's is shown.
+        let spec = WindowSpec {
+            images: false,
+            ..WindowSpec::default()
+        };
+        let windows = Windows::new(ds.clone(), spec.clone()).unwrap();
+        let mut shown = std::collections::BTreeSet::new();
+        let last = rec.ticks.len() - spec.target;
+        for i in 1..=last {
+            let w = windows.window(0, i).unwrap();
+            let times: Vec<i64> = w.image_times_ns.iter().flatten().copied().collect();
+            assert!(
+                times.windows(2).all(|p| p[0] < p[1]),
+                "{case}, tick {i}: {times:?}"
+            );
+            assert!(
+                times.iter().all(|&t| t <= rec.ticks.time_ns[i - 1]),
+                "{case}, tick {i}"
+            );
+            shown.extend(times);
+        }
+        let visible: Vec<i64> = want
+            .iter()
+            .copied()
+            .filter(|&t| t <= rec.ticks.time_ns[last - 1])
+            .collect();
+        assert_eq!(shown.into_iter().collect::<Vec<_>>(), visible, "{case}");
+    }
 }

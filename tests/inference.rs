@@ -81,21 +81,16 @@ fn the_engine_fed_live_predicts_what_the_window_predicts() {
         let rec = &ds.recordings()[0];
         let tk = &rec.ticks;
         let mut engine = Engine::new(trained.clone(), Some(5), 7);
-        // Feed ticks [0, i) and the frames of image ticks <= floor((i - 1) / 5), then predict
-        // at i; compare with the window at i through the batch path, same noise.
-        let mut pushed = 0usize;
+        // Feed ticks [0, i), each followed by the frames at or before it at their own times,
+        // then predict at i; compare with the window at i through the batch path, same noise.
+        let (mut pushed, mut frames) = (0usize, 0usize);
         for i in [7usize, 33, 260] {
             while pushed < i {
                 engine.push_tick(TickInput::from_ticks(tk, pushed));
-                if images && pushed.is_multiple_of(5) {
-                    // Image tick pushed / 5 becomes visible once tick pushed + 1 is "now".
-                    match rec.images.frame[pushed / 5] {
-                        Some(f) if pushed >= 5 && rec.images.frame[pushed / 5 - 1] == Some(f) => {
-                            engine.repeat_frame()
-                        }
-                        Some(f) => engine.push_frame(&ds.frame_rgb(0, f).unwrap()),
-                        None => {}
-                    }
+                while images && frames < rec.frames_until(tk.time_ns[pushed]) {
+                    let px = ds.frame_rgb(0, frames as u32).unwrap();
+                    assert!(engine.push_frame(&px, rec.frame_times_ns[frames]));
+                    frames += 1;
                 }
                 pushed += 1;
             }
@@ -115,12 +110,8 @@ fn the_engine_fed_live_predicts_what_the_window_predicts() {
             );
         }
         if images {
-            // Each distinct frame went through the backbone once (plus the black padding).
-            let distinct = rec.images.frame[..=259 / 5]
-                .iter()
-                .flatten()
-                .collect::<std::collections::BTreeSet<_>>()
-                .len();
+            // Each frame went through the backbone once (plus the black padding).
+            let distinct = rec.frames_until(tk.time_ns[259]);
             assert!(
                 engine.frames_encoded <= distinct + 1,
                 "{} > {distinct} + 1",
@@ -135,6 +126,53 @@ fn the_engine_fed_live_predicts_what_the_window_predicts() {
             );
         }
     }
+}
+
+/// The camera's frame times as import orders them (publish time, the profile's source).
+fn camera_times(bag: &Path, topic: &str) -> Vec<i64> {
+    let bag = soccerdata::bag::Bag::open(bag).unwrap();
+    let mut times = Vec::new();
+    bag.read(&soccerdata::bag::Filter::topics([topic]), |m| {
+        times.push(m.publish_time as i64);
+        Ok::<_, soccerdata::bag::BagError>(soccerdata::bag::Flow::Continue)
+    })
+    .unwrap();
+    times.sort();
+    times
+}
+
+#[test]
+fn the_engine_offered_every_camera_frame_keeps_the_frames_import_keeps() {
+    let dir = scratch("engine-thinning");
+    let mut bag = Fixture::new(dir.join("cam30.mcap"));
+    bag.duration = 6.0;
+    bag.camera_rate = 30.0;
+    bag.images = soccerdata::synth::ImageKind::Jpeg;
+    let ds = Dataset::open(import_fixtures(&dir, std::slice::from_ref(&bag))).unwrap();
+    let rec = &ds.recordings()[0];
+    let last = *rec.ticks.time_ns.last().unwrap();
+    let mut engine = Engine::new(random_model(true), Some(1), 7);
+    let frame = soccerdata::frame::Rgb {
+        width: 32,
+        height: 32,
+        data: vec![90; 32 * 32 * 3],
+    };
+    let all = camera_times(&bag.output, "/camera/image_proc/compressed");
+    // Import keeps from the frame the robot held at the origin to the last tick.
+    let first = rec.frame_times_ns[0];
+    let kept: Vec<i64> = all
+        .iter()
+        .copied()
+        .filter(|&t| engine.push_frame(&frame, t))
+        .filter(|t| (first..=last).contains(t))
+        .collect();
+    assert_eq!(kept, rec.frame_times_ns);
+    let within = all.iter().filter(|t| (first..=last).contains(t)).count();
+    assert!(
+        kept.len() * 3 >= within - 2 && kept.len() * 3 <= within + 2,
+        "{} kept of {within}",
+        kept.len()
+    );
 }
 
 #[test]

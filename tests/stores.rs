@@ -66,6 +66,10 @@ fn sqlite_has_soccerdiffusions_exact_schema_and_python_reads_it() {
     .unwrap()
     .recordings
     .remove(0);
+    // Each frame's stamp is its own time, read back exactly.
+    let stored = soccerdata::store::Dataset::open(&db).unwrap();
+    assert_eq!(stored.recordings()[0].frame_times_ns, rec.frame_times_ns);
+    assert!(!rec.frame_times_ns.is_empty());
     let n = rec.ticks.len();
     let changes = 1 + rec
         .ticks
@@ -111,7 +115,6 @@ fn parquet_reads_back_what_import_resampled() {
     .recordings
     .remove(0);
     assert_eq!(stored.ticks, rec.ticks);
-    assert_eq!(stored.images, rec.images);
     assert_eq!(stored.frame_times_ns, rec.frame_times_ns);
     assert_eq!(e.rows.ticks as usize, rec.ticks.len());
     assert_eq!(e.rows.frames as usize, rec.frame_times_ns.len());

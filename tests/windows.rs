@@ -51,16 +51,20 @@ fn reference(rec: &Recording, i: usize, spec: &WindowSpec) -> Expected {
     let target = (i..i + spec.target)
         .flat_map(|t| rec.ticks.joint_command[t].iter().map(|&v| v as f32))
         .collect();
-    let j = (i as i64 - 1).div_euclid(5);
-    let frames = (j - spec.image_history as i64 + 1..=j)
-        .map(|m| {
-            if m >= 0 {
-                rec.images.frame.get(m as usize).copied().flatten()
-            } else {
-                None
-            }
-        })
-        .collect();
+    // Every kept frame at or before the newest history tick, the newest K of them.
+    let seen: Vec<u32> = match i {
+        0 => Vec::new(),
+        _ => (0..rec.frame_times_ns.len() as u32)
+            .filter(|&f| rec.frame_times_ns[f as usize] <= rec.ticks.time_ns[i - 1])
+            .collect(),
+    };
+    let shown = &seen[seen.len().saturating_sub(spec.image_history)..];
+    let fill = match spec.padding {
+        Padding::Edge => shown.first().copied(),
+        Padding::Zeros => None,
+    };
+    let mut frames = vec![fill; spec.image_history - shown.len()];
+    frames.extend(shown.iter().map(|&f| Some(f)));
     (st, cmd, target, pad, frames)
 }
 
@@ -98,9 +102,7 @@ fn windows_equal_a_brute_force_reference() {
                 .iter()
                 .map(|f| f.map(|f| rec.frame_times_ns[f as usize]))
                 .collect();
-            if padding == Padding::Zeros {
-                assert_eq!(got.image_times_ns, times, "tick {i}");
-            }
+            assert_eq!(got.image_times_ns, times, "tick {i}");
             assert_eq!(got.tick_time_ns, rec.ticks.time_ns[i]);
         }
         assert!(w.window(0, n - spec.target + 1).is_err());
@@ -243,7 +245,7 @@ fn export_then_import_gives_the_same_ticks() {
     for (p, q) in a.ticks.roll.iter().zip(&b.ticks.roll) {
         assert!((p - q).abs() < 1e-12);
     }
-    assert_eq!(a.images, b.images);
+    assert_eq!(a.frame_times_ns, b.frame_times_ns);
 }
 
 #[test]
@@ -293,10 +295,65 @@ fn convert_both_ways_keeps_the_ticks() {
         &Dataset::open(&back).unwrap().recordings()[0].clone(),
     );
     assert_eq!(a.ticks.time_ns, b.ticks.time_ns);
-    assert_eq!(a.images, b.images);
+    assert_eq!(a.frame_times_ns, b.frame_times_ns);
     for (x, y) in a.ticks.joint_state.iter().zip(&b.ticks.joint_state) {
         for j in 0..JOINT_COUNT {
             assert!((x[j] - y[j]).abs() < 1e-12);
         }
+    }
+}
+
+#[test]
+fn changing_a_frame_after_now_changes_no_window_at_or_before_it() {
+    let dir = scratch("windows_frames_causal");
+    let mut bag = soccerdata::synth::Fixture::new(dir.join("base.mcap"));
+    bag.duration = 4.0;
+    soccerdata::synth::write_fixture(&bag).unwrap();
+    let open = |bag: &Path, name: &str| {
+        let out = dir.join(name);
+        import(bag, &out, "parquet");
+        Arc::new(Dataset::open(&out).unwrap())
+    };
+    let base = open(&bag.output, "base");
+    let frames = base.recordings()[0].frame_times_ns.clone();
+    let spec = WindowSpec {
+        image_size: 64,
+        ..WindowSpec::default()
+    };
+    // A millisecond before a frame: the window whose newest tick is just before it must not
+    // show it, the next one may.
+    for k in [5, 17] {
+        let after = (frames[k] - 1_000_000) as u64;
+        let cut_s = k;
+        let changed_bag = dir.join(format!("changed-{cut_s}.mcap"));
+        // Invert the bottom rows of every raw frame published after the cut.
+        common::rewrite_after(&bag.output, &changed_bag, after, |topic, data| {
+            (topic.name == "/camera/image_proc").then(|| {
+                let mut d = data.to_vec();
+                let n = d.len();
+                d[n - 40_000..].iter_mut().for_each(|b| *b = !*b);
+                d
+            })
+        });
+        let changed = open(&changed_bag, &format!("changed-{cut_s}"));
+        let (a, b) = (
+            Windows::new(base.clone(), spec.clone()).unwrap(),
+            Windows::new(changed, spec.clone()).unwrap(),
+        );
+        let rec = &base.recordings()[0];
+        let mut differs_later = false;
+        for i in 1..a.len() {
+            let (x, y) = (a.window(0, i).unwrap(), b.window(0, i).unwrap());
+            assert_eq!(x.image_times_ns, y.image_times_ns, "tick {i}");
+            if rec.ticks.time_ns[i - 1] as u64 <= after {
+                assert!(
+                    x.images == y.images,
+                    "tick {i}: a frame after the cut before frame {cut_s} showed"
+                );
+            } else {
+                differs_later |= x.images != y.images;
+            }
+        }
+        assert!(differs_later, "the change from frame {cut_s} never showed");
     }
 }

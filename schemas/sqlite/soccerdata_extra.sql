@@ -20,12 +20,11 @@ CREATE TABLE IF NOT EXISTS soccerdata_tick (
     PRIMARY KEY (recording_id, tick)
 );
 
--- one row per 10 Hz image tick: which stored frame it holds and that frame's own time
-CREATE TABLE IF NOT EXISTS soccerdata_image_tick (
+-- one row per stored frame: its own time exactly ("Image".stamp is clamped at 0 for the
+-- frame the robot held at the origin, as their CHECK needs)
+CREATE TABLE IF NOT EXISTS soccerdata_frame (
+    image_id INTEGER PRIMARY KEY REFERENCES "Image" (_id),
     recording_id INTEGER NOT NULL REFERENCES "Recording" (_id),
-    tick INTEGER NOT NULL,
-    time_ns INTEGER NOT NULL,
-    source_time_ns INTEGER,
-    image_id INTEGER REFERENCES "Image" (_id),
-    PRIMARY KEY (recording_id, tick)
+    time_ns INTEGER NOT NULL
 );
+CREATE INDEX IF NOT EXISTS ix_soccerdata_frame_recording ON soccerdata_frame (recording_id);

@@ -32,6 +32,10 @@ pub struct Args {
     tf_rate: f64,
     #[arg(long, default_value_t = defaults().camera_rate)]
     camera_rate: f64,
+    /// The camera's frames this many milliseconds after the other streams' samples (its
+    /// phase against the tick grid).
+    #[arg(long, default_value_t = defaults().camera_offset_ms)]
+    camera_offset_ms: f64,
     #[arg(long, default_value_t = defaults().gamestate_rate)]
     gamestate_rate: f64,
     /// raw (bgr8 Image), jpeg (CompressedImage) or none.
@@ -107,6 +111,7 @@ impl Args {
             head_command_rate: self.head_command_rate,
             tf_rate: self.tf_rate,
             camera_rate: self.camera_rate,
+            camera_offset_ms: self.camera_offset_ms,
             gamestate_rate: self.gamestate_rate,
             images: self.images,
             no_imu: self.no_imu,

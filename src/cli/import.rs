@@ -110,8 +110,8 @@ fn print_outcome(o: &BagOutcome) {
             for r in &o.recordings {
                 let rep = &r.report;
                 println!(
-                    "imported {} -> {}: {:.1} s, {} ticks, {} frames, IMU from {}, {} reordered, {} late dropped, {} clock jumps",
-                    o.bag.display(), r.name, rep.duration_s, r.ticks, r.frames, rep.imu_source,
+                    "imported {} -> {}: {:.1} s, {} ticks, {} camera frames: {} kept, {} thinned, IMU from {}, {} reordered, {} late dropped, {} clock jumps",
+                    o.bag.display(), r.name, rep.duration_s, r.ticks, rep.input.images, r.frames, rep.frames_thinned, rep.imu_source,
                     rep.anomalies.reordered, rep.anomalies.late_dropped, rep.anomalies.clock_jumps
                 );
                 for w in &rep.warnings {

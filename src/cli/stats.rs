@@ -30,10 +30,14 @@ pub fn run(args: Args) -> Result<ExitCode> {
         }
         for r in &stats.recordings {
             println!(
-                "  {}: {:.2} min, {} frames, {:.1}% still",
+                "  {}: {:.2} min, {} frames ({:.1}/s, {:.1}% of ticks with a frame <= {} ms old, longest gap {:.2} s), {:.1}% still",
                 r.name,
                 r.minutes,
                 r.samples.image,
+                r.frames.per_second,
+                100.0 * r.frames.fresh_share,
+                soccerdata::tools::FRESH_NS / 1_000_000,
+                r.frames.longest_gap_s,
                 100.0 * r.still_share
             );
         }

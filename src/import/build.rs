@@ -3,9 +3,7 @@
 use super::extract::{JointSet, Orientation, Sample, Streams};
 use super::ImportError;
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
-use crate::recording::{
-    Counts, GameState, ImageTicks, ImportReport, Recording, Ticks, IMAGE_HZ, TICK_HZ,
-};
+use crate::recording::{Counts, FrameThinning, GameState, ImportReport, Recording, Ticks, TICK_HZ};
 use crate::resample::{grid, hold};
 
 /// The samples of one segment, sorted by time (stable, so file order breaks ties).
@@ -85,14 +83,22 @@ fn build_segment(
     let mut warnings = c.warnings.clone();
     warnings.extend(late_joint_warnings(&js_joints, t0));
     let ticks = resample_ticks(&s, &js_joints, &cmd_joints, tick_ns);
-    let (image_ticks, frames) = image_grid(&s.images, t0, t_last);
+    let last_tick = *ticks.time_ns.last().expect("the grid is not empty");
+    let (frames, thinned) = kept_frames(&s.images, t0, last_tick);
     let report = ImportReport {
         warnings,
-        ..report(c, &s, &ticks, frames.len(), t0, segment, segments)
+        ..report(
+            c,
+            &s,
+            &ticks,
+            (frames.len(), thinned),
+            t0,
+            segment,
+            segments,
+        )
     };
     let mut rec = Recording {
         ticks,
-        images: image_ticks,
         frame_times_ns: frames.iter().map(|&i| s.images[i].t).collect(),
         frame_ordinals: frames.iter().map(|&i| s.images[i].value).collect(),
         ..Recording::default()
@@ -199,31 +205,19 @@ fn resample_ticks(
     ticks
 }
 
-/// Images: every fifth tick; each holds the last frame at or before it, stored once. Returns
-/// the image grid and, per unique frame kept, its index into `images`.
-fn image_grid(images: &[Sample<u64>], t0: i64, t_last: i64) -> (ImageTicks, Vec<usize>) {
-    let image_ns = grid(t0, t_last, IMAGE_HZ);
-    let frame_times: Vec<i64> = images.iter().map(|s| s.t).collect();
-    let frame_idx = hold(&frame_times, &image_ns);
-    let mut image_ticks = ImageTicks::default();
-    let mut frames: Vec<usize> = Vec::new();
-    for (tick, idx) in image_ns.iter().zip(frame_idx) {
-        image_ticks.time_ns.push(*tick);
-        match idx {
-            Some(i) => {
-                if frames.last() != Some(&i) {
-                    frames.push(i);
-                }
-                image_ticks.frame.push(Some((frames.len() - 1) as u32));
-                image_ticks.source_time_ns.push(Some(images[i].t));
-            }
-            None => {
-                image_ticks.frame.push(None);
-                image_ticks.source_time_ns.push(None);
-            }
-        }
-    }
-    (image_ticks, frames)
+/// The camera frames kept, each at its own time: thinned over the whole segment in time
+/// order (as the live engine thins from the camera's first frame), then from the newest one
+/// at or before the origin (the picture the robot had at tick 0) up to the last tick.
+/// Returns their indexes into `images` and how many frames the thinning left out there.
+fn kept_frames(images: &[Sample<u64>], t0: i64, last_tick: i64) -> (Vec<usize>, u64) {
+    let mut thin = FrameThinning::default();
+    let keep: Vec<bool> = images.iter().map(|f| thin.keep(f.t)).collect();
+    let end = images.partition_point(|f| f.t <= last_tick);
+    let before = images.partition_point(|f| f.t <= t0);
+    let start = (0..before).rev().find(|&i| keep[i]).unwrap_or(before);
+    let kept: Vec<usize> = (start..end).filter(|&i| keep[i]).collect();
+    let thinned = (end - start - kept.len()) as u64;
+    (kept, thinned)
 }
 
 /// The segment's import report (its warnings left empty, for the caller to fill in).
@@ -231,7 +225,7 @@ fn report(
     c: &Streams,
     s: &SegmentSamples,
     ticks: &Ticks,
-    frames: usize,
+    (frames, thinned): (usize, u64),
     t0: i64,
     segment: usize,
     segments: usize,
@@ -255,6 +249,7 @@ fn report(
             images: frames as u64,
             game_state: n,
         },
+        frames_thinned: thinned,
         dropped: c.dropped.clone(),
         anomalies,
         imu_source: c.imu_source.clone(),

@@ -1,9 +1,9 @@
 //! Import: bags to causally resampled recordings, written to a dataset.
 //!
 //! Pass one (`extract`) reads every synchronized sample through projections; `build`
-//! resamples each segment of the bag onto the 50 Hz and 10 Hz grids; pass two
-//! ([`frames`]) reads only the camera frames the image grid keeps and converts them in
-//! parallel, streaming them to the store.
+//! resamples each segment of the bag onto the 50 Hz grid and picks the camera frames kept
+//! (each at its own time, a fast camera thinned); pass two ([`frames`]) reads only those
+//! frames and converts them in parallel, streaming them to the store.
 
 mod batch;
 pub(crate) mod build;

@@ -1,5 +1,5 @@
-//! The real-time inference engine: rolling buffers fed by the caller (50 Hz ticks, 10 Hz
-//! frames), image features cached per frame, and one decoder pass (a distilled student) or
+//! The real-time inference engine: rolling buffers fed by the caller (50 Hz ticks, camera
+//! frames at their own times, thinned as import thins them), image features cached per frame, and one decoder pass (a distilled student) or
 //! N DDIM steps (a teacher) per prediction.
 
 use std::collections::VecDeque;
@@ -14,7 +14,7 @@ use super::schedule::NoiseSchedule;
 use super::train::gaussian;
 use crate::frame::{resize, Rgb};
 use crate::joints::JOINT_COUNT;
-use crate::recording::GameState;
+use crate::recording::{FrameThinning, GameState};
 use crate::rng::SplitMix;
 
 /// One 50 Hz sample of the robot's state, as the caller has it.
@@ -57,8 +57,10 @@ pub struct Engine {
     packed: PackedNet,
     /// The image encoder's per-frame part, folded for one frame at a time.
     frame_encoder: Option<FrameEncoder>,
-    /// Frame features of the newest frames, oldest first.
+    /// Frame features of the newest kept frames, oldest first.
     frames: VecDeque<Vec<f32>>,
+    /// Which offered frames are kept.
+    thinning: FrameThinning,
     black: Option<Vec<f32>>,
     /// Frames that went through the backbone (each new frame once).
     pub frames_encoded: usize,
@@ -82,6 +84,7 @@ impl Engine {
             packed,
             frame_encoder,
             frames: VecDeque::new(),
+            thinning: FrameThinning::default(),
             black: None,
             frames_encoded: 0,
         }
@@ -109,11 +112,14 @@ impl Engine {
         }
     }
 
-    /// Append the newest camera frame (any size, RGB): resized and encoded once, now.
-    pub fn push_frame(&mut self, frame: &Rgb) {
+    /// Offer the newest camera frame (any size, RGB) taken at `time_ns`: kept or thinned
+    /// as import keeps frames (`FrameThinning`), and a kept frame resized and encoded once,
+    /// now. The buffer holds the model's image history of kept frames, as a window does.
+    /// Returns whether the frame was kept.
+    pub fn push_frame(&mut self, frame: &Rgb, time_ns: i64) -> bool {
         let m = &self.trained.config.model;
-        if !m.use_images {
-            return;
+        if !m.use_images || !self.thinning.keep(time_ns) {
+            return false;
         }
         let (side, keep) = (m.image_size, m.image_history);
         let resized;
@@ -128,17 +134,7 @@ impl Engine {
         while self.frames.len() > keep {
             self.frames.pop_front();
         }
-    }
-
-    /// The camera delivered no new frame this image tick: the newest one is held again
-    /// (as the 10 Hz grid does), reusing its features.
-    pub fn repeat_frame(&mut self) {
-        if let Some(last) = self.frames.back().cloned() {
-            self.frames.push_back(last);
-            while self.frames.len() > self.trained.config.model.image_history {
-                self.frames.pop_front();
-            }
-        }
+        true
     }
 
     /// Backbone features `[1, frame features]` of one `side x side` RGB frame.

@@ -2,8 +2,8 @@
 //!
 //! The bag is resampled by the import pipeline (causal: a tick holds the last sample at or
 //! before it). A simulated clock walks the 50 Hz ticks. At tick `i` the engine holds ticks
-//! `< i` and the frames of image ticks up to `floor((i - 1) / 5)`, exactly a window's
-//! history; when it is idle it starts a prediction, whose measured wall time decides when
+//! `< i` and the kept frames at or before tick `i - 1`, each pushed at its own time,
+//! exactly a window's history; when it is idle it starts a prediction, whose measured wall time decides when
 //! the result reaches the player. Meanwhile the player keeps executing the previous
 //! trajectory, and each tick's executed command is compared with the recorded one.
 
@@ -19,7 +19,6 @@ use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::{resize, FrameEncoding, Rgb, STORED_SIZE};
 use crate::import::{frames, BagImport, ImportOptions, ImportProfile};
 use crate::joints::JOINT_COUNT;
-use crate::recording::TICKS_PER_IMAGE;
 
 #[derive(Debug, Clone, Default)]
 pub struct ReplayOptions {
@@ -136,7 +135,7 @@ pub fn replay(
     let mut pending: Option<(i64, Trajectory, usize)> = None;
     let mut current_hold: Option<usize> = None;
     let mut busy_until = i64::MIN;
-    let mut pushed_image_ticks = 0usize;
+    let mut pushed_frames = 0usize;
     let (mut sq, mut hold_sq, mut executed, mut stale) = (0.0, 0.0, 0usize, 0usize);
     let mut out_times = Vec::new();
     let mut out_commands = Vec::new();
@@ -167,23 +166,17 @@ pub fn replay(
             out_times.push(now);
             out_commands.push(e.command.map(|v| v as f64));
         }
-        // Frames the window at tick i may see: image ticks up to floor((i - 1) / 5).
-        let last_image = (i as i64 - 1).div_euclid(TICKS_PER_IMAGE);
-        while (pushed_image_ticks as i64) <= last_image
-            && pushed_image_ticks < rec.images.frame.len()
-        {
-            let j = pushed_image_ticks;
-            if let Some(f) = rec.images.frame[j] {
-                let same = j > 0 && rec.images.frame[j - 1] == Some(f);
-                if let (false, Some(px)) = (same, pixels.get(f as usize)) {
-                    let began = Instant::now();
-                    engine.push_frame(px);
-                    encodes.push(began.elapsed().as_secs_f64() * 1e3);
-                } else {
-                    engine.repeat_frame();
-                }
+        // Frames the window at tick i may see: those at or before tick i - 1.
+        let seen = match i {
+            0 => 0,
+            _ => rec.frames_until(tk.time_ns[i - 1]),
+        };
+        while pushed_frames < seen.min(pixels.len()) {
+            let began = Instant::now();
+            if engine.push_frame(&pixels[pushed_frames], rec.frame_times_ns[pushed_frames]) {
+                encodes.push(began.elapsed().as_secs_f64() * 1e3);
             }
-            pushed_image_ticks += 1;
+            pushed_frames += 1;
         }
         if i > 0 && now >= busy_until {
             let began = Instant::now();

@@ -10,11 +10,14 @@ use super::StoreError;
 use crate::recording::RecordingMeta;
 
 pub const MANIFEST: &str = "manifest.json";
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: camera frames at their own times (`frames.parquet` alone); 1 also had
+/// `images.parquet`, a 10 Hz grid of held frames, which is no longer read.
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Rates {
     pub ticks_hz: f64,
+    /// The most frames kept per second (a faster camera is thinned to it).
     pub images_hz: f64,
 }
 
@@ -30,7 +33,6 @@ pub struct FrameFormat {
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, Eq)]
 pub struct Rows {
     pub ticks: u64,
-    pub images: u64,
     pub frames: u64,
 }
 

@@ -1,5 +1,5 @@
-//! Parquet shards: per recording `ticks.parquet` (50 Hz), `images.parquet` (10 Hz) and
-//! `frames.parquet` (unique JPEG frames), zstd, in `recordings/<name>/`, indexed by
+//! Parquet shards: per recording `ticks.parquet` (50 Hz) and `frames.parquet` (the kept
+//! camera frames at their own times, JPEG), zstd, in `recordings/<name>/`, indexed by
 //! `manifest.json`. Readable by pyarrow, DuckDB and Polars with no soccerdata code.
 
 use std::fs::File;
@@ -20,10 +20,9 @@ use super::manifest::{Entry, Manifest, Rows, Stats};
 use super::{sync_dir, DatasetWriter, RecordingWriter, StoreError};
 use crate::frame::FrameEncoding;
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
-use crate::recording::{GameState, ImageTicks, Recording, Ticks};
+use crate::recording::{GameState, Recording, Ticks};
 
 pub const TICKS: &str = "ticks.parquet";
-pub const IMAGES: &str = "images.parquet";
 pub const FRAMES: &str = "frames.parquet";
 /// One minute of ticks per row group: a 2 s window touches at most two.
 const TICK_ROW_GROUP: usize = 3000;
@@ -43,14 +42,6 @@ pub fn ticks_schema() -> SchemaRef {
     }
     fields.push(Field::new("game_state", DataType::Utf8, false));
     Arc::new(Schema::new(fields))
-}
-
-pub fn images_schema() -> SchemaRef {
-    Arc::new(Schema::new(vec![
-        Field::new("time_ns", DataType::Int64, false),
-        Field::new("source_time_ns", DataType::Int64, true),
-        Field::new("frame", DataType::Int32, true),
-    ]))
 }
 
 pub fn frames_schema() -> SchemaRef {
@@ -300,22 +291,6 @@ impl RecordingWriter for ParquetRecording<'_> {
             ticks_columns(&rec.ticks),
             TICK_ROW_GROUP,
         )?;
-        let im = &rec.images;
-        write_file(
-            &self.partial.join(IMAGES),
-            images_schema(),
-            vec![
-                Arc::new(Int64Array::from(im.time_ns.clone())),
-                Arc::new(Int64Array::from(im.source_time_ns.clone())),
-                Arc::new(Int32Array::from(
-                    im.frame
-                        .iter()
-                        .map(|f| f.map(|x| x as i32))
-                        .collect::<Vec<_>>(),
-                )),
-            ],
-            1 << 20,
-        )?;
         sync_dir(&self.partial)?;
         crate::faults::point("files-written");
         let recordings = self.dataset.dir.join("recordings");
@@ -335,7 +310,6 @@ impl RecordingWriter for ParquetRecording<'_> {
             path: format!("recordings/{}", self.name),
             rows: Rows {
                 ticks: rec.ticks.len() as u64,
-                images: im.time_ns.len() as u64,
                 frames: self.written,
             },
             stats: stats(rec),
@@ -345,6 +319,8 @@ impl RecordingWriter for ParquetRecording<'_> {
         m.recordings
             .retain(|e| e.meta.name != self.name && e.meta.source_hash != rec.meta.source_hash);
         m.recordings.push(entry);
+        // A recording written now lacks version 1's `images.parquet`.
+        m.format_version = super::FORMAT_VERSION;
         m.save(&self.dataset.dir)?;
         let _ = std::fs::remove_dir_all(recordings.join(format!(".{}.old", self.name)));
         Ok(())
@@ -374,7 +350,7 @@ fn column<'b, T: 'static>(
         })
 }
 
-/// Reads a recording's ticks and image grid back (frames stay on disk).
+/// Reads a recording's ticks and frame times back (the frames stay on disk).
 pub fn load(dataset: &Path, entry: &Entry) -> Result<Recording, StoreError> {
     let dir = dataset.join(&entry.path);
     let mut ticks = Ticks::default();
@@ -418,21 +394,6 @@ pub fn load(dataset: &Path, entry: &Entry) -> Result<Recording, StoreError> {
                 .push(GameState::parse(g.value(i)).unwrap_or(GameState::Unknown));
         }
     }
-    let mut images = ImageTicks::default();
-    let path = dir.join(IMAGES);
-    for b in batches(&path)? {
-        images
-            .time_ns
-            .extend(column::<Int64Array>(&b, "time_ns", &path)?.values());
-        let s = column::<Int64Array>(&b, "source_time_ns", &path)?;
-        let f = column::<Int32Array>(&b, "frame", &path)?;
-        for i in 0..b.num_rows() {
-            images
-                .source_time_ns
-                .push(s.is_valid(i).then(|| s.value(i)));
-            images.frame.push(f.is_valid(i).then(|| f.value(i) as u32));
-        }
-    }
     let mut frame_times_ns = Vec::new();
     let path = dir.join(FRAMES);
     let file = File::open(&path).map_err(StoreError::io(&path))?;
@@ -445,7 +406,6 @@ pub fn load(dataset: &Path, entry: &Entry) -> Result<Recording, StoreError> {
     Ok(Recording {
         meta: entry.meta.clone(),
         ticks,
-        images,
         frame_times_ns,
         frame_ordinals: Vec::new(),
     })

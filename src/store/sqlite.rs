@@ -161,8 +161,14 @@ impl SqliteWriter {
 
 /// Deletes every row of one recording (for `--force`).
 fn delete_recording(conn: &Connection, id: i64) -> rusqlite::Result<()> {
+    if has_table(conn, V1_IMAGE_TICKS)? {
+        conn.execute(
+            &format!("DELETE FROM {V1_IMAGE_TICKS} WHERE recording_id = ?1"),
+            [id],
+        )?;
+    }
     for table in [
-        "soccerdata_image_tick",
+        "soccerdata_frame",
         "soccerdata_tick",
         "soccerdata_recording",
         "Image",
@@ -206,8 +212,8 @@ impl DatasetWriter for SqliteWriter {
             conn,
             recording_id: 0,
             name: String::new(),
-            image_ids: Vec::new(),
-            frame_stamps: Vec::new(),
+            frame_times: rec.frame_times_ns.clone(),
+            t0_ns: rec.meta.t0_ns,
             open: true,
         };
         let result = (|| -> rusqlite::Result<()> {
@@ -249,17 +255,6 @@ impl DatasetWriter for SqliteWriter {
                 params![original, rec.meta.team, rec.meta.team_color, rec.meta.robot, datetime(rec.meta.t0_ns), datetime(t_last), rec.meta.location],
             )?;
             w.recording_id = w.conn.last_insert_rowid();
-            // A frame's SoccerDiffusion stamp is the first image tick that holds it: causal,
-            // and never before the origin (their CHECK stamp >= 0).
-            w.frame_stamps = vec![f64::NAN; rec.frame_times_ns.len()];
-            for (t, f) in rec.images.time_ns.iter().zip(&rec.images.frame) {
-                if let Some(f) = f {
-                    let s = &mut w.frame_stamps[*f as usize];
-                    if s.is_nan() {
-                        *s = (t - rec.meta.t0_ns) as f64 / 1e9;
-                    }
-                }
-            }
             Ok(())
         })();
         result.map_err(e)?;
@@ -276,9 +271,9 @@ struct SqliteRecording<'a> {
     conn: MutexGuard<'a, Connection>,
     recording_id: i64,
     name: String,
-    /// Image `_id` per frame.
-    image_ids: Vec<i64>,
-    frame_stamps: Vec<f64>,
+    /// Per frame its own time; its stamp is that since `t0_ns`.
+    frame_times: Vec<i64>,
+    t0_ns: i64,
     /// A transaction is open (rolled back on drop unless committed).
     open: bool,
 }
@@ -294,19 +289,31 @@ impl Drop for SqliteRecording<'_> {
 impl RecordingWriter for SqliteRecording<'_> {
     fn write_frame(&mut self, index: u32, bytes: &[u8]) -> Result<(), StoreError> {
         crate::faults::point("frame");
-        let stamp = self
-            .frame_stamps
+        // A frame's stamp is its own time, as SoccerDiffusion's importer stamps it; only the
+        // frame the robot held at the origin is older, stamped 0 (their CHECK stamp >= 0).
+        // Its exact time goes to our table beside it.
+        let time = self
+            .frame_times
             .get(index as usize)
             .copied()
-            .unwrap_or(0.0);
+            .unwrap_or(self.t0_ns);
+        let stamp = ((time - self.t0_ns) as f64 / 1e9).max(0.0);
+        let path = &self.path;
         let mut st = self
             .conn
             .prepare_cached("INSERT INTO \"Image\" (stamp, recording_id, data) VALUES (?1, ?2, ?3)")
-            .map_err(serr(&self.path))?;
+            .map_err(serr(path))?;
         st.execute(params![stamp, self.recording_id, bytes])
-            .map_err(serr(&self.path))?;
-        let id = self.conn.last_insert_rowid();
-        self.image_ids.push(id);
+            .map_err(serr(path))?;
+        let image = self.conn.last_insert_rowid();
+        let mut st = self
+            .conn
+            .prepare_cached(
+                "INSERT INTO soccerdata_frame (image_id, recording_id, time_ns) VALUES (?1, ?2, ?3)",
+            )
+            .map_err(serr(path))?;
+        st.execute(params![image, self.recording_id, time])
+            .map_err(serr(path))?;
         Ok(())
     }
 
@@ -314,7 +321,6 @@ impl RecordingWriter for SqliteRecording<'_> {
         let path = self.path.clone();
         let id = self.recording_id;
         let t0 = rec.meta.t0_ns;
-        let image_ids = std::mem::take(&mut self.image_ids);
         let name = self.name.clone();
         let conn: &Connection = &self.conn;
         let result = (|| -> rusqlite::Result<()> {
@@ -375,17 +381,6 @@ impl RecordingWriter for SqliteRecording<'_> {
                     game.execute(params![stamp, id, g.as_str()])?;
                     last_game = Some(g);
                 }
-            }
-            let mut im = conn.prepare("INSERT INTO soccerdata_image_tick (recording_id, tick, time_ns, source_time_ns, image_id) VALUES (?1, ?2, ?3, ?4, ?5)")?;
-            for (k, t) in rec.images.time_ns.iter().enumerate() {
-                let image = rec.images.frame[k].and_then(|f| image_ids.get(f as usize).copied());
-                im.execute(params![
-                    id,
-                    k as i64,
-                    t,
-                    rec.images.source_time_ns[k],
-                    image
-                ])?;
             }
             if let Some((w, h)) = rec.meta.camera_size {
                 conn.execute(
@@ -598,7 +593,8 @@ impl SdRows {
         )?;
         let images = rows(
             conn,
-            "SELECT _id, stamp FROM \"Image\" WHERE recording_id = ?1 ORDER BY _id",
+            // In time order (frame f is the f-th), whatever order they were written in.
+            "SELECT _id, stamp FROM \"Image\" WHERE recording_id = ?1 ORDER BY stamp, _id",
             id,
         )?;
         Ok(SdRows {
@@ -623,8 +619,9 @@ fn stamp_ns(t0: i64, s: f64) -> i64 {
     t0 + (s * 1e9).round() as i64
 }
 
-/// A recording we wrote: our tick tables say which row is which tick; frame times are the
-/// exact source times of the image grid.
+/// A recording we wrote: our tick tables say which row is which tick; frame times are
+/// those of `soccerdata_frame`, or in a file of an earlier soccerdata (which stamped a frame
+/// with the first 10 Hz image tick holding it) the source times its image-tick table kept.
 fn load_ours(
     conn: &Connection,
     rec: &StoredRecording,
@@ -632,11 +629,25 @@ fn load_ours(
 ) -> rusqlite::Result<(Recording, Vec<i64>)> {
     let ticks = our_ticks(conn, rec.id, &rows)?;
     let (image_ids, mut frame_times) = rows.image_ids_and_times(rec.meta.t0_ns);
-    let images = our_image_ticks(conn, rec.id, &image_ids, &mut frame_times)?;
+    let exact: std::collections::HashMap<i64, i64> = self::rows::<(i64, i64)>(
+        conn,
+        "SELECT image_id, time_ns FROM soccerdata_frame WHERE recording_id = ?1",
+        rec.id,
+    )?
+    .into_iter()
+    .collect();
+    if !exact.is_empty() {
+        for (t, id) in frame_times.iter_mut().zip(&image_ids) {
+            if let Some(&own) = exact.get(id) {
+                *t = own;
+            }
+        }
+    } else if has_table(conn, V1_IMAGE_TICKS)? {
+        v1_frame_times(conn, rec.id, &image_ids, &mut frame_times)?;
+    }
     let recording = Recording {
         meta: rec.meta.clone(),
         ticks,
-        images,
         frame_times_ns: frame_times,
         frame_ordinals: Vec::new(),
     };
@@ -677,32 +688,39 @@ fn our_ticks(conn: &Connection, id: i64, sd: &SdRows) -> rusqlite::Result<crate:
     Ok(ticks)
 }
 
-/// The image grid from `soccerdata_image_tick`; sets each held frame's time to its source
-/// time there.
-fn our_image_ticks(
+/// The image-tick table of soccerdata before frames kept their own times (format 1).
+const V1_IMAGE_TICKS: &str = "soccerdata_image_tick";
+
+fn has_table(conn: &Connection, name: &str) -> rusqlite::Result<bool> {
+    conn.query_row(
+        "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?1",
+        [name],
+        |_| Ok(()),
+    )
+    .optional()
+    .map(|r| r.is_some())
+}
+
+/// Each frame's own time from a format-1 file's image-tick table.
+fn v1_frame_times(
     conn: &Connection,
     id: i64,
     image_ids: &[i64],
     frame_times: &mut [i64],
-) -> rusqlite::Result<crate::recording::ImageTicks> {
-    let rows: Vec<(i64, Option<i64>, Option<i64>)> = rows(
+) -> rusqlite::Result<()> {
+    let rows: Vec<(Option<i64>, Option<i64>)> = rows(
         conn,
-        "SELECT time_ns, source_time_ns, image_id FROM soccerdata_image_tick WHERE recording_id = ?1 ORDER BY tick",
+        &format!("SELECT source_time_ns, image_id FROM {V1_IMAGE_TICKS} WHERE recording_id = ?1 ORDER BY tick"),
         id,
     )?;
-    let mut image_ticks = crate::recording::ImageTicks::default();
-    for (t, src, img) in rows {
-        image_ticks.time_ns.push(t);
-        image_ticks.source_time_ns.push(src);
-        let f = img
-            .and_then(|i| image_ids.binary_search(&i).ok())
-            .map(|f| f as u32);
+    for (src, img) in rows {
+        let f = img.and_then(|i| image_ids.binary_search(&i).ok());
+        // Format-1 files stamped frames in write order: their ids ascend with the stamps.
         if let (Some(f), Some(src)) = (f, src) {
-            frame_times[f as usize] = src;
+            frame_times[f] = src;
         }
-        image_ticks.frame.push(f);
     }
-    Ok(image_ticks)
+    Ok(())
 }
 
 /// A recording of SoccerDiffusion's importer: resampled here, as our import would, and
@@ -711,13 +729,11 @@ fn load_soccerdiffusion(rec: &StoredRecording, rows: SdRows) -> (Recording, Vec<
     let t0 = rec.meta.t0_ns;
     let ticks = soccerdiffusion_ticks(&rows, t0);
     let (image_ids, frame_times) = rows.image_ids_and_times(t0);
-    let images = soccerdiffusion_image_ticks(&ticks, &frame_times);
     let mut meta = rec.meta.clone();
     meta.t0_ns = ticks.time_ns.first().copied().unwrap_or(t0);
     let recording = Recording {
         meta,
         ticks,
-        images,
         frame_times_ns: frame_times,
         frame_ordinals: Vec::new(),
     };
@@ -752,24 +768,6 @@ fn soccerdiffusion_ticks(rows: &SdRows, t0: i64) -> crate::recording::Ticks {
         );
     }
     ticks
-}
-
-/// An image grid at the import's rate over the ticks, holding the last frame at or before
-/// each grid time.
-fn soccerdiffusion_image_ticks(
-    ticks: &crate::recording::Ticks,
-    frame_times: &[i64],
-) -> crate::recording::ImageTicks {
-    let mut image_ticks = crate::recording::ImageTicks::default();
-    if let (Some(&first), Some(&last)) = (ticks.time_ns.first(), ticks.time_ns.last()) {
-        let grid = crate::resample::grid(first, last, crate::recording::IMAGE_HZ);
-        for (t, idx) in grid.iter().zip(crate::resample::hold(frame_times, &grid)) {
-            image_ticks.time_ns.push(*t);
-            image_ticks.source_time_ns.push(idx.map(|i| frame_times[i]));
-            image_ticks.frame.push(idx.map(|i| i as u32));
-        }
-    }
-    image_ticks
 }
 
 /// One stored frame (raw 480 x 480 RGB) by its `Image._id`.

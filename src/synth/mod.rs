@@ -89,6 +89,8 @@ pub struct Fixture {
     pub head_command_rate: f64,
     pub tf_rate: f64,
     pub camera_rate: f64,
+    /// The camera's frames this many milliseconds after the other streams' samples.
+    pub camera_offset_ms: f64,
     pub gamestate_rate: f64,
     pub images: ImageKind,
     /// Leave `/imu/data` out (orientation then only in `/tf`).
@@ -140,6 +142,7 @@ impl Fixture {
             head_command_rate: 20.0,
             tf_rate: 50.0,
             camera_rate: 10.0,
+            camera_offset_ms: 0.0,
             gamestate_rate: 2.0,
             images: ImageKind::Raw,
             no_imu: false,
@@ -425,8 +428,12 @@ fn schedule(args: &Fixture) -> Vec<Event> {
             continue;
         }
         let n = (args.duration * rate).floor() as u64;
+        let phase = match stream {
+            Stream::Camera => (args.camera_offset_ms * 1e6).round().max(0.0) as u64,
+            _ => 0,
+        };
         for k in 0..n {
-            let offset = (k as f64 * 1e9 / rate).round() as u64;
+            let offset = (k as f64 * 1e9 / rate).round() as u64 + phase;
             let stamp = start + offset;
             let publish = stamp + rng.below(args.jitter_us + 1) * 1000;
             let log = publish + 20_000 + rng.below(250_001);

@@ -12,5 +12,7 @@ pub use convert::{copy_into, Copied, CopyStatus};
 pub use export::{export, ExportError};
 pub use filter::{filter, min_still_ticks, FilterReport, RecordingStill};
 pub use report::html_report;
-pub use stats::{event, stats, Durations, RecordingRow, Samples, Stats, Table};
+pub use stats::{
+    event, stats, Durations, FrameCoverage, RecordingRow, Samples, Stats, Table, FRESH_NS,
+};
 pub use window_png::window_picture;

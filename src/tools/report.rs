@@ -152,6 +152,15 @@ pub fn html_report(ds: &Dataset, stats: &Stats) -> String {
         .iter()
         .map(|r| (r.name.clone(), 100.0 * r.still_share))
         .collect();
+    let fresh: Vec<(String, f64)> = stats
+        .recordings
+        .iter()
+        .map(|r| (r.name.clone(), 100.0 * r.frames.fresh_share))
+        .collect();
+    let fresh_title = format!(
+        "Frame coverage (ticks whose newest camera frame is at most {} ms old)",
+        super::stats::FRESH_NS / 1_000_000
+    );
     format!(
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>soccerdata: {title}</title><style>\
 body{{font-family:sans-serif;margin:24px;color:#222}}table{{border-collapse:collapse;font-size:13px}}\
@@ -160,7 +169,7 @@ figure{{margin:24px 0}}figcaption{{font-weight:bold;margin-bottom:6px}}.grid{{di
 </style></head><body><h1>Dataset {title}</h1><p>{n} recordings, {total:.1} minutes at 50 Hz.</p>\
 <table><tr><th></th><th>recordings</th><th>min [min]</th><th>mean ± SD [min]</th><th>max [min]</th><th>total [min]</th>\
 <th>image</th><th>rotation</th><th>joint state</th><th>joint command</th><th>game state</th><th>total samples</th></tr>{rows}</table>\
-{durations}{hist}{games}{still}</body></html>",
+{durations}{hist}{games}{still}{fresh}</body></html>",
         title = esc(&ds.path().display().to_string()),
         n = stats.dataset.recordings,
         total = stats.dataset.duration_minutes.total,
@@ -168,5 +177,6 @@ figure{{margin:24px 0}}figcaption{{font-weight:bold;margin-bottom:6px}}.grid{{di
         hist = histograms(ds),
         games = game_states(stats),
         still = bars("Standing still (windows whose commands move < 0.01 rad)", &still, "%", "#ff7f0e"),
+        fresh = bars(&fresh_title, &fresh, "%", "#2ca02c"),
     )
 }

@@ -49,6 +49,57 @@ pub struct RecordingRow {
     pub game_state_ticks: BTreeMap<String, u64>,
     /// Share of windows that are standing still (default rule).
     pub still_share: f64,
+    pub frames: FrameCoverage,
+}
+
+/// How well the kept camera frames cover a recording.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct FrameCoverage {
+    /// Kept frames per second of recording.
+    pub per_second: f64,
+    /// Share of ticks whose newest frame (at or before the tick) is at most
+    /// `FRESH_NS` old: where a window sees a current picture.
+    pub fresh_share: f64,
+    /// The longest time between two kept frames, or from the first tick to the first
+    /// frame and from the last frame to the last tick (seconds).
+    pub longest_gap_s: f64,
+}
+
+/// A frame is fresh for 1.5 image periods (150 ms at 10 Hz): a camera at the image rate
+/// keeps every tick fresh despite its jitter; one missing frame shows.
+pub const FRESH_NS: i64 = (1.5e9 / crate::recording::IMAGE_HZ) as i64;
+
+fn frame_coverage(r: &Recording) -> FrameCoverage {
+    let (Some(&first), Some(&last)) = (r.ticks.time_ns.first(), r.ticks.time_ns.last()) else {
+        return FrameCoverage::default();
+    };
+    let fresh = r
+        .ticks
+        .time_ns
+        .iter()
+        .filter(|&&t| {
+            let n = r.frames_until(t);
+            n > 0 && t - r.frame_times_ns[n - 1] <= FRESH_NS
+        })
+        .count();
+    let mut edges = vec![first];
+    edges.extend(
+        r.frame_times_ns
+            .iter()
+            .filter(|&&t| t >= first && t <= last),
+    );
+    edges.push(last);
+    let longest = edges.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+    let seconds = (last - first) as f64 / 1e9;
+    FrameCoverage {
+        per_second: if seconds > 0.0 {
+            r.frame_times_ns.len() as f64 / seconds
+        } else {
+            0.0
+        },
+        fresh_share: fresh as f64 / r.ticks.len() as f64,
+        longest_gap_s: longest as f64 / 1e9,
+    }
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -172,6 +223,7 @@ pub fn stats(ds: &Dataset) -> Stats {
                     } else {
                         0.0
                     },
+                    frames: frame_coverage(r),
                 }
             })
             .collect(),

@@ -14,9 +14,8 @@ joints = manifest["joints"]
 for rec in manifest["recordings"]:
     d = root / rec["path"]
     ticks = pq.read_table(d / "ticks.parquet")
-    images = pq.read_table(d / "images.parquet")
     frames = pq.read_table(d / "frames.parquet", columns=["frame", "time_ns"])
-    for name, table in [("ticks", ticks), ("images", images), ("frames", frames)]:
+    for name, table in [("ticks", ticks), ("frames", frames)]:
         if table.num_rows != rec["rows"][name]:
             fail.append(f"{rec['name']}: {name} has {table.num_rows} rows, manifest says {rec['rows'][name]}")
     t = ticks.column("time_ns").to_pylist()
@@ -36,9 +35,13 @@ for rec in manifest["recordings"]:
         fail.append(f"{rec['name']}: game states {counts} != {rec['stats']['game_state_ticks']}")
     if frames.column("frame").to_pylist() != list(range(frames.num_rows)):
         fail.append(f"{rec['name']}: frames are not numbered 0..n")
-    held = [f for f in images.column("frame").to_pylist() if f is not None]
-    if held and max(held) >= frames.num_rows:
-        fail.append(f"{rec['name']}: an image tick holds a frame that is not stored")
+    # Every camera frame at its own time: strictly increasing, up to the last tick, and at
+    # most one (the picture held at the origin) before the first.
+    ft = frames.column("time_ns").to_pylist()
+    if any(b <= a for a, b in zip(ft, ft[1:])):
+        fail.append(f"{rec['name']}: frame times are not increasing")
+    if ft and (ft[-1] > t[-1] or sum(1 for x in ft if x < t[0]) > 1):
+        fail.append(f"{rec['name']}: frames {ft[0]}..{ft[-1]} outside the ticks {t[0]}..{t[-1]}")
 if fail:
     print("\n".join(fail))
     sys.exit(1)

@@ -26,6 +26,11 @@ if not (0 <= lo and hi < 2 * math.pi):
     fail.append(f"LKnee outside [0, 2pi): {lo}..{hi}")
 sizes = {r[0] for r in con.execute('SELECT length(data) FROM "Image"')}
 check("image blob sizes", sizes, {480 * 480 * 3} if expected["counts"]["Image"] else set())
+# Frames at their own times, as SoccerDiffusion's importer stamps them: increasing, >= 0.
+for (rid,) in con.execute('SELECT _id FROM "Recording"').fetchall():
+    im = [r[0] for r in con.execute('SELECT stamp FROM "Image" WHERE recording_id = ? ORDER BY _id', (rid,))]
+    if any(b <= a for a, b in zip(im, im[1:])) or any(x < 0 for x in im):
+        fail.append(f"recording {rid}: Image stamps not increasing from 0")
 stamps = [r[0] for r in con.execute('SELECT stamp FROM "Rotation" ORDER BY _id')]
 if any(b <= a for a, b in zip(stamps, stamps[1:])):
     fail.append("Rotation stamps not increasing")

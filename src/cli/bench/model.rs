@@ -195,7 +195,11 @@ pub fn infer(
                         .map(|i| ((i as usize * 7 + k) % 251) as u8)
                         .collect(),
                 };
-                encodes.push(timed(|| engine.push_frame(&frame)));
+                // 100 ms apart: every frame kept.
+                let at = k as i64 * 100_000_000;
+                encodes.push(timed(|| {
+                    engine.push_frame(&frame, at);
+                }));
             }
         }
     };
