@@ -3,11 +3,13 @@
 //! At batch one a layer multiplies 10-20 rows by a 512 x 512 weight: a general multiply
 //! repacks the whole weight on every call, about as much work as the product itself. Here
 //! the weight is laid out once in panels of [`PANEL`] columns, each panel `k` rows deep and
-//! contiguous, and an AVX-512 kernel (where the CPU has it; a portable loop elsewhere) runs
-//! up to six rows against one panel with its 24 accumulators in registers: per step of the
-//! inner loop 4 panel loads and 6 broadcasts feed 24 multiply-adds, enough independent ones
-//! to hide their latency. Panels are shared out over the cores when the product is large
-//! enough to pay for it.
+//! contiguous, and an AVX-512 kernel runs up to six rows against one panel with its 24
+//! accumulators in registers: per step of the inner loop 4 panel loads and 6 broadcasts
+//! feed 24 multiply-adds, enough independent ones to hide their latency. A CPU with AVX2
+//! and FMA but not AVX-512 (most robot PCs: Intel client cores, AMD before Zen 4) has 16
+//! registers of 8 lanes: its kernel takes the panel a quarter (16 columns) at a time, 12
+//! accumulators for six rows; a portable loop serves the rest. Panels are shared out over
+//! the cores when the product is large enough to pay for it.
 
 use burn::nn::Linear;
 use rayon::prelude::*;
@@ -24,8 +26,9 @@ const DEPTH: usize = 768;
 pub struct PackedLinear {
     k: usize,
     n: usize,
-    /// `panels[p][kk][c]` = `W[kk][p * PANEL + c]`, zero past column `n`.
-    panels: Vec<f32>,
+    /// `panels[p][kk][c]` = `W[kk][p * PANEL + c]`, zero past column `n`; in cache lines,
+    /// so that a panel line's loads never straddle two of them.
+    panels: Vec<CacheLine>,
     bias: Vec<f32>,
 }
 
@@ -33,8 +36,11 @@ impl PackedLinear {
     /// From a row-major `[k, n]` weight and an optional bias `[n]`.
     pub fn new(weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> PackedLinear {
         let count = n.div_ceil(PANEL);
-        let mut panels = vec![0.0; count * k * PANEL];
-        for (p, panel) in panels.chunks_exact_mut(k * PANEL).enumerate() {
+        let mut panels = vec![CacheLine([0.0; LINE]); count * k * PANEL / LINE];
+        for (p, panel) in floats_mut(&mut panels)
+            .chunks_exact_mut(k * PANEL)
+            .enumerate()
+        {
             let cols = (n - p * PANEL).min(PANEL);
             for (kk, line) in panel.chunks_exact_mut(PANEL).enumerate() {
                 line[..cols].copy_from_slice(&weight[kk * n + p * PANEL..][..cols]);
@@ -71,7 +77,8 @@ impl PackedLinear {
     pub fn forward_into(&self, x: &[f32], y: &mut [f32]) {
         let m = x.len() / self.k;
         let panel_len = self.k * PANEL;
-        let count = self.panels.len() / panel_len.max(1);
+        let all = floats(&self.panels);
+        let count = all.len() / panel_len.max(1);
         // Blocks of sizes at most one apart (10 rows: 5 + 5, 49: 6 x 4 + 5 x 5, not 6 x 8
         // + 1): a small block has too few accumulators to keep the multiply-add units busy.
         let blocks = m.div_ceil(ROWS);
@@ -82,7 +89,7 @@ impl PackedLinear {
         let slices = self.k.div_ceil(DEPTH).max(1);
         let depth = self.k.div_ceil(slices);
         let run = |p: usize, out: &mut [f32]| {
-            let panel = &self.panels[p * panel_len..][..panel_len];
+            let panel = &all[p * panel_len..][..panel_len];
             let cols = (self.n - p * PANEL).min(PANEL);
             let mut tiles = vec![0.0f32; blocks * ROWS * PANEL];
             for first in (0..self.k).step_by(depth) {
@@ -121,6 +128,24 @@ impl PackedLinear {
     }
 }
 
+/// Floats per cache line.
+const LINE: usize = 16;
+
+/// 64 bytes, aligned as the cache's lines are.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct CacheLine([f32; LINE]);
+
+fn floats(lines: &[CacheLine]) -> &[f32] {
+    // SAFETY: a CacheLine is 16 f32s with no padding (64 bytes, aligned to 64).
+    unsafe { std::slice::from_raw_parts(lines.as_ptr().cast(), lines.len() * LINE) }
+}
+
+fn floats_mut(lines: &mut [CacheLine]) -> &mut [f32] {
+    // SAFETY: as `floats`; the borrow is exclusive.
+    unsafe { std::slice::from_raw_parts_mut(lines.as_mut_ptr().cast(), lines.len() * LINE) }
+}
+
 /// The output shared by the panels' tasks: each writes only its own columns.
 #[derive(Clone, Copy)]
 struct SharedOut(*mut f32);
@@ -152,10 +177,17 @@ fn kernel(call: &Call, tile: &mut [f32]) {
     assert!(call.rows <= ROWS && tile.len() >= ROWS * PANEL);
     assert!(call.rows == 0 || call.a.len() >= (call.rows - 1) * call.lda + lines);
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has AVX-512F (checked above); the slices' lengths are asserted.
-        unsafe { avx512::kernel(call, tile) };
-        return;
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above); the slices' lengths are asserted.
+            unsafe { avx512::kernel(call, tile) };
+            return;
+        }
+        if avx2::available() {
+            // SAFETY: the CPU has AVX2 and FMA (checked above); the lengths are asserted.
+            unsafe { avx2::kernel(call, tile) };
+            return;
+        }
     }
     portable(call, tile);
 }
@@ -235,6 +267,81 @@ mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Call, PANEL, ROWS};
+    use std::arch::x86_64::*;
+
+    pub fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+
+    /// The caller checked the CPU and the lengths (see `super::kernel`).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn kernel(call: &Call, tile: &mut [f32]) {
+        // Six or more rows: a quarter of the panel (2 registers) a pass, 12 accumulators;
+        // one or two rows: half of it (4 registers), so a row still has 4 chains running.
+        match call.rows {
+            6 => block::<6, 2>(call, tile),
+            5 => block::<5, 2>(call, tile),
+            4 => block::<4, 2>(call, tile),
+            3 => block::<3, 2>(call, tile),
+            2 => block::<2, 4>(call, tile),
+            1 => block::<1, 4>(call, tile),
+            _ => {}
+        }
+    }
+
+    /// `R` rows against the panel, `V` registers (8 columns each) of it per pass.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn block<const R: usize, const V: usize>(call: &Call, tile: &mut [f32]) {
+        let lines = call.panel.len() / PANEL;
+        assert!(R <= ROWS && tile.len() >= ROWS * PANEL && PANEL % (8 * V) == 0);
+        assert!(call.a.len() >= (R - 1) * call.lda + lines);
+        let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
+        for pass in 0..PANEL / (8 * V) {
+            let col = pass * 8 * V;
+            let mut acc = [[_mm256_setzero_ps(); V]; R];
+            if call.accumulate {
+                for (i, acc) in acc.iter_mut().enumerate() {
+                    for (v, acc) in acc.iter_mut().enumerate() {
+                        // SAFETY: i < R <= ROWS and col + 8 v < PANEL: inside the tile.
+                        *acc = unsafe { _mm256_loadu_ps(t.add(i * PANEL + col + 8 * v)) };
+                    }
+                }
+            }
+            for kk in 0..lines {
+                // The first pass streams the panel from memory (later ones find it in L2):
+                // ask for it 16 KiB ahead, as the AVX-512 kernel does.
+                if pass == 0 {
+                    let ahead = b.wrapping_add((kk + 64) * PANEL) as *const i8;
+                    for line in 0..4 {
+                        _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
+                    }
+                }
+                // SAFETY: kk < lines and col + 8 v < PANEL: inside the panel.
+                let w: [__m256; V] = std::array::from_fn(|v| unsafe {
+                    _mm256_loadu_ps(b.add(kk * PANEL + col + 8 * v))
+                });
+                for (i, acc) in acc.iter_mut().enumerate() {
+                    // SAFETY: i < R and kk < lines: inside `a` (asserted above).
+                    let x = _mm256_set1_ps(unsafe { *a.add(i * call.lda + kk) });
+                    for v in 0..V {
+                        acc[v] = _mm256_fmadd_ps(x, w[v], acc[v]);
+                    }
+                }
+            }
+            for (i, acc) in acc.iter().enumerate() {
+                for (v, acc) in acc.iter().enumerate() {
+                    // SAFETY: as the loads above.
+                    unsafe { _mm256_storeu_ps(t.add(i * PANEL + col + 8 * v), *acc) };
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -278,10 +385,24 @@ mod tests {
         }
     }
 
-    /// The portable loop (what CPUs without AVX-512 run) gives the kernel's tile, from zero
-    /// and added onto a tile, with rows further apart than the panel is deep.
+    /// Every kernel this CPU can run gives the portable loop's tile, from zero and added
+    /// onto a tile, with rows further apart than the panel is deep.
     #[test]
-    fn portable_kernel_is_the_fast_one() {
+    fn every_fast_kernel_is_the_portable_one() {
+        type Kernel = fn(&Call, &mut [f32]);
+        #[allow(unused_mut)]
+        let mut kernels: Vec<(&str, Kernel)> = vec![("dispatched", kernel)];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F; the lengths are those `kernel` asserts.
+                kernels.push(("avx512", |c, t| unsafe { avx512::kernel(c, t) }));
+            }
+            if avx2::available() {
+                // SAFETY: the CPU has AVX2 and FMA; the lengths as above.
+                kernels.push(("avx2", |c, t| unsafe { avx2::kernel(c, t) }));
+            }
+        }
         let mut rng = SplitMix(4);
         let (lines, lda) = (40, 57);
         let (a, panel) = (
@@ -289,20 +410,22 @@ mod tests {
             random(lines * PANEL, &mut rng),
         );
         let start = random(ROWS * PANEL, &mut rng);
-        for rows in 1..=ROWS {
-            for accumulate in [false, true] {
-                let call = Call {
-                    a: &a,
-                    lda,
-                    rows,
-                    panel: &panel,
-                    accumulate,
-                };
-                let (mut fast, mut plain) = (start.clone(), start.clone());
-                kernel(&call, &mut fast);
-                portable(&call, &mut plain);
-                for (x, y) in fast[..rows * PANEL].iter().zip(&plain[..rows * PANEL]) {
-                    assert!((x - y).abs() < 1e-4, "{rows} rows: {x} vs {y}");
+        for (name, fast_kernel) in kernels {
+            for rows in 1..=ROWS {
+                for accumulate in [false, true] {
+                    let call = Call {
+                        a: &a,
+                        lda,
+                        rows,
+                        panel: &panel,
+                        accumulate,
+                    };
+                    let (mut fast, mut plain) = (start.clone(), start.clone());
+                    fast_kernel(&call, &mut fast);
+                    portable(&call, &mut plain);
+                    for (x, y) in fast[..rows * PANEL].iter().zip(&plain[..rows * PANEL]) {
+                        assert!((x - y).abs() < 1e-4, "{name}, {rows} rows: {x} vs {y}");
+                    }
                 }
             }
         }

@@ -124,10 +124,29 @@ impl Attention {
 /// copying them together); head `h` in columns `h * d / heads..`; the context `[n, d]`.
 fn heads_attention(q: &[f32], memory: &[(&[f32], &[f32])], d: usize, heads: usize) -> Vec<f32> {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has AVX-512F (checked above).
-        return unsafe { heads_attention_avx512(q, memory, d, heads) };
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above).
+            return unsafe { heads_attention_avx512(q, memory, d, heads) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA (checked above).
+            return unsafe { heads_attention_avx2(q, memory, d, heads) };
+        }
     }
+    heads_attention_body(q, memory, d, heads)
+}
+
+/// The same loops compiled for AVX2 and FMA (8 lanes a register).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn heads_attention_avx2(
+    q: &[f32],
+    memory: &[(&[f32], &[f32])],
+    d: usize,
+    heads: usize,
+) -> Vec<f32> {
     heads_attention_body(q, memory, d, heads)
 }
 
