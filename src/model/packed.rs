@@ -297,7 +297,7 @@ mod avx2 {
     #[inline]
     fn block<const R: usize, const V: usize>(call: &Call, tile: &mut [f32]) {
         let lines = call.panel.len() / PANEL;
-        assert!(R <= ROWS && tile.len() >= ROWS * PANEL && PANEL % (8 * V) == 0);
+        assert!(R <= ROWS && tile.len() >= ROWS * PANEL && PANEL.is_multiple_of(8 * V));
         assert!(call.a.len() >= (R - 1) * call.lda + lines);
         let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
         for pass in 0..PANEL / (8 * V) {
