@@ -104,7 +104,7 @@ pub fn distill(
     opts: &DistillOptions,
 ) -> Result<DistillReport, ModelError> {
     let inner = super::cpu();
-    let device = inner.clone().autodiff();
+    let device = super::training_device();
     let teacher = Trained::load(teacher_dir, &inner)?;
     if teacher.state.distilled {
         return Err(ModelError::AlreadyDistilled(teacher_dir.to_path_buf()));

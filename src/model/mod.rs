@@ -82,6 +82,27 @@ pub fn cpu() -> burn::tensor::Device {
     burn::tensor::Device::flex()
 }
 
+/// The CPU device for training (with autodiff). A training step allocates and frees the
+/// same few hundred tensors every step; glibc hands the larger of them back to the kernel
+/// on free and faults them in again on the next step (212 k page faults in 15 steps of
+/// sd-default). Its allocator is told to keep them (mmap only above 32 MiB, trim only
+/// above 1 GiB free): 68 k faults, the step ~10% faster. Process-wide and once.
+pub fn training_device() -> burn::tensor::Device {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        static KEEP: std::sync::Once = std::sync::Once::new();
+        KEEP.call_once(|| {
+            // SAFETY: mallopt only sets the allocator's tunables; any value is valid.
+            unsafe {
+                libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+                libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+                libc::mallopt(libc::M_TOP_PAD, 256 << 20);
+            }
+        });
+    }
+    cpu().autodiff()
+}
+
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ModelError {

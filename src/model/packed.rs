@@ -2,20 +2,23 @@
 //!
 //! At batch one a layer multiplies 10-20 rows by a 512 x 512 weight: a general multiply
 //! repacks the whole weight on every call, about as much work as the product itself. Here
-//! the weight is laid out once in panels of [`PANEL`] columns, each panel `k` rows deep and
-//! contiguous, and an AVX-512 kernel runs up to six rows against one panel with its 24
-//! accumulators in registers: per step of the inner loop 4 panel loads and 6 broadcasts
-//! feed 24 multiply-adds, enough independent ones to hide their latency. A CPU with AVX2
-//! and FMA but not AVX-512 (most robot PCs: Intel client cores, AMD before Zen 4) has 16
-//! registers of 8 lanes: its kernel takes the panel a quarter (16 columns) at a time, 12
-//! accumulators for six rows; a portable loop serves the rest. Panels are shared out over
-//! the cores when the product is large enough to pay for it.
+//! the weight is laid out once in panels of a few columns, each panel `k` lines deep and
+//! contiguous, and a kernel runs up to six rows against one panel with its accumulators in
+//! registers, enough independent multiply-adds to hide their latency. The panel's width is
+//! the CPU's: with AVX-512, 64 columns (4 registers of 16 lanes; 24 accumulators for six
+//! rows); with AVX2 and FMA but not AVX-512 (most robot PCs: Intel client cores, AMD
+//! before Zen 4: 16 registers of 8 lanes), 16 columns (2 registers; 12 accumulators), so
+//! that its panel still streams contiguously and stays in L1 for the next rows; a portable
+//! loop serves the rest. Panels are shared out over the cores when the product is large
+//! enough to pay for it.
 
 use burn::nn::Linear;
 use rayon::prelude::*;
 
-/// Columns per panel: four AVX-512 registers.
-const PANEL: usize = 64;
+/// Columns per panel with AVX-512 (four registers) and in the portable loop.
+const WIDE: usize = 64;
+/// Columns per panel with AVX2 (two registers).
+const NARROW: usize = 16;
 /// Rows per kernel call, at most.
 const ROWS: usize = 6;
 /// Panel lines per pass over the rows, at most.
@@ -26,8 +29,10 @@ const DEPTH: usize = 768;
 pub struct PackedLinear {
     k: usize,
     n: usize,
-    /// `panels[p][kk][c]` = `W[kk][p * PANEL + c]`, zero past column `n`; in cache lines,
-    /// so that a panel line's loads never straddle two of them.
+    /// Which kernel runs, and so the panels' width.
+    isa: Isa,
+    /// `panels[p][kk][c]` = `W[kk][p * width + c]`, zero past column `n`; in cache lines,
+    /// so that no load straddles two of them.
     panels: Vec<CacheLine>,
     bias: Vec<f32>,
 }
@@ -35,20 +40,26 @@ pub struct PackedLinear {
 impl PackedLinear {
     /// From a row-major `[k, n]` weight and an optional bias `[n]`.
     pub fn new(weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> PackedLinear {
-        let count = n.div_ceil(PANEL);
-        let mut panels = vec![CacheLine([0.0; LINE]); count * k * PANEL / LINE];
+        PackedLinear::for_isa(Isa::best(), weight, k, n, bias)
+    }
+
+    fn for_isa(isa: Isa, weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> Self {
+        let width = isa.width();
+        let count = n.div_ceil(width);
+        let mut panels = vec![CacheLine([0.0; LINE]); count * k * width / LINE];
         for (p, panel) in floats_mut(&mut panels)
-            .chunks_exact_mut(k * PANEL)
+            .chunks_exact_mut(k * width)
             .enumerate()
         {
-            let cols = (n - p * PANEL).min(PANEL);
-            for (kk, line) in panel.chunks_exact_mut(PANEL).enumerate() {
-                line[..cols].copy_from_slice(&weight[kk * n + p * PANEL..][..cols]);
+            let cols = (n - p * width).min(width);
+            for (kk, line) in panel.chunks_exact_mut(width).enumerate() {
+                line[..cols].copy_from_slice(&weight[kk * n + p * width..][..cols]);
             }
         }
         PackedLinear {
             k,
             n,
+            isa,
             panels,
             bias: bias.map_or_else(|| vec![0.0; n], <[f32]>::to_vec),
         }
@@ -76,7 +87,8 @@ impl PackedLinear {
     /// `forward` into `y` (`[m, n]`, overwritten).
     pub fn forward_into(&self, x: &[f32], y: &mut [f32]) {
         let m = x.len() / self.k;
-        let panel_len = self.k * PANEL;
+        let width = self.isa.width();
+        let panel_len = self.k * width;
         let all = floats(&self.panels);
         let count = all.len() / panel_len.max(1);
         // Blocks of sizes at most one apart (10 rows: 5 + 5, 49: 6 x 4 + 5 x 5, not 6 x 8
@@ -90,12 +102,12 @@ impl PackedLinear {
         let depth = self.k.div_ceil(slices);
         let run = |p: usize, out: &mut [f32]| {
             let panel = &all[p * panel_len..][..panel_len];
-            let cols = (self.n - p * PANEL).min(PANEL);
-            let mut tiles = vec![0.0f32; blocks * ROWS * PANEL];
+            let cols = (self.n - p * width).min(width);
+            let mut tiles = vec![0.0f32; blocks * ROWS * width];
             for first in (0..self.k).step_by(depth) {
                 let lines = depth.min(self.k - first);
-                let slice = &panel[first * PANEL..(first + lines) * PANEL];
-                for (b, tile) in tiles.chunks_exact_mut(ROWS * PANEL).enumerate() {
+                let slice = &panel[first * width..(first + lines) * width];
+                for (b, tile) in tiles.chunks_exact_mut(ROWS * width).enumerate() {
                     let call = Call {
                         a: &x[start(b) * self.k + first..],
                         lda: self.k,
@@ -103,13 +115,13 @@ impl PackedLinear {
                         panel: slice,
                         accumulate: first > 0,
                     };
-                    kernel(&call, tile);
+                    self.isa.kernel(&call, tile);
                 }
             }
-            let bias = &self.bias[p * PANEL..][..cols];
-            for (b, tile) in tiles.chunks_exact(ROWS * PANEL).enumerate() {
-                for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(PANEL)) {
-                    let dst = &mut out[i * self.n + p * PANEL..][..cols];
+            let bias = &self.bias[p * width..][..cols];
+            for (b, tile) in tiles.chunks_exact(ROWS * width).enumerate() {
+                for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(width)) {
+                    let dst = &mut out[i * self.n + p * width..][..cols];
                     for ((d, t), b) in dst.iter_mut().zip(line).zip(bias) {
                         *d = t + b;
                     }
@@ -171,34 +183,65 @@ struct Call<'a> {
     accumulate: bool,
 }
 
-/// `tile[i][c] (+)= sum_kk a[i][kk] * panel[kk][c]` for the call's rows (at most `ROWS`).
-fn kernel(call: &Call, tile: &mut [f32]) {
-    let lines = call.panel.len() / PANEL;
-    assert!(call.rows <= ROWS && tile.len() >= ROWS * PANEL);
-    assert!(call.rows == 0 || call.a.len() >= (call.rows - 1) * call.lda + lines);
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F (checked above); the slices' lengths are asserted.
-            unsafe { avx512::kernel(call, tile) };
-            return;
-        }
-        if avx2::available() {
-            // SAFETY: the CPU has AVX2 and FMA (checked above); the lengths are asserted.
-            unsafe { avx2::kernel(call, tile) };
-            return;
-        }
-    }
-    portable(call, tile);
+/// The kernels: which one a CPU runs decides the panels' width.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    Avx512,
+    Avx2,
+    Portable,
 }
 
-fn portable(call: &Call, tile: &mut [f32]) {
+impl Isa {
+    /// The fastest this CPU has.
+    fn best() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+
+    fn width(self) -> usize {
+        match self {
+            Isa::Avx512 | Isa::Portable => WIDE,
+            Isa::Avx2 => NARROW,
+        }
+    }
+
+    /// `tile[i][c] (+)= sum_kk a[i][kk] * panel[kk][c]` for the call's rows (at most
+    /// `ROWS`), the panel this kernel's width.
+    fn kernel(self, call: &Call, tile: &mut [f32]) {
+        let width = self.width();
+        let lines = call.panel.len() / width;
+        assert!(call.rows <= ROWS && tile.len() >= ROWS * width);
+        assert!(call.rows == 0 || call.a.len() >= (call.rows - 1) * call.lda + lines);
+        match self {
+            // SAFETY: `best` found AVX-512F on this CPU (a panel is only packed for the
+            // kernel it chose); the slices' lengths are asserted above.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { avx512::kernel(call, tile) },
+            // SAFETY: as above, AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { avx2::kernel(call, tile) },
+            _ => portable(call, tile, width),
+        }
+    }
+}
+
+fn portable(call: &Call, tile: &mut [f32], width: usize) {
     if !call.accumulate {
         tile.fill(0.0);
     }
     for i in 0..call.rows {
-        let acc = &mut tile[i * PANEL..(i + 1) * PANEL];
-        for (kk, line) in call.panel.chunks_exact(PANEL).enumerate() {
+        let acc = &mut tile[i * width..(i + 1) * width];
+        for (kk, line) in call.panel.chunks_exact(width).enumerate() {
             let a = call.a[i * call.lda + kk];
             acc.iter_mut().zip(line).for_each(|(c, b)| *c += a * b);
         }
@@ -207,7 +250,7 @@ fn portable(call: &Call, tile: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{Call, PANEL, ROWS};
+    use super::{Call, ROWS, WIDE as PANEL};
     use std::arch::x86_64::*;
 
     /// The caller checked the lengths (see `super::kernel`).
@@ -269,74 +312,62 @@ mod avx512 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Call, PANEL, ROWS};
+    use super::{Call, NARROW as PANEL, ROWS};
     use std::arch::x86_64::*;
 
-    pub fn available() -> bool {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-
-    /// The caller checked the CPU and the lengths (see `super::kernel`).
+    /// The caller checked the CPU and the lengths (see `super::Isa::kernel`).
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn kernel(call: &Call, tile: &mut [f32]) {
-        // Six or more rows: a quarter of the panel (2 registers) a pass, 12 accumulators;
-        // one or two rows: half of it (4 registers), so a row still has 4 chains running.
         match call.rows {
-            6 => block::<6, 2>(call, tile),
-            5 => block::<5, 2>(call, tile),
-            4 => block::<4, 2>(call, tile),
-            3 => block::<3, 2>(call, tile),
-            2 => block::<2, 4>(call, tile),
-            1 => block::<1, 4>(call, tile),
+            6 => block::<6, 1>(call, tile),
+            5 => block::<5, 1>(call, tile),
+            4 => block::<4, 1>(call, tile),
+            3 => block::<3, 1>(call, tile),
+            // Few rows have few accumulators: a second set for the odd lines keeps 8
+            // (4) chains of multiply-adds in flight.
+            2 => block::<2, 2>(call, tile),
+            1 => block::<1, 2>(call, tile),
             _ => {}
         }
     }
 
-    /// `R` rows against the panel, `V` registers (8 columns each) of it per pass.
+    /// `R` rows against the 16-column panel; `S` accumulator sets taking alternate lines.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn block<const R: usize, const V: usize>(call: &Call, tile: &mut [f32]) {
+    fn block<const R: usize, const S: usize>(call: &Call, tile: &mut [f32]) {
         let lines = call.panel.len() / PANEL;
-        assert!(R <= ROWS && tile.len() >= ROWS * PANEL && PANEL.is_multiple_of(8 * V));
+        assert!(R <= ROWS && tile.len() >= ROWS * PANEL);
         assert!(call.a.len() >= (R - 1) * call.lda + lines);
         let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
-        for pass in 0..PANEL / (8 * V) {
-            let col = pass * 8 * V;
-            let mut acc = [[_mm256_setzero_ps(); V]; R];
-            if call.accumulate {
-                for (i, acc) in acc.iter_mut().enumerate() {
-                    for (v, acc) in acc.iter_mut().enumerate() {
-                        // SAFETY: i < R <= ROWS and col + 8 v < PANEL: inside the tile.
-                        *acc = unsafe { _mm256_loadu_ps(t.add(i * PANEL + col + 8 * v)) };
-                    }
+        let mut acc = [[[_mm256_setzero_ps(); 2]; R]; S];
+        if call.accumulate {
+            for (i, acc) in acc[0].iter_mut().enumerate() {
+                for (v, acc) in acc.iter_mut().enumerate() {
+                    // SAFETY: i < R <= ROWS and v < 2: inside the tile (asserted above).
+                    *acc = unsafe { _mm256_loadu_ps(t.add(i * PANEL + 8 * v)) };
                 }
             }
-            for kk in 0..lines {
-                // The first pass streams the panel from memory (later ones find it in L2):
-                // ask for it 16 KiB ahead, as the AVX-512 kernel does.
-                if pass == 0 {
-                    let ahead = b.wrapping_add((kk + 64) * PANEL) as *const i8;
-                    for line in 0..4 {
-                        _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
-                    }
-                }
-                // SAFETY: kk < lines and col + 8 v < PANEL: inside the panel.
-                let w: [__m256; V] = std::array::from_fn(|v| unsafe {
-                    _mm256_loadu_ps(b.add(kk * PANEL + col + 8 * v))
-                });
-                for (i, acc) in acc.iter_mut().enumerate() {
-                    // SAFETY: i < R and kk < lines: inside `a` (asserted above).
-                    let x = _mm256_set1_ps(unsafe { *a.add(i * call.lda + kk) });
-                    for v in 0..V {
-                        acc[v] = _mm256_fmadd_ps(x, w[v], acc[v]);
-                    }
-                }
+        }
+        for kk in 0..lines {
+            // The panel streams from memory at batch one: ask for it 16 KiB ahead.
+            _mm_prefetch::<_MM_HINT_T0>(b.wrapping_add((kk + 256) * PANEL) as *const i8);
+            let set = &mut acc[kk % S];
+            // SAFETY: kk < lines: inside the panel.
+            let w: [__m256; 2] =
+                std::array::from_fn(|v| unsafe { _mm256_loadu_ps(b.add(kk * PANEL + 8 * v)) });
+            for (i, acc) in set.iter_mut().enumerate() {
+                // SAFETY: i < R and kk < lines: inside `a` (asserted above).
+                let x = _mm256_set1_ps(unsafe { *a.add(i * call.lda + kk) });
+                acc[0] = _mm256_fmadd_ps(x, w[0], acc[0]);
+                acc[1] = _mm256_fmadd_ps(x, w[1], acc[1]);
             }
-            for (i, acc) in acc.iter().enumerate() {
-                for (v, acc) in acc.iter().enumerate() {
-                    // SAFETY: as the loads above.
-                    unsafe { _mm256_storeu_ps(t.add(i * PANEL + col + 8 * v), *acc) };
-                }
+        }
+        let (first, rest) = acc.split_at(1);
+        for (i, row) in first[0].iter().enumerate() {
+            for (v, &sum) in row.iter().enumerate() {
+                let sum = rest.iter().fold(sum, |s, set| _mm256_add_ps(s, set[i][v]));
+                // SAFETY: i < R <= ROWS and v < 2, so the store stays inside the tile.
+                unsafe { _mm256_storeu_ps(t.add(i * PANEL + 8 * v), sum) };
             }
         }
     }
@@ -386,31 +417,24 @@ mod tests {
     }
 
     /// Every kernel this CPU can run gives the portable loop's tile, from zero and added
-    /// onto a tile, with rows further apart than the panel is deep.
+    /// onto a tile, with rows further apart than the panel is deep; and the whole product
+    /// through each of them is the plain one.
     #[test]
-    fn every_fast_kernel_is_the_portable_one() {
-        type Kernel = fn(&Call, &mut [f32]);
-        #[allow(unused_mut)]
-        let mut kernels: Vec<(&str, Kernel)> = vec![("dispatched", kernel)];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has AVX-512F; the lengths are those `kernel` asserts.
-                kernels.push(("avx512", |c, t| unsafe { avx512::kernel(c, t) }));
-            }
-            if avx2::available() {
-                // SAFETY: the CPU has AVX2 and FMA; the lengths as above.
-                kernels.push(("avx2", |c, t| unsafe { avx2::kernel(c, t) }));
-            }
-        }
+    fn every_kernel_this_cpu_has_is_the_portable_one() {
+        let best = Isa::best();
+        let isas: Vec<Isa> = [Isa::Avx512, Isa::Avx2]
+            .into_iter()
+            .filter(|&isa| isa == best || (best == Isa::Avx512 && isa == Isa::Avx2))
+            .collect();
         let mut rng = SplitMix(4);
         let (lines, lda) = (40, 57);
-        let (a, panel) = (
-            random(ROWS * lda, &mut rng),
-            random(lines * PANEL, &mut rng),
-        );
-        let start = random(ROWS * PANEL, &mut rng);
-        for (name, fast_kernel) in kernels {
+        for isa in isas {
+            let width = isa.width();
+            let (a, panel) = (
+                random(ROWS * lda, &mut rng),
+                random(lines * width, &mut rng),
+            );
+            let start = random(ROWS * width, &mut rng);
             for rows in 1..=ROWS {
                 for accumulate in [false, true] {
                     let call = Call {
@@ -421,12 +445,19 @@ mod tests {
                         accumulate,
                     };
                     let (mut fast, mut plain) = (start.clone(), start.clone());
-                    fast_kernel(&call, &mut fast);
-                    portable(&call, &mut plain);
-                    for (x, y) in fast[..rows * PANEL].iter().zip(&plain[..rows * PANEL]) {
-                        assert!((x - y).abs() < 1e-4, "{name}, {rows} rows: {x} vs {y}");
+                    isa.kernel(&call, &mut fast);
+                    portable(&call, &mut plain, width);
+                    for (x, y) in fast[..rows * width].iter().zip(&plain[..rows * width]) {
+                        assert!((x - y).abs() < 1e-4, "{isa:?}, {rows} rows: {x} vs {y}");
                     }
                 }
+            }
+            let (m, k, n) = (11, 900, 40);
+            let (x, w) = (random(m * k, &mut rng), random(k * n, &mut rng));
+            let y = PackedLinear::for_isa(isa, &w, k, n, None).forward(&x);
+            let plain = PackedLinear::for_isa(Isa::Portable, &w, k, n, None).forward(&x);
+            for (p, q) in y.iter().zip(&plain) {
+                assert!((p - q).abs() < 1e-3, "{isa:?}: {p} vs {q}");
             }
         }
     }

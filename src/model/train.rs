@@ -404,7 +404,7 @@ pub fn train(
         config.train.max_steps = m;
         config.train.epochs = None;
     }
-    let device = super::cpu().autodiff();
+    let device = super::training_device();
     std::fs::create_dir_all(out).map_err(|e| ModelError::io(out, e))?;
     let resume = opts.resume && out.join("state.json").exists();
     let mut trained = start_or_resume(&config, out, opts, &device, resume)?;

@@ -58,7 +58,7 @@ pub fn train(
         config.model.use_images = i;
     }
     let images = config.model.use_images;
-    let device = soccerdata::model::cpu().autodiff();
+    let device = soccerdata::model::training_device();
     device.seed(0);
     let mut net = SoccerDiffusion::new(&config.model, &device);
     let norm = Normalization::identity(config.model.orientation.dims());

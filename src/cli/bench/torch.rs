@@ -624,7 +624,7 @@ impl Ours {
         let train = if kind == Kind::Train {
             // A fresh network on the training device: a step costs the same whatever the
             // weights (the reference trains from the saved ones).
-            let device = cpu().autodiff();
+            let device = soccerdata::model::training_device();
             let net = SoccerDiffusion::new(&trained.config.model, &device);
             Some((net, case.tensors(&device), AdamWConfig::new().init()))
         } else {
