@@ -20,7 +20,7 @@
 //! })?;
 //! assert_eq!(states, 2400);
 //!
-//! // Import: causally resampled onto the 50 Hz grid (frames at their own times), written as Parquet.
+//! // Import: resampled onto the 50 Hz grid (frames at their own times), as Parquet.
 //! let out = std::env::temp_dir().join(format!("soccerdata-doc-{}", std::process::id()));
 //! let profile = ImportProfile::load("bit-bots")?;
 //! let dataset = store::create(&out, Format::Parquet, 90)?;

@@ -3,9 +3,10 @@
 //! The bag is resampled by the import pipeline (causal: a tick holds the last sample at or
 //! before it). A simulated clock walks the 50 Hz ticks. At tick `i` the engine holds ticks
 //! `< i` and the kept frames at or before tick `i - 1`, each pushed at its own time,
-//! exactly a window's history; when it is idle it starts a prediction, whose measured wall time decides when
-//! the result reaches the player. Meanwhile the player keeps executing the previous
-//! trajectory, and each tick's executed command is compared with the recorded one.
+//! exactly a window's history; when it is idle it starts a prediction, whose measured wall
+//! time decides when the result reaches the player. Meanwhile the player keeps executing
+//! the previous trajectory, and each tick's executed command is compared with the recorded
+//! one.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
