@@ -14,10 +14,11 @@ use std::path::Path;
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::AdamWConfig;
 use burn::tensor::Tensor;
 
 use super::checkpoint::{LossPoint, Trained};
+use super::gradients::gradients;
 use super::sample::{ddim_from_latents, mse, one_step};
 use super::schedule::NoiseSchedule;
 use super::train::{finite, fixed_batches, gaussian, learning_rate, smooth, stored_split};
@@ -171,12 +172,23 @@ pub fn distill(
                 let batch = data.windows.batch(&pair.windows)?;
                 let latents = teacher_latents(&teacher, &batch).map(|l| l.autodiff());
                 let noise = seeded_noise(pair.seed, &batch, &config).autodiff();
-                let pred = one_step(&student, &schedule, latents.as_ref(), noise);
-                let loss = (pred - pair.target.clone().autodiff())
-                    .powi_scalar(2)
-                    .mean();
-                let value = finite(&loss, "distillation", step)?;
-                let grads = GradientsParams::from_grads(loss.backward(), &student);
+                let target = pair.target.clone().autodiff();
+                let [b, f, c] = noise.dims();
+                // The batch in halves side by side, as in training (`model::gradients`).
+                let (value, grads) = gradients(&student, b, true, &device, |net, r| {
+                    let part = |x: &Tensor<3>| x.clone().narrow(0, r.start, r.len());
+                    let pred = one_step(
+                        net,
+                        &schedule,
+                        latents.as_ref().map(part).as_ref(),
+                        part(&noise),
+                    );
+                    (pred - part(&target))
+                        .powi_scalar(2)
+                        .sum()
+                        .div_scalar((b * f * c) as f32)
+                });
+                let value = finite(value, "distillation", step)?;
                 let lr = learning_rate(peak_lr, tc.warmup_steps.min(total / 10), total, step);
                 student = optim.step(lr, student, grads);
                 step += 1;

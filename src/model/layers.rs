@@ -105,15 +105,7 @@ pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
         return x;
     }
     let device = x.device();
-    let seed = STREAM.with(|s| match s.get() {
-        Some(state) => {
-            let mut stream = SplitMix(state);
-            let seed = stream.next_u64();
-            s.set(Some(stream.0));
-            seed
-        }
-        None => device_seed(&device),
-    });
+    let seed = next_seed(&device);
     let shape = x.shape();
     let n = shape.num_elements();
     let keep = 1.0 - d.prob;
@@ -136,6 +128,20 @@ pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
 std::thread_local! {
     /// The state of the dropout stream `with_dropout_stream` set on this thread.
     static STREAM: std::cell::Cell<Option<u64>> = const { std::cell::Cell::new(None) };
+}
+
+/// The next seed of this thread's dropout stream (`with_dropout_stream`), or one from the
+/// device's generator when none is set.
+pub fn next_seed(device: &Device) -> u64 {
+    STREAM.with(|s| match s.get() {
+        Some(state) => {
+            let mut stream = SplitMix(state);
+            let seed = stream.next_u64();
+            s.set(Some(stream.0));
+            seed
+        }
+        None => device_seed(device),
+    })
 }
 
 /// A seed from the device's generator (what `device.seed` fixes).

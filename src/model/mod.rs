@@ -8,6 +8,7 @@ mod config;
 mod curve;
 mod distill;
 mod frame_encoder;
+mod gradients;
 mod infer;
 mod inputs;
 mod layers;
@@ -38,6 +39,7 @@ pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // The network and the diffusion, for benchmarks and for checking against other
 // implementations.
 pub use frame_encoder::FrameEncoder;
+pub use gradients::gradients;
 pub use inputs::{host, tensor3, Normalization};
 pub use net::{FrameInput, Inputs, Memory, SoccerDiffusion};
 pub use packed_net::{OneWindow, PackedMemory, PackedNet};
@@ -45,7 +47,7 @@ pub use resnet::ResNet18;
 pub use sample::{ddim_from_latents, ddim_with, one_step};
 pub use schedule::{NoiseSchedule, Prediction, Weighting};
 pub use synthetic::{batch as synthetic_batch, Jitter};
-pub use train::{diffusion_loss, gaussian};
+pub use train::{diffusion_loss, gaussian, Noised};
 // Pictures.
 pub use plot::trajectories;
 

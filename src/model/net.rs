@@ -13,7 +13,7 @@ use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor};
 
 use super::config::ModelConfig;
-use super::layers::{decoder_layer, device_seed, encode, encoder, keys_values, positions};
+use super::layers::{decoder_layer, encode, encoder, keys_values, next_seed, positions};
 use super::layers::{sinusoidal, with_dropout_stream};
 use super::layers::{KeysValues, PatchEncoder};
 use super::resnet::{ResNet18, FEATURES};
@@ -108,6 +108,42 @@ pub struct Inputs {
     pub frames: Option<FrameInput>,
 }
 
+impl Inputs {
+    /// The windows `range` of the batch. Pixels stay whole (only the slots' index
+    /// narrows): each part runs the image encoder over every frame of the batch, and its
+    /// batch norms over all of them.
+    pub fn narrow(&self, range: std::ops::Range<usize>) -> Inputs {
+        let (start, len) = (range.start, range.len());
+        let frames = self.frames.as_ref().map(|f| match f {
+            FrameInput::Features(f) => FrameInput::Features(f.clone().narrow(0, start, len)),
+            FrameInput::Pixels {
+                pixels,
+                index,
+                batch,
+            } => {
+                let k = index.dims()[0] / (*batch).max(1);
+                FrameInput::Pixels {
+                    pixels: pixels.clone(),
+                    index: index.clone().narrow(0, start * k, len * k),
+                    batch: len,
+                }
+            }
+        });
+        Inputs {
+            joint_state: self.joint_state.clone().narrow(0, start, len),
+            commands: self.commands.clone().narrow(0, start, len),
+            rotation: self.rotation.clone().narrow(0, start, len),
+            game_state: self.game_state.clone().narrow(0, start, len),
+            frames,
+        }
+    }
+
+    /// Whether the frames come as pixels (the image encoder runs in the pass).
+    pub fn has_pixels(&self) -> bool {
+        matches!(self.frames, Some(FrameInput::Pixels { .. }))
+    }
+}
+
 #[derive(Module, Debug)]
 pub struct SoccerDiffusion {
     pub joints: Option<PatchEncoder>,
@@ -186,7 +222,7 @@ impl SoccerDiffusion {
         let seeds: [Option<u64>; 4] = std::array::from_fn(|_| {
             x.joint_state
                 .is_autodiff()
-                .then(|| device_seed(&x.joint_state.device()))
+                .then(|| next_seed(&x.joint_state.device()))
         });
         let run = |seed: Option<u64>, f: &(dyn Fn() -> Option<Tensor<3>> + Sync)| match seed {
             Some(s) => with_dropout_stream(s, f),
@@ -205,8 +241,7 @@ impl SoccerDiffusion {
         // ResNet-18 over a batch's frames keeps both cores busy on its own, and beside the
         // history encoders measured slower (a training step with images 33.5 -> 40.4 s):
         // when there are pixels, the image encoder runs first, alone.
-        let early =
-            matches!(x.frames, Some(FrameInput::Pixels { .. })).then(|| run(seeds[3], &images));
+        let early = x.has_pixels().then(|| run(seeds[3], &images));
         let ((j, c), (r, i)) = rayon::join(
             || rayon::join(|| run(seeds[0], &joints), || run(seeds[1], &commands)),
             || {

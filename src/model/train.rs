@@ -4,19 +4,21 @@
 
 use std::any::Any;
 use std::collections::HashMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
 use burn::grad_clipping::GradientClippingConfig;
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::optim::{AdamWConfig, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use super::checkpoint::{load_image_weights, LossPoint, ModelState, Trained, OPTIMIZER};
 use super::config::Config;
+use super::gradients::gradients;
 use super::inputs::{tensor3, Normalization};
-use super::net::SoccerDiffusion;
+use super::net::{Inputs, SoccerDiffusion};
 use super::sample::SampleScore;
 use super::schedule::{NoiseSchedule, Prediction, Weighting};
 use super::{curve, ModelError};
@@ -132,9 +134,8 @@ pub fn gaussian(rng: &mut SplitMix, shape: [usize; 3], device: &Device) -> Tenso
     tensor3(v, shape, device)
 }
 
-/// The loss as a number, or [`ModelError::Diverged`] when it is not finite.
-pub(super) fn finite(loss: &Tensor<1>, what: &'static str, step: usize) -> Result<f64, ModelError> {
-    let value = loss.clone().into_scalar::<f32>() as f64;
+/// `value`, or [`ModelError::Diverged`] when it is not finite.
+pub(super) fn finite(value: f64, what: &'static str, step: usize) -> Result<f64, ModelError> {
     if value.is_finite() {
         Ok(value)
     } else {
@@ -153,34 +154,91 @@ pub fn diffusion_loss(
     rng: &mut SplitMix,
     device: &Device,
 ) -> Tensor<1> {
-    let inputs = norm.inputs(batch, images, device);
-    let x0 = norm.target(batch, device);
-    let [b, f, _] = x0.dims();
-    let (t, noise) = draw_noise(rng, b, f, schedule.steps(), device);
-    let xt = schedule.add_noise(x0.clone(), noise.clone(), &t);
-    let output = net.forward(&inputs, xt, &t);
-    let truth = match schedule.prediction {
-        Prediction::Epsilon => noise,
-        Prediction::Sample => x0,
-    };
-    let per_sample = (output - truth)
-        .powi_scalar(2)
-        .mean_dim(2)
-        .mean_dim(1)
-        .reshape([b]);
-    if schedule.weighting == Weighting::Plain {
-        return per_sample.mean();
+    Noised::new(norm, schedule, batch, images, rng, device).loss(net, 0..batch.size)
+}
+
+/// A batch made ready for the denoising loss: its inputs, its trajectories noised at drawn
+/// steps, what the network is to output, and each sample's weight.
+pub struct Noised {
+    pub inputs: Inputs,
+    pub x_t: Tensor<3>,
+    pub t: Vec<usize>,
+    pub truth: Tensor<3>,
+    /// Each sample's weight (the schedule's [`Weighting`]); `None` when all are 1.
+    weights: Option<Vec<f32>>,
+}
+
+impl Noised {
+    pub fn new(
+        norm: &Normalization,
+        schedule: &NoiseSchedule,
+        batch: &Batch,
+        images: bool,
+        rng: &mut SplitMix,
+        device: &Device,
+    ) -> Noised {
+        let inputs = norm.inputs(batch, images, device);
+        let x0 = norm.target(batch, device);
+        let [b, f, _] = x0.dims();
+        let (t, noise) = draw_noise(rng, b, f, schedule.steps(), device);
+        let x_t = schedule.add_noise(x0.clone(), noise.clone(), &t);
+        let truth = match schedule.prediction {
+            Prediction::Epsilon => noise,
+            Prediction::Sample => x0,
+        };
+        let weights = (schedule.weighting != Weighting::Plain).then(|| {
+            t.iter()
+                .map(|&t| {
+                    let snr = schedule.snr(t);
+                    let w = schedule
+                        .weighting
+                        .weight(schedule.prediction, snr, schedule.snr_gamma);
+                    w as f32
+                })
+                .collect()
+        });
+        Noised {
+            inputs,
+            x_t,
+            t,
+            truth,
+            weights,
+        }
     }
-    let w: Vec<f32> = t
-        .iter()
-        .map(|&t| {
-            schedule
-                .weighting
-                .weight(schedule.prediction, schedule.snr(t), schedule.snr_gamma) as f32
-        })
-        .collect();
-    let w = Tensor::from_data(burn::tensor::TensorData::new(w, [b]), device);
-    (per_sample * w).mean()
+
+    /// The loss of the windows `range` as their share of the batch's mean: the shares of
+    /// the parts of a batch sum to its loss.
+    pub fn loss(&self, net: &SoccerDiffusion, range: Range<usize>) -> Tensor<1> {
+        let b = self.t.len();
+        let (start, len) = (range.start, range.len());
+        let whole = len == b;
+        let part = |x: &Tensor<3>| {
+            if whole {
+                x.clone()
+            } else {
+                x.clone().narrow(0, start, len)
+            }
+        };
+        let inputs = if whole {
+            self.inputs.clone()
+        } else {
+            self.inputs.narrow(range.clone())
+        };
+        let output = net.forward(&inputs, part(&self.x_t), &self.t[range.clone()]);
+        let per_sample = (output - part(&self.truth))
+            .powi_scalar(2)
+            .mean_dim(2)
+            .mean_dim(1)
+            .reshape([len]);
+        let weighted = match &self.weights {
+            None => per_sample,
+            Some(w) => {
+                let w = TensorData::new(w[range].to_vec(), [len]);
+                per_sample * Tensor::from_data(w, &self.x_t.device())
+            }
+        };
+        weighted.sum().div_scalar(b as f32)
+    }
 }
 
 /// Mean loss over fixed validation batches with fixed noise (comparable across steps).
@@ -664,8 +722,7 @@ impl<'a> Run<'a> {
         // the same masks as an uninterrupted one.
         self.device
             .seed(seed ^ (step as u64 + 1).wrapping_mul(0x94D0_49BB_1331_11EB));
-        let loss = diffusion_loss(
-            &net,
+        let noised = Noised::new(
             &self.trained.norm,
             &self.schedule,
             batch,
@@ -673,8 +730,11 @@ impl<'a> Run<'a> {
             &mut rng,
             &self.device,
         );
-        let value = finite(&loss, "training", step)?;
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        let split = !noised.inputs.has_pixels();
+        let (value, grads) = gradients(&net, batch.size, split, &self.device, |net, r| {
+            noised.loss(net, r)
+        });
+        let value = finite(value, "training", step)?;
         let lr = learning_rate(tc.lr, tc.warmup_steps, self.total, step);
         let net = self.optim.step(lr, net, grads);
         if let (Some(decay), Some(e)) = (tc.ema, self.ema.take()) {

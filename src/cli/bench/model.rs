@@ -4,15 +4,15 @@
 use std::fmt;
 use std::time::Instant;
 
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::AdamWConfig;
 
 use soccerdata::joints::JOINT_COUNT;
-use soccerdata::model::diffusion_loss;
 use soccerdata::model::Config;
 use soccerdata::model::ModelError;
 use soccerdata::model::NoiseSchedule;
 use soccerdata::model::Normalization;
 use soccerdata::model::SoccerDiffusion;
+use soccerdata::model::{gradients, Noised};
 use soccerdata::recording::GameState;
 use soccerdata::rng::SplitMix;
 
@@ -71,8 +71,9 @@ pub fn train(
         if i == 1 {
             began = Instant::now();
         }
-        let loss = diffusion_loss(&net, &norm, &schedule, &b, images, &mut rng, &device);
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        let noised = Noised::new(&norm, &schedule, &b, images, &mut rng, &device);
+        let split = !noised.inputs.has_pixels();
+        let (_, grads) = gradients(&net, batch, split, &device, |net, r| noised.loss(net, r));
         net = optim.step(1e-4, net, grads);
     }
     let secs = began.elapsed().as_secs_f64().max(1e-9);

@@ -14,14 +14,14 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use burn::module::Module;
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamWConfig, ModuleOptimizer};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use serde_json::{json, Value};
 
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::{
-    cpu, ddim_from_latents, ddim_with, gaussian, host, quantile, Config, Jitter, ModelState,
-    NoiseSchedule, Normalization, OneWindow, PackedNet, SoccerDiffusion, Trained,
+    cpu, ddim_from_latents, ddim_with, gaussian, gradients, host, quantile, Config, Jitter,
+    ModelState, NoiseSchedule, Normalization, OneWindow, PackedNet, SoccerDiffusion, Trained,
 };
 use soccerdata::rng::SplitMix;
 
@@ -657,9 +657,24 @@ impl Ours {
             Kind::Train => {
                 let (net, x, mut optim) = self.train.take().expect("a training row has its copy");
                 let began = Instant::now();
-                let out = net.forward(&x.inputs, x.x_t.clone(), t);
-                let loss = (out - x.noise.clone()).powi_scalar(2).mean();
-                let grads = GradientsParams::from_grads(loss.backward(), &net);
+                // The batch in halves side by side, as `train` runs it (`model::gradients`).
+                let b = t.len();
+                let split = !x.inputs.has_pixels();
+                let device = x.x_t.device();
+                let [_, f, c] = x.noise.dims();
+                let (_, grads) = gradients(&net, b, split, &device, |net, r| {
+                    let (start, len) = (r.start, r.len());
+                    let out = net.forward(
+                        &x.inputs.narrow(r.clone()),
+                        x.x_t.clone().narrow(0, start, len),
+                        &t[r],
+                    );
+                    let noise = x.noise.clone().narrow(0, start, len);
+                    (out - noise)
+                        .powi_scalar(2)
+                        .sum()
+                        .div_scalar((b * f * c) as f32)
+                });
                 let net = optim.step(1e-4, net, grads);
                 let ms = began.elapsed().as_secs_f64() * 1e3;
                 self.train = Some((net, x, optim));
