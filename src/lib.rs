@@ -84,6 +84,7 @@ pub mod frame;
 #[cfg(feature = "test-support")]
 #[doc(hidden)]
 pub mod fuzzing;
+pub mod huge_pages;
 pub mod import;
 pub mod joints;
 pub mod model;

@@ -7,6 +7,11 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// The system allocator; training has it back large blocks with huge pages
+/// (`soccerdata::huge_pages`).
+#[global_allocator]
+static ALLOCATOR: soccerdata::huge_pages::HugePages = soccerdata::huge_pages::HugePages;
+
 fn main() -> ExitCode {
     // Die quietly on a closed pipe (`soccerdata cat ... | head`), like other Unix tools.
     // SAFETY: restoring the default disposition of one signal before any thread starts.

@@ -8,6 +8,7 @@ use std::path::Path;
 const DATA_MODEL: &[&str] = &[
     "faults",
     "frame",
+    "huge_pages",
     "joints",
     "names",
     "orientation",

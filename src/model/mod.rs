@@ -85,10 +85,13 @@ pub fn cpu() -> burn::tensor::Device {
 }
 
 /// The CPU device for training (with autodiff). A training step allocates and frees the
-/// same few hundred tensors every step; glibc hands the larger of them back to the kernel
-/// on free and faults them in again on the next step (212 k page faults in 15 steps of
-/// sd-default). Its allocator is told to keep them (mmap only above 32 MiB, trim only
-/// above 1 GiB free): 68 k faults, the step ~10% faster. Process-wide and once.
+/// same tensors every step; glibc hands the larger of them back to the kernel on free and
+/// faults them in (zeroed) again on the next step. Its allocator is told to keep them: no
+/// `mmap` (blocks of any size come from the heap), trim only above 1 GiB free. sd-default,
+/// batch 16: without images 212 k -> 68 k page faults in 15 steps, the step ~10% faster;
+/// with 10 frames (activations up to 500 MB each) a step 44-47 s -> 26-29 s, together
+/// with huge pages for large blocks from the binary's allocator ([`crate::huge_pages`]);
+/// ~1 GB more resident. Process-wide and once.
 pub fn training_device() -> burn::tensor::Device {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
@@ -96,12 +99,13 @@ pub fn training_device() -> burn::tensor::Device {
         KEEP.call_once(|| {
             // SAFETY: mallopt only sets the allocator's tunables; any value is valid.
             unsafe {
-                libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
                 libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
                 libc::mallopt(libc::M_TOP_PAD, 256 << 20);
+                libc::mallopt(libc::M_MMAP_MAX, 0);
             }
         });
     }
+    crate::huge_pages::enable();
     cpu().autodiff()
 }
 
