@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use burn::grad_clipping::GradientClippingConfig;
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
-use burn::optim::{AdamWConfig, ModuleOptimizer};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::checkpoint::{load_image_weights, LossPoint, ModelState, Trained, OPTIMIZER};
@@ -204,6 +204,24 @@ impl Noised {
             truth,
             weights,
         }
+    }
+
+    /// A batch already noised (a benchmark's fixed inputs), its samples weighted alike.
+    pub fn given(inputs: Inputs, x_t: Tensor<3>, t: Vec<usize>, truth: Tensor<3>) -> Noised {
+        Noised {
+            inputs,
+            x_t,
+            t,
+            truth,
+            weights: None,
+        }
+    }
+
+    /// The batch's loss and gradients, in two halves side by side unless the frames come
+    /// as pixels ([`gradients`]).
+    pub fn gradients(&self, net: &SoccerDiffusion, device: &Device) -> (f64, GradientsParams) {
+        let split = !self.inputs.has_pixels();
+        gradients(net, self.t.len(), split, device, |net, r| self.loss(net, r))
     }
 
     /// The loss of the windows `range` as their share of the batch's mean: the shares of
@@ -730,10 +748,7 @@ impl<'a> Run<'a> {
             &mut rng,
             &self.device,
         );
-        let split = !noised.inputs.has_pixels();
-        let (value, grads) = gradients(&net, batch.size, split, &self.device, |net, r| {
-            noised.loss(net, r)
-        });
+        let (value, grads) = noised.gradients(&net, &self.device);
         let value = finite(value, "training", step)?;
         let lr = learning_rate(tc.lr, tc.warmup_steps, self.total, step);
         let net = self.optim.step(lr, net, grads);

@@ -10,9 +10,9 @@ use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::Config;
 use soccerdata::model::ModelError;
 use soccerdata::model::NoiseSchedule;
+use soccerdata::model::Noised;
 use soccerdata::model::Normalization;
 use soccerdata::model::SoccerDiffusion;
-use soccerdata::model::{gradients, Noised};
 use soccerdata::recording::GameState;
 use soccerdata::rng::SplitMix;
 
@@ -72,8 +72,7 @@ pub fn train(
             began = Instant::now();
         }
         let noised = Noised::new(&norm, &schedule, &b, images, &mut rng, &device);
-        let split = !noised.inputs.has_pixels();
-        let (_, grads) = gradients(&net, batch, split, &device, |net, r| noised.loss(net, r));
+        let (_, grads) = noised.gradients(&net, &device);
         net = optim.step(1e-4, net, grads);
     }
     let secs = began.elapsed().as_secs_f64().max(1e-9);

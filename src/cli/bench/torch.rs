@@ -20,8 +20,8 @@ use serde_json::{json, Value};
 
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::{
-    cpu, ddim_from_latents, ddim_with, gaussian, gradients, host, quantile, Config, Jitter,
-    ModelState, NoiseSchedule, Normalization, OneWindow, PackedNet, SoccerDiffusion, Trained,
+    cpu, ddim_from_latents, ddim_with, gaussian, host, quantile, Config, Jitter, ModelState,
+    NoiseSchedule, Noised, Normalization, OneWindow, PackedNet, SoccerDiffusion, Trained,
 };
 use soccerdata::rng::SplitMix;
 
@@ -658,23 +658,9 @@ impl Ours {
                 let (net, x, mut optim) = self.train.take().expect("a training row has its copy");
                 let began = Instant::now();
                 // The batch in halves side by side, as `train` runs it (`model::gradients`).
-                let b = t.len();
-                let split = !x.inputs.has_pixels();
-                let device = x.x_t.device();
-                let [_, f, c] = x.noise.dims();
-                let (_, grads) = gradients(&net, b, split, &device, |net, r| {
-                    let (start, len) = (r.start, r.len());
-                    let out = net.forward(
-                        &x.inputs.narrow(r.clone()),
-                        x.x_t.clone().narrow(0, start, len),
-                        &t[r],
-                    );
-                    let noise = x.noise.clone().narrow(0, start, len);
-                    (out - noise)
-                        .powi_scalar(2)
-                        .sum()
-                        .div_scalar((b * f * c) as f32)
-                });
+                let batch =
+                    Noised::given(x.inputs.clone(), x.x_t.clone(), t.clone(), x.noise.clone());
+                let (_, grads) = batch.gradients(&net, &x.x_t.device());
                 let net = optim.step(1e-4, net, grads);
                 let ms = began.elapsed().as_secs_f64() * 1e3;
                 self.train = Some((net, x, optim));
