@@ -3,10 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
+mod batch_norm;
 mod checkpoint;
 mod config;
+mod conv;
 mod curve;
 mod distill;
+mod flex_host;
 mod frame_encoder;
 mod gradients;
 mod infer;

@@ -8,6 +8,9 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{AdaptiveAvgPool2d, AdaptiveAvgPool2dConfig, MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
+
+use super::batch_norm::batch_norm;
+use super::conv::conv2d;
 use burn::tensor::{Device, Tensor};
 
 /// Width of the features ResNet-18 hands out.
@@ -56,11 +59,11 @@ impl BasicBlock {
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = match &self.downsample {
-            Some(d) => d.bn.forward(d.conv.forward(x.clone())),
+            Some(d) => batch_norm(&d.bn, conv2d(&d.conv, x.clone()), false),
             None => x.clone(),
         };
-        let y = relu(self.bn1.forward(self.conv1.forward(x)));
-        let y = self.bn2.forward(self.conv2.forward(y));
+        let y = batch_norm(&self.bn1, conv2d(&self.conv1, x), true);
+        let y = batch_norm(&self.bn2, conv2d(&self.conv2, y), false);
         relu(y + identity)
     }
 }
@@ -111,7 +114,7 @@ impl ResNet18 {
     pub fn feature_map(&self, x: Tensor<4>) -> Tensor<4> {
         let mut x = self
             .maxpool
-            .forward(relu(self.bn1.forward(self.conv1.forward(x))));
+            .forward(batch_norm(&self.bn1, conv2d(&self.conv1, x), true));
         for block in self
             .layer1
             .iter()

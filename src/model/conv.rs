@@ -1,0 +1,535 @@
+//! 2-D convolution without bias, as one operation of the backend with its own backward
+//! pass: ResNet-18's convolutions in training (and batched evaluation).
+//!
+//! burn-flex convolves through a channels-last copy of the whole input (a scalar loop, on
+//! one core) and patches of it, and burn derives the weights' gradient as a convolution of
+//! the input by the output's gradient: for a 3x3 layer that is a product nine columns wide
+//! and hundreds of thousands deep, after transposed copies of both operands. A training step
+//! with ten 224 px frames per window spent most of its time there. Here every frame is one
+//! product of its patches (im2col, straight from channels-first data, in the layout the
+//! product wants) in each direction: `y = W cols`, `dW += dY colsᵀ`, `dcols = Wᵀ dY` then
+//! scattered back (col2im); frames are shared out over rayon's threads, each with its own
+//! gradient of the weights, summed at the end.
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::{Autodiff, NodeId};
+use burn::backend::flex::{Flex, FlexTensor};
+use burn::backend::ops::ModuleOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{backend_extension, Backend, Dispatch, TensorMetadata};
+use burn::nn::conv::Conv2d;
+use burn::nn::PaddingConfig2d;
+use burn::tensor::ops::ConvOptions;
+use burn::tensor::{DType, Shape, Tensor};
+use rayon::prelude::*;
+
+use super::flex_host::{contiguous, f32s, tensor};
+
+/// The convolutions this operation covers: square kernels, one stride and one padding for
+/// both axes, no dilation, no groups, no bias (ResNet's).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Square {
+    pub stride: usize,
+    pub padding: usize,
+}
+
+impl Square {
+    /// `conv`'s shape, if it is one of these.
+    fn of(conv: &Conv2d) -> Option<Square> {
+        let [kh, kw] = conv.kernel_size;
+        let padding = match conv.padding {
+            PaddingConfig2d::Explicit(t, l, b, r) if t == l && t == b && t == r => t,
+            PaddingConfig2d::Valid => 0,
+            _ => return None,
+        };
+        let plain = kh == kw
+            && conv.stride[0] == conv.stride[1]
+            && conv.dilation == [1, 1]
+            && conv.groups == 1
+            && conv.bias.is_none();
+        plain.then_some(Square {
+            stride: conv.stride[0],
+            padding,
+        })
+    }
+
+    fn options(self) -> ConvOptions<2> {
+        ConvOptions::new([self.stride; 2], [self.padding; 2], [1, 1], 1)
+    }
+}
+
+/// The operation on each backend. The default bodies are burn's own convolution and its
+/// gradients (for backends without a kernel of their own); Flex has its kernels below.
+#[backend_extension(Flex, Autodiff, Cube: cfg(feature = "cuda"))]
+pub trait ConvBackend: Backend {
+    /// `x [N, Cin, H, W]` convolved with `weight [Cout, Cin, k, k]`.
+    fn conv2d_square(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        stride: usize,
+        padding: usize,
+    ) -> FloatTensor<Self> {
+        let options = Square { stride, padding }.options();
+        Self::conv2d(x, weight, None, options)
+    }
+
+    /// The gradient of [`conv2d_square`](ConvBackend::conv2d_square) with respect to its
+    /// input or its weights, given the gradient of its output.
+    fn conv2d_square_grad(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        stride: usize,
+        padding: usize,
+        wrt: Wrt,
+    ) -> FloatTensor<Self> {
+        let options = Square { stride, padding }.options();
+        match wrt {
+            Wrt::Input => Self::conv2d_x_backward(x, weight, grad, options),
+            Wrt::Weights => Self::conv2d_weight_backward(x, weight, grad, options),
+        }
+    }
+}
+
+/// Which gradient [`ConvBackend::conv2d_square_grad`] computes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Wrt {
+    Input,
+    Weights,
+}
+
+#[cfg(feature = "cuda")]
+impl ConvBackend for burn::backend::Cube {}
+
+/// `conv` applied to `x`: through this operation where it covers the convolution, else
+/// burn's.
+pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let Some(square) = Square::of(conv) else {
+        return conv.forward(x);
+    };
+    let y = <Dispatch as ConvBackend>::conv2d_square(
+        x.into_dispatch(),
+        conv.weight.val().into_dispatch(),
+        square.stride,
+        square.padding,
+    );
+    Tensor::from_dispatch(y)
+}
+
+#[derive(Debug)]
+struct ConvSquare;
+
+impl<B: Backend + ConvBackend> Backward<B, 2> for ConvSquare {
+    /// The input (through the checkpointer), the weights, stride and padding.
+    type State = (NodeId, FloatTensor<B>, usize, usize);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, ckpt: &mut Checkpointer) {
+        let [node_x, node_w] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        let (x, weight, stride, padding) = ops.state;
+        let x = ckpt.retrieve_node_output::<FloatTensor<B>>(x);
+        if let Some(node) = node_w {
+            let (x, w, g) = (x.clone(), weight.clone(), grad.clone());
+            let g = B::conv2d_square_grad(x, w, g, stride, padding, Wrt::Weights);
+            grads.register::<B>(node.id, g);
+        }
+        if let Some(node) = node_x {
+            let g = B::conv2d_square_grad(x, weight, grad, stride, padding, Wrt::Input);
+            grads.register::<B>(node.id, g);
+        }
+    }
+}
+
+impl<B: Backend + ConvBackend, C: CheckpointStrategy> ConvBackend for Autodiff<B, C> {
+    fn conv2d_square(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        stride: usize,
+        padding: usize,
+    ) -> FloatTensor<Self> {
+        let prep = ConvSquare
+            .prepare::<C>([x.node(), weight.node()])
+            .compute_bound()
+            .stateful();
+        let w = weight.primitive().clone();
+        match prep {
+            OpsKind::Tracked(mut prep) => {
+                let x_id = prep.checkpoint(&x);
+                let y = B::conv2d_square(x.into_primitive(), w.clone(), stride, padding);
+                prep.finish((x_id, w, stride, padding), y)
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(B::conv2d_square(x.into_primitive(), w, stride, padding))
+            }
+        }
+    }
+
+    fn conv2d_square_grad(
+        _x: FloatTensor<Self>,
+        _weight: FloatTensor<Self>,
+        _grad: FloatTensor<Self>,
+        _stride: usize,
+        _padding: usize,
+        _wrt: Wrt,
+    ) -> FloatTensor<Self> {
+        unreachable!("the convolution's backward pass is not differentiated twice")
+    }
+}
+
+/// The sizes of one convolution.
+#[derive(Clone, Copy)]
+struct Geometry {
+    n: usize,
+    cin: usize,
+    h: usize,
+    w: usize,
+    cout: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+    oh: usize,
+    ow: usize,
+}
+
+impl Geometry {
+    fn new(x: &Shape, weight: &Shape, stride: usize, pad: usize) -> Option<Geometry> {
+        if x.num_dims() != 4
+            || weight.num_dims() != 4
+            || weight[1] != x[1]
+            || weight[2] != weight[3]
+        {
+            return None;
+        }
+        let (h, w, k) = (x[2], x[3], weight[2]);
+        if stride == 0 || h + 2 * pad < k || w + 2 * pad < k {
+            return None;
+        }
+        Some(Geometry {
+            n: x[0],
+            cin: x[1],
+            h,
+            w,
+            cout: weight[0],
+            k,
+            stride,
+            pad,
+            oh: (h + 2 * pad - k) / stride + 1,
+            ow: (w + 2 * pad - k) / stride + 1,
+        })
+    }
+
+    /// Rows of the patch matrix: `Cin k k`.
+    fn depth(&self) -> usize {
+        self.cin * self.k * self.k
+    }
+
+    /// Columns of the patch matrix: output positions.
+    fn positions(&self) -> usize {
+        self.oh * self.ow
+    }
+
+    fn frame_in(&self) -> usize {
+        self.cin * self.h * self.w
+    }
+
+    fn frame_out(&self) -> usize {
+        self.cout * self.positions()
+    }
+
+    /// The output columns `ox` that read inside the input for kernel column `kx`.
+    fn valid(&self, kx: usize) -> std::ops::Range<usize> {
+        let lo = (self.pad.saturating_sub(kx)).div_ceil(self.stride);
+        // ox * s + kx - p <= w - 1
+        let hi = match (self.w + self.pad).checked_sub(kx + 1) {
+            Some(top) => (top / self.stride + 1).min(self.ow),
+            None => 0,
+        };
+        lo.min(hi)..hi
+    }
+
+    /// `f(frame, dst, cols)` for every frame, over rayon's threads: `dst` the frame's `len`
+    /// elements of `out`, `cols` a patch matrix of the thread's own.
+    fn frames<F>(&self, out: &mut [f32], len: usize, f: F)
+    where
+        F: Fn(usize, &mut [f32], &mut [f32]) + Send + Sync,
+    {
+        let size = self.depth() * self.positions();
+        out.par_chunks_mut(len.max(1))
+            .enumerate()
+            .for_each_init(|| vec![0f32; size], |cols, (b, dst)| f(b, dst, cols));
+    }
+
+    /// The patch matrix of one frame `x [Cin, H, W]`: `cols [Cin k k, OH OW]`, row
+    /// `(ci, ky, kx)`, zeros where the kernel reads the padding.
+    fn im2col(&self, x: &[f32], cols: &mut [f32]) {
+        let (k, s, p, ow) = (self.k, self.stride, self.pad, self.ow);
+        for (r, row) in cols.chunks_exact_mut(self.positions()).enumerate() {
+            let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
+            let plane = &x[ci * self.h * self.w..][..self.h * self.w];
+            let valid = self.valid(kx);
+            for (oy, out) in row.chunks_exact_mut(ow).enumerate() {
+                let iy = (oy * s + ky) as isize - p as isize;
+                if iy < 0 || iy >= self.h as isize || valid.is_empty() {
+                    out.fill(0.0);
+                    continue;
+                }
+                let line = &plane[iy as usize * self.w..][..self.w];
+                out[..valid.start].fill(0.0);
+                out[valid.end..].fill(0.0);
+                let first = valid.start * s + kx - p;
+                match s {
+                    1 => out[valid.clone()].copy_from_slice(&line[first..first + valid.len()]),
+                    _ => {
+                        for (o, i) in out[valid.clone()].iter_mut().zip((first..).step_by(s)) {
+                            *o = line[i];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The adjoint of [`im2col`](Geometry::im2col): adds each patch entry back onto the
+    /// input position it was read from.
+    fn col2im(&self, cols: &[f32], x: &mut [f32]) {
+        let (k, s, p, ow) = (self.k, self.stride, self.pad, self.ow);
+        x.fill(0.0);
+        for (r, row) in cols.chunks_exact(self.positions()).enumerate() {
+            let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
+            let plane = &mut x[ci * self.h * self.w..][..self.h * self.w];
+            let valid = self.valid(kx);
+            if valid.is_empty() {
+                continue;
+            }
+            for (oy, out) in row.chunks_exact(ow).enumerate() {
+                let iy = (oy * s + ky) as isize - p as isize;
+                if iy < 0 || iy >= self.h as isize {
+                    continue;
+                }
+                let line = &mut plane[iy as usize * self.w..][..self.w];
+                let first = valid.start * s + kx - p;
+                for (&o, i) in out[valid.clone()].iter().zip((first..).step_by(s)) {
+                    line[i] += o;
+                }
+            }
+        }
+    }
+}
+
+/// `dst [m, n] (+)= lhs [m, k] rhs [k, n]` on the calling thread, each operand given by
+/// its row and column strides.
+#[allow(clippy::too_many_arguments)]
+fn product(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    accumulate: bool,
+    lhs: &[f32],
+    (lhs_rs, lhs_cs): (usize, usize),
+    rhs: &[f32],
+    (rhs_rs, rhs_cs): (usize, usize),
+) {
+    let last = |rs: usize, cs: usize, rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs;
+    if m == 0 || n == 0 || k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(0.0);
+        }
+        return;
+    }
+    assert!(dst.len() >= m * n);
+    assert!(lhs.len() > last(lhs_rs, lhs_cs, m, k));
+    assert!(rhs.len() > last(rhs_rs, rhs_cs, k, n));
+    // SAFETY: the asserts above keep every index the product reads or writes inside the
+    // slices; `dst` is borrowed mutably and does not alias the operands.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_cs as isize,
+            rhs_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// The three tensors as contiguous f32 and their geometry, or `None` where the kernels do
+/// not apply (another dtype or shape).
+fn prepared(
+    x: &FlexTensor,
+    weight: &FlexTensor,
+    stride: usize,
+    padding: usize,
+) -> Option<Geometry> {
+    let ok = x.dtype() == DType::F32 && weight.dtype() == DType::F32;
+    ok.then(|| Geometry::new(&x.shape(), &weight.shape(), stride, padding))
+        .flatten()
+}
+
+impl ConvBackend for Flex {
+    fn conv2d_square(
+        x: FlexTensor,
+        weight: FlexTensor,
+        stride: usize,
+        padding: usize,
+    ) -> FlexTensor {
+        let Some(g) = prepared(&x, &weight, stride, padding) else {
+            return Flex::conv2d(x, weight, None, Square { stride, padding }.options());
+        };
+        let (x, weight) = (contiguous(x), contiguous(weight));
+        let (xs, ws) = (f32s(&x), f32s(&weight));
+        let (depth, positions) = (g.depth(), g.positions());
+        let mut y = vec![0f32; g.n * g.frame_out()];
+        g.frames(&mut y, g.frame_out(), |b, y, cols| {
+            g.im2col(&xs[b * g.frame_in()..][..g.frame_in()], cols);
+            let dims = (g.cout, positions, depth);
+            product(dims, y, false, ws, (depth, 1), cols, (positions, 1));
+        });
+        tensor(y, Shape::new([g.n, g.cout, g.oh, g.ow]))
+    }
+
+    fn conv2d_square_grad(
+        x: FlexTensor,
+        weight: FlexTensor,
+        grad: FlexTensor,
+        stride: usize,
+        padding: usize,
+        wrt: Wrt,
+    ) -> FlexTensor {
+        let geometry =
+            prepared(&x, &weight, stride, padding).filter(|_| grad.dtype() == DType::F32);
+        match (geometry, wrt) {
+            (Some(g), Wrt::Input) => input_grad(g, x.shape(), weight, grad),
+            (Some(g), Wrt::Weights) => weight_grad(g, x, weight.shape(), grad),
+            (None, Wrt::Input) => {
+                Flex::conv2d_x_backward(x, weight, grad, Square { stride, padding }.options())
+            }
+            (None, Wrt::Weights) => {
+                Flex::conv2d_weight_backward(x, weight, grad, Square { stride, padding }.options())
+            }
+        }
+    }
+}
+
+/// `dx`: per frame `dcols = Wᵀ dY`, scattered back onto the input (col2im).
+fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -> FlexTensor {
+    let weight = contiguous(weight);
+    let grad = contiguous(grad);
+    let (ws, gs) = (f32s(&weight), f32s(&grad));
+    let (depth, positions) = (g.depth(), g.positions());
+    let mut dx = vec![0f32; g.n * g.frame_in()];
+    g.frames(&mut dx, g.frame_in(), |b, dx, cols| {
+        let dy = &gs[b * g.frame_out()..][..g.frame_out()];
+        // dcols [Cin k k, OH OW] = Wᵀ [Cin k k, Cout] dY [Cout, OH OW]
+        let dims = (depth, positions, g.cout);
+        product(dims, cols, false, ws, (1, depth), dy, (positions, 1));
+        g.col2im(cols, dx);
+    });
+    tensor(dx, shape)
+}
+
+/// `dW`: the sum over frames of `dY colsᵀ`, each thread summing its own frames.
+fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> FlexTensor {
+    let x = contiguous(x);
+    let grad = contiguous(grad);
+    let (xs, gs) = (f32s(&x), f32s(&grad));
+    let (depth, positions) = (g.depth(), g.positions());
+    let size = g.cout * depth;
+    let dw = (0..g.n)
+        .into_par_iter()
+        .fold(
+            || (vec![0f32; size], vec![0f32; depth * positions]),
+            |(mut dw, mut cols), b| {
+                g.im2col(&xs[b * g.frame_in()..][..g.frame_in()], &mut cols);
+                let dy = &gs[b * g.frame_out()..][..g.frame_out()];
+                // dW [Cout, Cin k k] += dY [Cout, OH OW] colsᵀ [OH OW, Cin k k]
+                product(
+                    (g.cout, depth, positions),
+                    &mut dw,
+                    true,
+                    dy,
+                    (positions, 1),
+                    &cols,
+                    (1, positions),
+                );
+                (dw, cols)
+            },
+        )
+        .map(|(dw, _)| dw)
+        .reduce(
+            || vec![0f32; size],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(a, b)| *a += b);
+                a
+            },
+        );
+    tensor(dw, shape)
+}
+
+#[cfg(test)]
+pub(super) mod tests {
+    use super::*;
+    use burn::nn::conv::Conv2dConfig;
+    use burn::tensor::{Device, Distribution};
+
+    /// The largest difference between two tensors, against the first one's scale.
+    pub(in crate::model) fn gap<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
+        let scale = a.clone().abs().max().into_scalar::<f32>().max(1e-3);
+        (a - b).abs().max().into_scalar::<f32>() / scale
+    }
+
+    /// Ours against burn's convolution, forward and both gradients, for the shapes ResNet
+    /// has (7x7 stride 2, 3x3 strides 1 and 2, 1x1 stride 2) on odd sizes.
+    #[test]
+    fn equals_burns_convolution() {
+        let device = Device::flex().autodiff();
+        device.seed(11);
+        for (k, stride, pad, size) in [(7, 2, 3, 13), (3, 1, 1, 9), (3, 2, 1, 10), (1, 2, 0, 7)] {
+            let conv = Conv2dConfig::new([3, 5], [k, k])
+                .with_stride([stride, stride])
+                .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
+                .with_bias(false)
+                .init(&device);
+            assert!(Square::of(&conv).is_some());
+            let input = Tensor::<4>::random([2, 3, size, size + 1], Distribution::Default, &device);
+            let x = input.clone().require_grad();
+            let xr = input.require_grad();
+            let ours = conv2d(&conv, x.clone());
+            let theirs = conv.forward(xr.clone());
+            assert_eq!(ours.dims(), theirs.dims());
+            assert!(
+                gap(theirs.clone(), ours.clone()) < 1e-5,
+                "output, k {k} stride {stride}"
+            );
+            let upstream = Tensor::<4>::random(ours.dims(), Distribution::Default, &device);
+            let g_ours = (ours * upstream.clone()).sum().backward();
+            let g_theirs = (theirs * upstream).sum().backward();
+            let input_grad = |t: &Tensor<4>, g| t.grad(g).expect("a gradient");
+            assert!(
+                gap(input_grad(&xr, &g_theirs), input_grad(&x, &g_ours)) < 1e-5,
+                "input gradient, k {k}"
+            );
+            let w = conv.weight.val();
+            let (wt, wo) = (w.grad(&g_theirs), w.grad(&g_ours));
+            assert!(
+                gap(wt.expect("a gradient"), wo.expect("a gradient")) < 1e-5,
+                "weight gradient, k {k}"
+            );
+        }
+    }
+}
