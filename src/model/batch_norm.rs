@@ -131,15 +131,23 @@ impl BatchNormBackend for burn::backend::Cube {}
 
 /// `bn`'s training forward pass followed by a ReLU when `relu`, updating its running
 /// statistics as burn's `BatchNorm::forward` does. Off the training path (no autodiff, or a
-/// frozen layer) it is `bn.forward` and the ReLU.
+/// frozen layer) it is `bn.forward` and the ReLU; so it is in unoptimised builds (the
+/// tests'), where burn's kernels come optimised from their crates and ours would not (the
+/// unit tests below hold the two equal).
 pub fn batch_norm<const D: usize>(bn: &BatchNorm, x: Tensor<D>, relu: bool) -> Tensor<D> {
-    if !(x.device().is_autodiff() && bn.training.is_enabled()) {
+    let training = x.device().is_autodiff() && bn.training.is_enabled();
+    if !training || cfg!(debug_assertions) {
         let y = bn.forward(x);
         return match relu {
             true => burn::tensor::activation::relu(y),
             false => y,
         };
     }
+    fused(bn, x, relu)
+}
+
+/// The training path of [`batch_norm`], through the fused operation.
+fn fused<const D: usize>(bn: &BatchNorm, x: Tensor<D>, relu: bool) -> Tensor<D> {
     let device = x.device();
     let out = <Dispatch as BatchNormBackend>::batch_norm_relu(
         x.into_dispatch(),
@@ -509,7 +517,7 @@ mod tests {
             let weights = Tensor::<4>::random([3, 4, 5, 7], Distribution::Default, &device);
 
             let x = input.clone().require_grad();
-            let ours = batch_norm(&bn, x.clone(), relu);
+            let ours = fused(&bn, x.clone(), relu);
             let xr = input.require_grad();
             let theirs = reference.forward(xr.clone());
             let theirs = match relu {

@@ -105,11 +105,16 @@ pub enum Wrt {
 impl ConvBackend for burn::backend::Cube {}
 
 /// `conv` applied to `x`: through this operation where it covers the convolution, else
-/// burn's.
+/// burn's. Unoptimised builds (the tests') keep burn's: its kernels come optimised from
+/// their crates, ours would run at opt-level 0 (the unit tests below hold the two equal).
 pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    let Some(square) = Square::of(conv) else {
-        return conv.forward(x);
-    };
+    match Square::of(conv).filter(|_| !cfg!(debug_assertions)) {
+        Some(square) => square_conv(conv, square, x),
+        None => conv.forward(x),
+    }
+}
+
+fn square_conv(conv: &Conv2d, square: Square, x: Tensor<4>) -> Tensor<4> {
     let y = <Dispatch as ConvBackend>::conv2d_square(
         x.into_dispatch(),
         conv.weight.val().into_dispatch(),
@@ -450,16 +455,22 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
     let (xs, gs) = (f32s(&x), f32s(&grad));
     let (depth, positions) = (g.depth(), g.positions());
     let size = g.cout * depth;
-    let dw = (0..g.n)
+    // One gradient per thread over a contiguous run of frames (rayon's own splitting of a
+    // fold would make one per piece, each as large as the weights), summed at the end.
+    let parts = rayon::current_num_threads().clamp(1, g.n.max(1));
+    let per_part = g.n.div_ceil(parts);
+    let partial: Vec<Vec<f32>> = (0..parts)
         .into_par_iter()
-        .fold(
-            || (vec![0f32; size], vec![0f32; depth * positions]),
-            |(mut dw, mut cols), b| {
+        .map(|part| {
+            let mut dw = vec![0f32; size];
+            let mut cols = vec![0f32; depth * positions];
+            for b in (part * per_part..(part + 1) * per_part).take_while(|&b| b < g.n) {
                 g.im2col(&xs[b * g.frame_in()..][..g.frame_in()], &mut cols);
                 let dy = &gs[b * g.frame_out()..][..g.frame_out()];
                 // dW [Cout, Cin k k] += dY [Cout, OH OW] colsᵀ [OH OW, Cin k k]
+                let dims = (g.cout, depth, positions);
                 product(
-                    (g.cout, depth, positions),
+                    dims,
                     &mut dw,
                     true,
                     dy,
@@ -467,17 +478,15 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
                     &cols,
                     (1, positions),
                 );
-                (dw, cols)
-            },
-        )
-        .map(|(dw, _)| dw)
-        .reduce(
-            || vec![0f32; size],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(a, b)| *a += b);
-                a
-            },
-        );
+            }
+            dw
+        })
+        .collect();
+    let mut parts = partial.into_iter();
+    let mut dw = parts.next().unwrap_or_else(|| vec![0f32; size]);
+    for part in parts {
+        dw.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
+    }
     tensor(dw, shape)
 }
 
@@ -505,11 +514,11 @@ pub(super) mod tests {
                 .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
                 .with_bias(false)
                 .init(&device);
-            assert!(Square::of(&conv).is_some());
+            let square = Square::of(&conv).expect("a square convolution");
             let input = Tensor::<4>::random([2, 3, size, size + 1], Distribution::Default, &device);
             let x = input.clone().require_grad();
             let xr = input.require_grad();
-            let ours = conv2d(&conv, x.clone());
+            let ours = square_conv(&conv, square, x.clone());
             let theirs = conv.forward(xr.clone());
             assert_eq!(ours.dims(), theirs.dims());
             assert!(
