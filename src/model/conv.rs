@@ -373,8 +373,8 @@ fn product(
     }
 }
 
-/// The three tensors as contiguous f32 and their geometry, or `None` where the kernels do
-/// not apply (another dtype or shape).
+/// The geometry of convolving `x` by `weight`, or `None` where the kernels do not apply
+/// (another dtype or shape).
 fn prepared(
     x: &FlexTensor,
     weight: &FlexTensor,
