@@ -4,9 +4,11 @@
 //! two equal on every preset), computed the way a frame at a time wants it: every batch norm
 //! folded into the convolution before it (at inference a batch norm is a per-channel scale
 //! and shift), maps kept channels-last so that a convolution is one matrix multiply of
-//! patches (im2col) by weights packed once ([`PackedLinear`]), and the residual and the ReLU
-//! applied to each tile of the product while it is still in cache. burn's convolution repacks the
-//! weights, converts the layout and scatters the product on every call.
+//! patches (im2col) by weights packed once ([`PackedLinear`]), or, for the 3x3 convolutions
+//! of stride one, 16 products of Winograd-transformed blocks ([`Winograd`]); the residual and
+//! the ReLU applied to each tile of the product while it is still in cache. burn's
+//! convolution repacks the weights, converts the layout and scatters the product on every
+//! call.
 
 use burn::nn::conv::Conv2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
@@ -16,6 +18,7 @@ use super::inputs::host;
 use super::net::ImageEncoder;
 use super::packed::PackedLinear;
 use super::resnet::BasicBlock;
+use super::winograd::Winograd;
 
 /// A channels-last feature map of one frame: `data[(y * w + x) * c + channel]`.
 struct Map {
@@ -25,15 +28,23 @@ struct Map {
     data: Vec<f32>,
 }
 
-/// A convolution with its batch norm folded in: patches `[k * k * cin]` (ky, kx, channel
-/// order) times packed weights `[k * k * cin, cout]`, plus the bias.
+/// A convolution with its batch norm folded in.
 struct Conv {
     k: usize,
     stride: usize,
     pad: usize,
     cin: usize,
     cout: usize,
-    weight: PackedLinear,
+    weight: Kernel,
+}
+
+/// How a convolution multiplies.
+enum Kernel {
+    /// Patches `[k * k * cin]` (ky, kx, channel order) times packed weights
+    /// `[k * k * cin, cout]`, plus the bias.
+    Patches(PackedLinear),
+    /// 3x3, stride one, padding one: 2.25x fewer multiplies.
+    Winograd(Winograd),
 }
 
 impl Conv {
@@ -58,26 +69,38 @@ impl Conv {
                 bias[o] = (bias[o] - mean[o]) * s + beta[o];
             }
         }
-        let mut weight = vec![0.0; k * k * cin * cout];
-        for t in 0..k * k {
-            for i in 0..cin {
-                for o in 0..cout {
-                    weight[(t * cin + i) * cout + o] = w[(o * cin + i) * k * k + t] * scale[o];
+        let stride = conv.stride[0];
+        let pad = match conv.padding {
+            PaddingConfig2d::Valid => 0,
+            // ResNet's convolutions pad the same on every side.
+            PaddingConfig2d::Explicit(top, ..) => top,
+            PaddingConfig2d::Same => k / 2,
+        };
+        let weight = if (k, stride, pad) == (3, 1, 1) {
+            let scaled: Vec<f32> = w
+                .chunks_exact(cin * k * k)
+                .zip(&scale)
+                .flat_map(|(filters, s)| filters.iter().map(move |v| v * s))
+                .collect();
+            Kernel::Winograd(Winograd::new(&scaled, cin, cout, &bias))
+        } else {
+            let mut weight = vec![0.0; k * k * cin * cout];
+            for t in 0..k * k {
+                for i in 0..cin {
+                    for o in 0..cout {
+                        weight[(t * cin + i) * cout + o] = w[(o * cin + i) * k * k + t] * scale[o];
+                    }
                 }
             }
-        }
+            Kernel::Patches(PackedLinear::new(&weight, k * k * cin, cout, Some(&bias)))
+        };
         Conv {
             k,
-            stride: conv.stride[0],
-            pad: match conv.padding {
-                PaddingConfig2d::Valid => 0,
-                // ResNet's convolutions pad the same on every side.
-                PaddingConfig2d::Explicit(top, ..) => top,
-                PaddingConfig2d::Same => k / 2,
-            },
+            stride,
+            pad,
             cin,
             cout,
-            weight: PackedLinear::new(&weight, k * k * cin, cout, Some(&bias)),
+            weight,
         }
     }
 
@@ -89,6 +112,18 @@ impl Conv {
     /// a ReLU if asked.
     fn forward(&self, x: &Map, residual: Option<&Map>, relu: bool) -> Map {
         let (oh, ow) = (self.out_size(x.h), self.out_size(x.w));
+        let weight = match &self.weight {
+            Kernel::Patches(weight) => weight,
+            Kernel::Winograd(conv) => {
+                let residual = residual.map(|r| &r.data[..]);
+                return Map {
+                    h: oh,
+                    w: ow,
+                    c: self.cout,
+                    data: conv.forward(&x.data, (x.h, x.w), residual, relu),
+                };
+            }
+        };
         let rows = oh * ow;
         let depth = self.k * self.k * self.cin;
         let mut out = vec![0.0f32; rows * self.cout];
@@ -107,7 +142,7 @@ impl Conv {
                 self.im2col(x, ow, first, patches);
                 &patches[..]
             };
-            self.weight.forward_into(lhs, dst);
+            weight.forward_into(lhs, dst);
             let residual = residual.map(|r| &r.data[first * self.cout..(first + n) * self.cout]);
             for (i, row) in dst.chunks_exact_mut(self.cout).enumerate() {
                 for (o, v) in row.iter_mut().enumerate() {

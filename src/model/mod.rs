@@ -27,6 +27,7 @@ mod sample;
 mod schedule;
 mod synthetic;
 mod train;
+mod winograd;
 
 // Configure, train, distill, sample, replay.
 pub use checkpoint::{load_image_weights, LossPoint, ModelState, Trained};
