@@ -9,7 +9,9 @@
 //! product of its patches (im2col, straight from channels-first data, in the layout the
 //! product wants) in each direction: `y = W cols`, `dW += dY colsᵀ`, `dcols = Wᵀ dY` then
 //! scattered back (col2im); frames are shared out over rayon's threads, each with its own
-//! gradient of the weights, summed at the end.
+//! gradient of the weights, summed at the end. The 3x3 convolutions of stride one (most of
+//! ResNet-18's) run forward and back to the input by Winograd's F(2x2, 3x3) instead
+//! ([`Winograd`], 2.25x fewer multiplies), each frame through a channels-last copy.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -27,6 +29,7 @@ use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::flex_host::{contiguous, f32s, tensor};
+use super::winograd::Winograd;
 
 /// The convolutions this operation covers: square kernels, one stride and one padding for
 /// both axes, no dilation, no groups, no bias (ResNet's).
@@ -105,8 +108,9 @@ pub enum Wrt {
 impl ConvBackend for burn::backend::Cube {}
 
 /// `conv` applied to `x`: through this operation where it covers the convolution, else
-/// burn's. Unoptimised builds (the tests') keep burn's: its kernels come optimised from
-/// their crates, ours would run at opt-level 0 (the unit tests below hold the two equal).
+/// burn's. Debug builds (the tests') keep burn's: its kernels come from their crates at
+/// opt-level 2, ours would run at this crate's 1 with overflow checks (the unit tests below
+/// hold the two equal).
 pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     match Square::of(conv).filter(|_| !cfg!(debug_assertions)) {
         Some(square) => square_conv(conv, square, x),
@@ -224,6 +228,12 @@ impl Geometry {
             oh: (h + 2 * pad - k) / stride + 1,
             ow: (w + 2 * pad - k) / stride + 1,
         })
+    }
+
+    /// A 3x3 convolution of stride and padding one: Winograd's (the output the input's
+    /// size).
+    fn winograd(&self) -> bool {
+        (self.k, self.stride, self.pad) == (3, 1, 1)
     }
 
     /// Rows of the patch matrix: `Cin k k`.
@@ -398,6 +408,10 @@ impl ConvBackend for Flex {
         };
         let (x, weight) = (contiguous(x), contiguous(weight));
         let (xs, ws) = (f32s(&x), f32s(&weight));
+        if g.winograd() {
+            let y = winograd(g, xs, ws, (g.cin, g.cout));
+            return tensor(y, Shape::new([g.n, g.cout, g.oh, g.ow]));
+        }
         let (depth, positions) = (g.depth(), g.positions());
         let mut y = vec![0f32; g.n * g.frame_out()];
         g.frames(&mut y, g.frame_out(), |b, y, cols| {
@@ -436,6 +450,18 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
     let weight = contiguous(weight);
     let grad = contiguous(grad);
     let (ws, gs) = (f32s(&weight), f32s(&grad));
+    if g.winograd() {
+        // dX is dY correlated with the weights flipped in both axes, their channels
+        // swapped (`[cin, cout, 3, 3]`): again a 3x3 convolution, stride and padding one.
+        let mut flipped = vec![0f32; ws.len()];
+        for (r, filter) in ws.chunks_exact(9).enumerate() {
+            let (o, i) = (r / g.cin, r % g.cin);
+            for (t, v) in filter.iter().enumerate() {
+                flipped[(i * g.cout + o) * 9 + 8 - t] = *v;
+            }
+        }
+        return tensor(winograd(g, gs, &flipped, (g.cout, g.cin)), shape);
+    }
     let (depth, positions) = (g.depth(), g.positions());
     let mut dx = vec![0f32; g.n * g.frame_in()];
     g.frames(&mut dx, g.frame_in(), |b, dx, cols| {
@@ -446,6 +472,38 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
         g.col2im(cols, dx);
     });
     tensor(dx, shape)
+}
+
+/// The frames of `xs` (`[n, cin, h, w]`) convolved with `weight` (`[cout, cin, 3, 3]`,
+/// stride and padding one) by Winograd's F(2x2, 3x3), each frame through a channels-last
+/// copy: `[n, cout, h, w]`.
+fn winograd(g: Geometry, xs: &[f32], weight: &[f32], (cin, cout): (usize, usize)) -> Vec<f32> {
+    let conv = Winograd::new(weight, cin, cout, &vec![0.0; cout]);
+    let plane = g.h * g.w;
+    let mut y = vec![0f32; g.n * cout * plane];
+    y.par_chunks_mut(cout * plane)
+        .enumerate()
+        .for_each_init(Vec::new, |last, (b, dst)| {
+            last.resize(plane * cin, 0.0);
+            transpose(&xs[b * cin * plane..][..cin * plane], cin, last);
+            transpose(&conv.forward(last, (g.h, g.w), None, false), plane, dst);
+        });
+    y
+}
+
+/// `dst [cols, rows]` = `src [rows, cols]`ᵀ, in blocks that stay in cache.
+fn transpose(src: &[f32], rows: usize, dst: &mut [f32]) {
+    const BLOCK: usize = 32;
+    let cols = src.len() / rows.max(1);
+    for r0 in (0..rows).step_by(BLOCK) {
+        for c0 in (0..cols).step_by(BLOCK) {
+            for r in r0..(r0 + BLOCK).min(rows) {
+                for c in c0..(c0 + BLOCK).min(cols) {
+                    dst[c * rows + r] = src[r * cols + c];
+                }
+            }
+        }
+    }
 }
 
 /// `dW`: the sum over frames of `dY colsᵀ`, each thread summing its own frames.

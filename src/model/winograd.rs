@@ -41,8 +41,9 @@ impl Winograd {
     /// From weights `[cout, cin, 3, 3]` and a bias `[cout]`.
     pub(super) fn new(weight: &[f32], cin: usize, cout: usize, bias: &[f32]) -> Winograd {
         let mut u = vec![0f32; 16 * cin * cout];
-        for o in 0..cout {
-            for i in 0..cin {
+        // Input channel outermost: the 16 writes of consecutive filters land side by side.
+        for i in 0..cin {
+            for o in 0..cout {
                 let g = &weight[(o * cin + i) * 9..][..9];
                 // G g, then (G g) Gᵀ: G's rows are (1, 0, 0), (1, 1, 1)/2, (1, -1, 1)/2, (0, 0, 1).
                 let gg: [[f32; 3]; 4] =
