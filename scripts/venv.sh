@@ -12,6 +12,7 @@ if ! cmp -s "$want" "$venv/requirements.txt" 2>/dev/null || [ ! -x "$venv/bin/py
   # Built aside and renamed into place, so an interrupted install is never taken.
   partial="$venv.partial-$$"
   rm -rf "$partial"
+  mkdir -p "$(dirname "$venv")"
   python3 -m venv "$partial"
   # No wheel cache and pip's scratch beside the venv: torch needs the disk once, not three times.
   mkdir -p "$partial.scratch"
