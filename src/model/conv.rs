@@ -10,8 +10,9 @@
 //! product wants) in each direction: `y = W cols`, `dW += dY colsᵀ`, `dcols = Wᵀ dY` then
 //! scattered back (col2im); frames are shared out over rayon's threads, each with its own
 //! gradient of the weights, summed at the end. The 3x3 convolutions of stride one (most of
-//! ResNet-18's) run forward and back to the input by Winograd's F(2x2, 3x3) instead
-//! ([`Winograd`], 2.25x fewer multiplies), each frame through a channels-last copy.
+//! ResNet-18's) run forward and back to the input by Winograd's F(4x4, 3x3) or F(2x2,
+//! 3x3) instead ([`Winograd`], 4x or 2.25x fewer multiplies), each frame through a
+//! channels-last copy.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -475,10 +476,10 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
 }
 
 /// The frames of `xs` (`[n, cin, h, w]`) convolved with `weight` (`[cout, cin, 3, 3]`,
-/// stride and padding one) by Winograd's F(2x2, 3x3), each frame through a channels-last
-/// copy: `[n, cout, h, w]`.
+/// stride and padding one) by Winograd's minimal filtering, each frame through a
+/// channels-last copy: `[n, cout, h, w]`.
 fn winograd(g: Geometry, xs: &[f32], weight: &[f32], (cin, cout): (usize, usize)) -> Vec<f32> {
-    let conv = Winograd::new(weight, cin, cout, &vec![0.0; cout]);
+    let conv = Winograd::new(weight, cin, cout, None);
     let plane = g.h * g.w;
     let mut y = vec![0f32; g.n * cout * plane];
     y.par_chunks_mut(cout * plane)

@@ -5,7 +5,7 @@
 //! folded into the convolution before it (at inference a batch norm is a per-channel scale
 //! and shift), maps kept channels-last so that a convolution is one matrix multiply of
 //! patches (im2col) by weights packed once ([`PackedLinear`]), or, for the 3x3 convolutions
-//! of stride one, 16 products of Winograd-transformed blocks ([`Winograd`]); the residual and
+//! of stride one, products of Winograd-transformed blocks ([`Winograd`]); the residual and
 //! the ReLU applied to each tile of the product while it is still in cache. burn's
 //! convolution repacks the weights, converts the layout and scatters the product on every
 //! call.
@@ -18,7 +18,7 @@ use super::inputs::host;
 use super::net::ImageEncoder;
 use super::packed::PackedLinear;
 use super::resnet::BasicBlock;
-use super::winograd::Winograd;
+use super::winograd::{epilogue, Winograd};
 
 /// A channels-last feature map of one frame: `data[(y * w + x) * c + channel]`.
 struct Map {
@@ -82,7 +82,7 @@ impl Conv {
                 .zip(&scale)
                 .flat_map(|(filters, s)| filters.iter().map(move |v| v * s))
                 .collect();
-            Kernel::Winograd(Winograd::new(&scaled, cin, cout, &bias))
+            Kernel::Winograd(Winograd::new(&scaled, cin, cout, Some(&bias)))
         } else {
             let mut weight = vec![0.0; k * k * cin * cout];
             for t in 0..k * k {
@@ -144,15 +144,7 @@ impl Conv {
             };
             weight.forward_into(lhs, dst);
             let residual = residual.map(|r| &r.data[first * self.cout..(first + n) * self.cout]);
-            for (i, row) in dst.chunks_exact_mut(self.cout).enumerate() {
-                for (o, v) in row.iter_mut().enumerate() {
-                    let mut y = *v;
-                    if let Some(r) = residual {
-                        y += r[i * self.cout + o];
-                    }
-                    *v = if relu { y.max(0.0) } else { y };
-                }
-            }
+            epilogue(dst, None, residual, relu);
         };
         if split {
             out.par_chunks_mut(tile * self.cout)

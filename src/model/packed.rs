@@ -84,9 +84,22 @@ impl PackedLinear {
         y
     }
 
-    /// `forward` into `y` (`[m, n]`, overwritten).
+    /// `forward` into `y` (`[m, n]`, overwritten), the columns shared out over the cores
+    /// when the product is large enough to gain from it.
     pub fn forward_into(&self, x: &[f32], y: &mut [f32]) {
         let m = x.len() / self.k;
+        // Below about a million multiply-adds the hand-off costs more than a core gains.
+        self.product((x, self.k), m, y, m * self.k * self.n >= (1 << 20));
+    }
+
+    /// `forward_into` on this thread alone, for callers that share out whole products, with
+    /// `x`'s rows `ldx` apart (`y`'s rows, as many as it holds, are packed).
+    pub fn forward_serial(&self, x: &[f32], ldx: usize, y: &mut [f32]) {
+        self.product((x, ldx), y.len() / self.n, y, false);
+    }
+
+    /// `m` rows of `x` (`ldx` apart) into `y`.
+    fn product(&self, (x, ldx): (&[f32], usize), m: usize, y: &mut [f32], parallel: bool) {
         let width = self.isa.width();
         let panel_len = self.k * width;
         let all = floats(&self.panels);
@@ -100,36 +113,49 @@ impl PackedLinear {
         // block of rows passes over them.
         let slices = self.k.div_ceil(DEPTH).max(1);
         let depth = self.k.div_ceil(slices);
+        let call = |b: usize, first: usize, slice| Call {
+            a: &x[start(b) * ldx + first..],
+            lda: ldx,
+            rows: start(b + 1) - start(b),
+            panel: slice,
+            accumulate: first > 0,
+        };
         let run = |p: usize, out: &mut [f32]| {
             let panel = &all[p * panel_len..][..panel_len];
             let cols = (self.n - p * width).min(width);
-            let mut tiles = vec![0.0f32; blocks * ROWS * width];
-            for first in (0..self.k).step_by(depth) {
-                let lines = depth.min(self.k - first);
-                let slice = &panel[first * width..(first + lines) * width];
-                for (b, tile) in tiles.chunks_exact_mut(ROWS * width).enumerate() {
-                    let call = Call {
-                        a: &x[start(b) * self.k + first..],
-                        lda: self.k,
-                        rows: start(b + 1) - start(b),
-                        panel: slice,
-                        accumulate: first > 0,
-                    };
-                    self.isa.kernel(&call, tile);
-                }
-            }
             let bias = &self.bias[p * width..][..cols];
-            for (b, tile) in tiles.chunks_exact(ROWS * width).enumerate() {
+            let store = |b: usize, tile: &[f32], out: &mut [f32]| {
                 for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(width)) {
                     let dst = &mut out[i * self.n + p * width..][..cols];
                     for ((d, t), b) in dst.iter_mut().zip(line).zip(bias) {
                         *d = t + b;
                     }
                 }
+            };
+            if slices == 1 {
+                // One pass over the depth: each block's tile is stored as soon as it is
+                // done, from the stack (small products, the Winograd ones of 14 rows,
+                // spent a fifth of their time allocating a heap tile per panel).
+                let mut tile = [0f32; ROWS * WIDE];
+                for b in 0..blocks {
+                    self.isa.kernel(&call(b, 0, panel), &mut tile);
+                    store(b, &tile, out);
+                }
+                return;
+            }
+            let mut tiles = vec![0.0f32; blocks * ROWS * width];
+            for first in (0..self.k).step_by(depth) {
+                let lines = depth.min(self.k - first);
+                let slice = &panel[first * width..(first + lines) * width];
+                for (b, tile) in tiles.chunks_exact_mut(ROWS * width).enumerate() {
+                    self.isa.kernel(&call(b, first, slice), tile);
+                }
+            }
+            for (b, tile) in tiles.chunks_exact(ROWS * width).enumerate() {
+                store(b, tile, out);
             }
         };
-        // Below about a million multiply-adds the hand-off costs more than a core gains.
-        if m * self.k * self.n < (1 << 20) || count < 2 {
+        if !parallel || count < 2 {
             (0..count).for_each(|p| run(p, y));
         } else {
             let (len, out) = (y.len(), SharedOut(y.as_mut_ptr()));

@@ -1,60 +1,159 @@
-//! 3x3 convolutions of stride one by Winograd's minimal filtering F(2x2, 3x3) (Lavin and
-//! Gray, "Fast Algorithms for Convolutional Neural Networks", 2016), for the inference
-//! frame: ResNet-18 spends five sixths of a frame's arithmetic in such convolutions, and
-//! already ran them near the cores' peak, so only fewer multiplies could make the frame
-//! faster.
+//! 3x3 convolutions of stride one by Winograd's minimal filtering F(2x2, 3x3) and
+//! F(4x4, 3x3) (Lavin and Gray, "Fast Algorithms for Convolutional Neural Networks", 2016),
+//! for ResNet-18 in the inference engine and in training: five sixths of a frame's
+//! arithmetic is in such convolutions, and they already ran near the cores' peak, so only
+//! fewer multiplies could make them faster.
 //!
-//! Each 2x2 block of outputs comes from the 4x4 block of input around it as
-//! `Y = Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A`: 16 multiplies instead of 36, 2.25x fewer. Over channels
-//! the elementwise product becomes 16 matrix products, one per position ξ of the 4x4 block,
-//! `M_ξ [tiles, cout] = V_ξ [tiles, cin] U_ξ [cin, cout]`, with `U = G g Gᵀ` packed once.
-//! The transforms only add, subtract and halve, so the result differs from the direct
-//! product by rounding alone.
+//! Each `m x m` block of outputs comes from the `(m + 2)²` block of input around it as
+//! `Y = Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A`: for m = 2, 16 multiplies instead of 36 (2.25x fewer);
+//! for m = 4, 36 instead of 144 (4x). Over channels the elementwise product becomes one
+//! matrix product per position ξ of the block, `M_ξ [tiles, cout] = V_ξ [tiles, cin] U_ξ
+//! [cin, cout]`, with `U = G g Gᵀ` packed once. m = 2's transforms only add, subtract and
+//! halve; m = 4's multiply by small integers and sixths, which leaves the result within
+//! ~1e-6 of the direct product's scale.
 
 use rayon::prelude::*;
 
 use super::packed::PackedLinear;
 
+/// The output block's side: F(2x2, 3x3) or F(4x4, 3x3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Tile {
+    Two,
+    Four,
+}
+
+const BT2: [[f32; 4]; 4] = [
+    [1., 0., -1., 0.],
+    [0., 1., 1., 0.],
+    [0., -1., 1., 0.],
+    [0., 1., 0., -1.],
+];
+const G2: [[f32; 3]; 4] = [
+    [1., 0., 0.],
+    [0.5, 0.5, 0.5],
+    [0.5, -0.5, 0.5],
+    [0., 0., 1.],
+];
+const AT2: [[f32; 4]; 2] = [[1., 1., 1., 0.], [0., 1., -1., -1.]];
+
+const BT4: [[f32; 6]; 6] = [
+    [4., 0., -5., 0., 1., 0.],
+    [0., -4., -4., 1., 1., 0.],
+    [0., 4., -4., -1., 1., 0.],
+    [0., -2., -1., 2., 1., 0.],
+    [0., 2., -1., -2., 1., 0.],
+    [0., 4., 0., -5., 0., 1.],
+];
+const SIXTH: f32 = 1. / 6.;
+const G4: [[f32; 3]; 6] = [
+    [0.25, 0., 0.],
+    [-SIXTH, -SIXTH, -SIXTH],
+    [-SIXTH, SIXTH, -SIXTH],
+    [SIXTH / 4., SIXTH / 2., SIXTH],
+    [SIXTH / 4., -SIXTH / 2., SIXTH],
+    [0., 0., 1.],
+];
+const AT4: [[f32; 6]; 4] = [
+    [1., 1., 1., 1., 1., 0.],
+    [0., 1., -1., 2., -2., 0.],
+    [0., 1., 1., 4., 4., 0.],
+    [0., 1., -1., 8., -8., 1.],
+];
+
+impl Tile {
+    /// F(4x4, 3x3) where its 36 transformed filters stay small (up to 128 channels in and
+    /// out: ResNet-18's first two stages); past that a map has few blocks, and weights of
+    /// four times the filter's bytes cost more than the multiplies saved.
+    fn for_channels(cin: usize, cout: usize) -> Tile {
+        if cin * cout <= 128 * 128 {
+            Tile::Four
+        } else {
+            Tile::Two
+        }
+    }
+
+    /// The output block's side `m`.
+    fn out(self) -> usize {
+        match self {
+            Tile::Two => 2,
+            Tile::Four => 4,
+        }
+    }
+
+    /// The input block's side, `m + 2`.
+    fn block(self) -> usize {
+        self.out() + 2
+    }
+
+    /// `G`'s entry `(row, k)`.
+    fn g(self, row: usize, k: usize) -> f32 {
+        match self {
+            Tile::Two => G2[row][k],
+            Tile::Four => G4[row][k],
+        }
+    }
+}
+
 /// A 3x3 convolution, stride one, padding one, on channels-last maps.
 pub(super) struct Winograd {
     cin: usize,
     cout: usize,
-    /// `U_ξ` for the 16 positions of the transformed block, row-major `ξ = 4 row + column`.
+    tile: Tile,
+    /// `U_ξ` for the positions of the transformed block, `ξ = block row + column`.
     weights: Vec<PackedLinear>,
-    bias: Vec<f32>,
+    bias: Option<Vec<f32>>,
 }
 
-/// What one task reuses from tile to tile.
+/// What one task reuses from call to call.
 #[derive(Default)]
 struct Scratch {
-    /// `V_ξ` of the task's tiles: `[16][tiles][cin]`.
+    /// `V` of the task's tiles, tile by tile: `[tiles][ξ][cin]`, so that a tile's
+    /// transform writes one run (and tasks own whole tiles); the products read `V_ξ` with
+    /// rows `block² cin` apart.
     v: Vec<f32>,
-    /// `M_ξ`: `[16][tiles][cout]`.
+    /// `M_ξ` one after the other: `[ξ][tiles][cout]`.
     m: Vec<f32>,
-    /// One tile's block between the two axes of a transform.
-    half: Vec<f32>,
-    /// One tile's block after both.
-    full: Vec<f32>,
+    /// A pixel of the padding: `cin` zeros.
+    zeros: Vec<f32>,
+}
+
+/// A map's input and the residual to add to its output.
+struct Map<'a> {
+    x: &'a [f32],
+    h: usize,
+    w: usize,
+    residual: Option<&'a [f32]>,
 }
 
 impl Winograd {
-    /// From weights `[cout, cin, 3, 3]` and a bias `[cout]`.
-    pub(super) fn new(weight: &[f32], cin: usize, cout: usize, bias: &[f32]) -> Winograd {
-        let mut u = vec![0f32; 16 * cin * cout];
-        // Input channel outermost: the 16 writes of consecutive filters land side by side.
+    /// From weights `[cout, cin, 3, 3]` and an optional bias `[cout]`, in the tile that
+    /// suits the channels.
+    pub(super) fn new(weight: &[f32], cin: usize, cout: usize, bias: Option<&[f32]>) -> Winograd {
+        Winograd::with_tile(Tile::for_channels(cin, cout), weight, cin, cout, bias)
+    }
+
+    fn with_tile(
+        tile: Tile,
+        weight: &[f32],
+        cin: usize,
+        cout: usize,
+        bias: Option<&[f32]>,
+    ) -> Winograd {
+        let n = tile.block();
+        let mut u = vec![0f32; n * n * cin * cout];
+        // Input channel outermost: the writes of consecutive filters land side by side.
         for i in 0..cin {
             for o in 0..cout {
                 let g = &weight[(o * cin + i) * 9..][..9];
-                // G g, then (G g) Gᵀ: G's rows are (1, 0, 0), (1, 1, 1)/2, (1, -1, 1)/2, (0, 0, 1).
-                let gg: [[f32; 3]; 4] =
-                    filter_axis([0, 1, 2].map(|ky| [g[3 * ky], g[3 * ky + 1], g[3 * ky + 2]]));
-                for (r, row) in gg.iter().enumerate() {
-                    for (c, v) in filter_axis([[row[0]], [row[1]], [row[2]]])
-                        .iter()
-                        .enumerate()
-                    {
-                        u[((r * 4 + c) * cin + i) * cout + o] = v[0];
+                for (xi, (r, c)) in (0..n).flat_map(|r| (0..n).map(move |c| (r, c))).enumerate() {
+                    // (G g Gᵀ)[r][c], summed in f64: done once, as exactly as it can be.
+                    let mut sum = 0f64;
+                    for (ky, kx) in (0..3).flat_map(|ky| (0..3).map(move |kx| (ky, kx))) {
+                        let (a, b) = (tile.g(r, ky), tile.g(c, kx));
+                        sum += f64::from(a) * f64::from(g[3 * ky + kx]) * f64::from(b);
                     }
+                    u[(xi * cin + i) * cout + o] = sum as f32;
                 }
             }
         }
@@ -65,8 +164,9 @@ impl Winograd {
         Winograd {
             cin,
             cout,
+            tile,
             weights,
-            bias: bias.to_vec(),
+            bias: bias.map(<[f32]>::to_vec),
         }
     }
 
@@ -80,148 +180,268 @@ impl Winograd {
         relu: bool,
     ) -> Vec<f32> {
         let mut out = vec![0f32; h * w * self.cout];
-        let tiles_across = w.div_ceil(2);
-        // Tile rows per task: a task's transformed blocks (16 (cin + cout) floats a tile)
-        // stay in L2, about 384 KiB. A map of fewer than eight tasks (ResNet's last two
-        // stages, 7 and 4 tile rows) is one task whose products the multiply itself splits
-        // over the cores, so that each `U_ξ` is read once.
-        let per_task = (6144 / (self.cin + self.cout) / tiles_across).max(1);
-        let lines = 2 * per_task * w * self.cout;
-        let run = |task: usize, dst: &mut [f32], scratch: &mut Scratch| {
-            self.rows(x, (h, w), 2 * per_task * task, dst, residual, relu, scratch)
-        };
-        if h.div_ceil(2).div_ceil(per_task) >= 8 {
+        let (side, block) = (self.tile.out(), self.tile.block());
+        let across = w.div_ceil(side);
+        // Tile rows per task: a task's transformed blocks (block² (cin + cout) floats a
+        // tile) stay in L2, about 384 KiB. A map of fewer than eight tasks (ResNet's last
+        // stages) is one task whose steps are each shared out over the cores, so that each
+        // `U_ξ` is read once.
+        let per_task = (98_304 / (block * block * (self.cin + self.cout)) / across).max(1);
+        let lines = side * per_task * w * self.cout;
+        let map = Map { x, h, w, residual };
+        if h.div_ceil(side).div_ceil(per_task) >= 8 {
             out.par_chunks_mut(lines)
                 .enumerate()
-                .for_each_init(Scratch::default, |s, (t, dst)| run(t, dst, s));
+                .for_each_init(Scratch::default, |s, (t, dst)| {
+                    self.rows(&map, side * per_task * t, dst, relu, s, false)
+                });
         } else {
-            run(0, &mut out, &mut Scratch::default());
+            self.rows(&map, 0, &mut out, relu, &mut Scratch::default(), true);
         }
         out
     }
 
-    /// The output rows from `top` on that `dst` holds (whole rows, an even `top`).
-    #[allow(clippy::too_many_arguments)]
+    /// The output rows from `top` on that `dst` holds (whole rows, `top` a multiple of the
+    /// tile's side), each step shared out over the cores if `parallel`.
     fn rows(
         &self,
-        x: &[f32],
-        (h, w): (usize, usize),
+        map: &Map,
         top: usize,
         dst: &mut [f32],
-        residual: Option<&[f32]>,
         relu: bool,
         s: &mut Scratch,
+        parallel: bool,
     ) {
-        let (cin, cout) = (self.cin, self.cout);
-        let out_rows = dst.len() / (w * cout);
-        let across = w.div_ceil(2);
-        let tiles = out_rows.div_ceil(2) * across;
-        s.v.resize(16 * tiles * cin, 0.0);
-        s.m.resize(16 * tiles * cout, 0.0);
-        s.half.resize(16 * cin.max(cout), 0.0);
-        s.full.resize(16 * cin.max(cout), 0.0);
-        let zeros = vec![0f32; cin];
+        let (cin, cout, w) = (self.cin, self.cout, map.w);
+        let (side, block) = (self.tile.out(), self.tile.block());
+        let positions = block * block;
+        let across = w.div_ceil(side);
+        let tiles = (dst.len() / (w * cout)).div_ceil(side) * across;
+        s.v.resize(positions * tiles * cin, 0.0);
+        s.m.resize(positions * tiles * cout, 0.0);
+        s.zeros.resize(cin, 0.0);
 
-        // V = Bᵀ d B for every tile: along the block's columns, then its rows.
-        let mut planes: Vec<&mut [f32]> = s.v.chunks_exact_mut(tiles * cin).collect();
-        for t in 0..tiles {
-            let (y0, x0) = (top + 2 * (t / across), 2 * (t % across));
-            let pixel = |a: usize, b: usize| {
-                let (y, xx) = ((y0 + a).wrapping_sub(1), (x0 + b).wrapping_sub(1));
-                if y < h && xx < w {
-                    &x[(y * w + xx) * cin..][..cin]
-                } else {
-                    &zeros[..]
-                }
-            };
-            let half = &mut s.half[..16 * cin];
-            for (b, out) in half.chunks_exact_mut(4 * cin).enumerate() {
-                input_axis([0, 1, 2, 3].map(|a| pixel(a, b)), out);
-            }
-            let full = &mut s.full[..16 * cin];
-            for (a, out) in full.chunks_exact_mut(4 * cin).enumerate() {
-                input_axis([0, 1, 2, 3].map(|b| &half[(b * 4 + a) * cin..][..cin]), out);
-            }
-            for (plane, v) in planes.iter_mut().zip(full.chunks_exact(cin)) {
-                plane[t * cin..][..cin].copy_from_slice(v);
-            }
+        // V = Bᵀ d B for every tile.
+        let zeros = &s.zeros[..];
+        let input = |half: &mut Vec<f32>, (t, v): (usize, &mut [f32])| {
+            let origin = (top + side * (t / across), side * (t % across));
+            self.input_tile(map, origin, zeros, half, v)
+        };
+        if parallel {
+            s.v.par_chunks_exact_mut(positions * cin)
+                .enumerate()
+                .for_each_init(Vec::new, input);
+        } else {
+            let mut half = Vec::new();
+            s.v.chunks_exact_mut(positions * cin)
+                .enumerate()
+                .for_each(|tile| input(&mut half, tile));
         }
 
-        for (xi, weight) in self.weights.iter().enumerate() {
-            let v = &s.v[xi * tiles * cin..][..tiles * cin];
-            weight.forward_into(v, &mut s.m[xi * tiles * cout..][..tiles * cout]);
+        // M_ξ = V_ξ U_ξ: a whole map's products go to the cores whole, each reading its
+        // `U_ξ` once (shared out column by column instead, ResNet's 14 x 14 maps spent on
+        // the hand-offs most of what the second core gained).
+        let v = &s.v[..];
+        let product = |(xi, (m, weight)): (usize, (&mut [f32], &PackedLinear))| {
+            weight.forward_serial(&v[xi * cin..], positions * cin, m)
+        };
+        if parallel {
+            s.m.par_chunks_exact_mut(tiles * cout)
+                .zip(&self.weights)
+                .enumerate()
+                .for_each(product);
+        } else {
+            s.m.chunks_exact_mut(tiles * cout)
+                .zip(&self.weights)
+                .enumerate()
+                .for_each(product);
         }
 
-        // Y = Aᵀ M A, then the bias, the residual and the ReLU, into the rows of `dst`.
-        for t in 0..tiles {
-            let (ty, x0) = (2 * (t / across), 2 * (t % across));
-            let m = |xi: usize| &s.m[(xi * tiles + t) * cout..][..cout];
-            let half = &mut s.half[..8 * cout];
-            for (b, out) in half.chunks_exact_mut(2 * cout).enumerate() {
-                output_axis([0, 1, 2, 3].map(|a| m(a * 4 + b)), out);
+        // Y = Aᵀ M A, then the bias, the residual and the ReLU, a tile row at a time.
+        let m = &s.m[..];
+        let output = |half: &mut Vec<f32>, (r, lines): (usize, &mut [f32])| {
+            self.output_row(map, (top, r), (m, tiles), relu, half, lines)
+        };
+        if parallel {
+            dst.par_chunks_mut(side * w * cout)
+                .enumerate()
+                .for_each_init(Vec::new, output);
+        } else {
+            let mut half = Vec::new();
+            dst.chunks_mut(side * w * cout)
+                .enumerate()
+                .for_each(|row| output(&mut half, row));
+        }
+    }
+
+    /// One tile's `V` (`[ξ][cin]`) from the block of `map` whose top left is one pixel up
+    /// and left of `(y0, x0)`: along the block's columns, then its rows.
+    fn input_tile(
+        &self,
+        map: &Map,
+        (y0, x0): (usize, usize),
+        zeros: &[f32],
+        half: &mut Vec<f32>,
+        v: &mut [f32],
+    ) {
+        let cin = self.cin;
+        let pixel = |a: usize, b: usize| {
+            let (y, x) = ((y0 + a).wrapping_sub(1), (x0 + b).wrapping_sub(1));
+            if y < map.h && x < map.w {
+                &map.x[(y * map.w + x) * cin..][..cin]
+            } else {
+                zeros
             }
-            let full = &mut s.full[..4 * cout];
-            for (i, out) in full.chunks_exact_mut(2 * cout).enumerate() {
-                output_axis(
-                    [0, 1, 2, 3].map(|b| &half[(b * 2 + i) * cout..][..cout]),
-                    out,
-                );
+        };
+        half.resize(v.len(), 0.0);
+        match self.tile {
+            Tile::Two => input_axes(&BT2, pixel, half, v),
+            Tile::Four => input_axes(&BT4, pixel, half, v),
+        }
+    }
+
+    /// The output rows that `lines` holds (the tile's side of them, or the rest of the map)
+    /// of the task's tile row `r`, from its `M` (of `tiles` tiles); the task's first output
+    /// row is `top`.
+    fn output_row(
+        &self,
+        map: &Map,
+        (top, r): (usize, usize),
+        (m, tiles): (&[f32], usize),
+        relu: bool,
+        scratch: &mut Vec<f32>,
+        lines: &mut [f32],
+    ) {
+        let (cout, w) = (self.cout, map.w);
+        let (side, block) = (self.tile.out(), self.tile.block());
+        let across = w.div_ceil(side);
+        scratch.resize((block + side) * side * cout, 0.0);
+        let (half, full) = scratch.split_at_mut(block * side * cout);
+        for k in 0..across {
+            let m = |xi: usize| &m[(xi * tiles + r * across + k) * cout..][..cout];
+            match self.tile {
+                Tile::Two => output_axes(&AT2, m, half, full),
+                Tile::Four => output_axes(&AT4, m, half, full),
             }
-            for (k, y) in full.chunks_exact(cout).enumerate() {
-                let (row, col) = (ty + k / 2, x0 + k % 2);
-                if row >= out_rows || col >= w {
+            for (q, y) in full.chunks_exact(cout).enumerate() {
+                let (i, col) = (q / side, side * k + q % side);
+                let at = (i * w + col) * cout;
+                if col >= w || at >= lines.len() {
                     continue;
                 }
-                let at = (row * w + col) * cout;
-                let res = residual.map(|r| &r[top * w * cout + at..][..cout]);
-                let dst = &mut dst[at..][..cout];
-                for (o, (d, (v, b))) in dst.iter_mut().zip(y.iter().zip(&self.bias)).enumerate() {
-                    let z = v + b + res.map_or(0.0, |r| r[o]);
-                    *d = if relu { z.max(0.0) } else { z };
-                }
+                let row = top + side * r + i;
+                let res = map
+                    .residual
+                    .map(|res| &res[(row * w + col) * cout..][..cout]);
+                let dst = &mut lines[at..][..cout];
+                dst.copy_from_slice(y);
+                epilogue(dst, self.bias.as_deref(), res, relu);
             }
         }
     }
 }
 
-/// `G` along one axis of the 3x3 filter: four outputs from three inputs, each an array of
-/// `N` values transformed alike.
-fn filter_axis<const N: usize>(g: [[f32; N]; 3]) -> [[f32; N]; 4] {
-    let [a, b, c] = g;
-    let mut out = [[0f32; N]; 4];
-    for n in 0..N {
-        out[0][n] = a[n];
-        out[1][n] = (a[n] + b[n] + c[n]) / 2.0;
-        out[2][n] = (a[n] - b[n] + c[n]) / 2.0;
-        out[3][n] = c[n];
+/// What follows every convolution's product: rows of outputs plus the bias (one per
+/// channel), plus the residual (of `y`'s shape), then the ReLU if asked.
+pub(super) fn epilogue(y: &mut [f32], bias: Option<&[f32]>, residual: Option<&[f32]>, relu: bool) {
+    if let Some(bias) = bias {
+        for row in y.chunks_exact_mut(bias.len()) {
+            row.iter_mut().zip(bias).for_each(|(v, b)| *v += b);
+        }
     }
-    out
-}
-
-/// `Bᵀ` along one axis of a 4x4 block, channel by channel: `(d0 - d2, d1 + d2, d2 - d1,
-/// d1 - d3)` into the four quarters of `out`.
-fn input_axis(d: [&[f32]; 4], out: &mut [f32]) {
-    let n = out.len() / 4;
-    let (o0, rest) = out.split_at_mut(n);
-    let (o1, rest) = rest.split_at_mut(n);
-    let (o2, o3) = rest.split_at_mut(n);
-    let [d0, d1, d2, d3] = d.map(|s| &s[..n]);
-    for c in 0..n {
-        o0[c] = d0[c] - d2[c];
-        o1[c] = d1[c] + d2[c];
-        o2[c] = d2[c] - d1[c];
-        o3[c] = d1[c] - d3[c];
+    if let Some(residual) = residual {
+        y.iter_mut().zip(residual).for_each(|(v, r)| *v += r);
+    }
+    if relu {
+        y.iter_mut().for_each(|v| *v = v.max(0.0));
     }
 }
 
-/// `Aᵀ` along one axis: `(m0 + m1 + m2, m1 - m2 - m3)` into the two halves of `out`.
-fn output_axis(m: [&[f32]; 4], out: &mut [f32]) {
-    let n = out.len() / 2;
-    let (o0, o1) = out.split_at_mut(n);
-    let [m0, m1, m2, m3] = m.map(|s| &s[..n]);
-    for c in 0..n {
-        o0[c] = m0[c] + m1[c] + m2[c];
-        o1[c] = m1[c] - m2[c] - m3[c];
+/// `V = Bᵀ d B` of one tile into `v` (`[a][b][c]`, `N²` runs of channels), `pixel(a, b)`
+/// the block's channels at row `a`, column `b`; `half` holds the block between the axes.
+#[inline(always)]
+fn input_axes<'a, const N: usize>(
+    bt: &[[f32; N]; N],
+    pixel: impl Fn(usize, usize) -> &'a [f32],
+    half: &mut [f32],
+    v: &mut [f32],
+) {
+    let c = v.len() / (N * N);
+    // Along the columns: half[b][a'] = sum_a Bᵀ[a'][a] d[a][b].
+    for (b, out) in half.chunks_exact_mut(N * c).enumerate() {
+        combine(bt, std::array::from_fn(|a| pixel(a, b)), out);
+    }
+    // Along the rows: v[a'][b'] = sum_b Bᵀ[b'][b] half[b][a'].
+    for (a, out) in v.chunks_exact_mut(N * c).enumerate() {
+        combine(
+            bt,
+            std::array::from_fn(|b| &half[(b * N + a) * c..][..c]),
+            out,
+        );
+    }
+}
+
+/// `Y = Aᵀ M A` of one tile into `full` (`[i][j][c]`, row-major `R x R` runs), `m(ξ)` the
+/// tile's `M_ξ`; `half` holds the block between the axes.
+#[inline(always)]
+fn output_axes<'a, const N: usize, const R: usize>(
+    at: &[[f32; N]; R],
+    m: impl Fn(usize) -> &'a [f32],
+    half: &mut [f32],
+    full: &mut [f32],
+) {
+    let c = full.len() / (R * R);
+    // half[b][i] = sum_a Aᵀ[i][a] M[a][b].
+    for (b, out) in half.chunks_exact_mut(R * c).enumerate() {
+        combine(at, std::array::from_fn(|a| m(a * N + b)), out);
+    }
+    // full[i][j] = sum_b Aᵀ[j][b] half[b][i].
+    for (i, out) in full.chunks_exact_mut(R * c).enumerate() {
+        combine(
+            at,
+            std::array::from_fn(|b| &half[(b * R + i) * c..][..c]),
+            out,
+        );
+    }
+}
+
+/// `out[r] = sum_j coeffs[r][j] d[j]`, channel by channel, into the `R` runs of `out`, the
+/// zero terms skipped and the others summed in one vectorised pass (a pass per term was
+/// a third slower; a pass over all the terms, zeros tested inside, did not vectorise).
+fn combine<const N: usize, const R: usize>(
+    coeffs: &[[f32; N]; R],
+    d: [&[f32]; N],
+    out: &mut [f32],
+) {
+    let c = out.len() / R;
+    for (row, o) in coeffs.iter().zip(out.chunks_exact_mut(c)) {
+        let mut terms = [(0f32, &[][..]); N];
+        let mut n = 0;
+        for (&k, d) in row.iter().zip(&d) {
+            if k != 0.0 {
+                terms[n] = (k, &d[..c]);
+                n += 1;
+            }
+        }
+        match terms[..n] {
+            [(a, x)] => (0..c).for_each(|i| o[i] = a * x[i]),
+            [(a, x), (b, y)] => (0..c).for_each(|i| o[i] = a * x[i] + b * y[i]),
+            [(a, x), (b, y), (e, z)] => {
+                (0..c).for_each(|i| o[i] = a * x[i] + b * y[i] + e * z[i]);
+            }
+            [(a, x), (b, y), (e, z), (f, u)] => {
+                (0..c).for_each(|i| o[i] = a * x[i] + b * y[i] + e * z[i] + f * u[i]);
+            }
+            [(a, x), (b, y), (e, z), (f, u), (g, v)] => (0..c).for_each(|i| {
+                o[i] = a * x[i] + b * y[i] + e * z[i] + f * u[i] + g * v[i];
+            }),
+            _ => {
+                o.fill(0.0);
+                for (k, d) in &terms[..n] {
+                    o.iter_mut().zip(*d).for_each(|(o, d)| *o += k * d);
+                }
+            }
+        }
     }
 }
 
@@ -261,8 +481,10 @@ mod tests {
         y
     }
 
-    /// Equal to the direct convolution on maps of odd and even sides, large enough to be
-    /// split into tasks and small enough to be one, with a bias, a residual and the ReLU.
+    /// Equal to the direct convolution, in both tiles, on maps of odd and even sides,
+    /// large enough to be split into tasks and small enough to be one, with a bias, a
+    /// residual and the ReLU: within rounding (m = 2) and 1e-5 of the output's scale (m =
+    /// 4, whose transforms multiply by 8 and by sixths).
     #[test]
     fn equals_the_direct_convolution() {
         let mut state = 7u64;
@@ -282,23 +504,31 @@ mod tests {
             (33, 18, 16, 24),
             (1, 1, 4, 4),
             (69, 63, 32, 32),
+            (14, 14, 64, 48),
         ] {
             let x = random(h * w * cin);
             let weight = random(cout * cin * 9);
             let bias = random(cout);
             let residual = random(h * w * cout);
-            let conv = Winograd::new(&weight, cin, cout, &bias);
             let plain = direct(&x, (h, w), &weight, cin, cout);
-            for (res, relu) in [(None, false), (Some(&residual[..]), true)] {
-                let ours = conv.forward(&x, (h, w), res, relu);
-                assert_eq!(ours.len(), plain.len());
-                for (p, (&a, &b)) in ours.iter().zip(&plain).enumerate() {
-                    let o = p % cout;
-                    let z = b + bias[o] + res.map_or(0.0, |r| r[p]);
-                    let want = if relu { z.max(0.0) } else { z };
+            let scale = plain.iter().fold(1f32, |m, v| m.max(v.abs()));
+            for (tile, tolerance) in [(Tile::Two, 1e-6), (Tile::Four, 1e-5)] {
+                let conv = Winograd::with_tile(tile, &weight, cin, cout, Some(&bias));
+                for (res, relu) in [(None, false), (Some(&residual[..]), true)] {
+                    let ours = conv.forward(&x, (h, w), res, relu);
+                    assert_eq!(ours.len(), plain.len());
+                    let worst =
+                        ours.iter()
+                            .zip(&plain)
+                            .enumerate()
+                            .fold(0f32, |m, (p, (&a, &b))| {
+                                let z = b + bias[p % cout] + res.map_or(0.0, |r| r[p]);
+                                let want = if relu { z.max(0.0) } else { z };
+                                m.max((a - want).abs())
+                            });
                     assert!(
-                        (a - want).abs() <= 1e-5 * (1.0 + want.abs()),
-                        "{h}x{w}x{cin}->{cout} at {p}: {a} vs {want}"
+                        worst <= tolerance * scale,
+                        "{tile:?} {h}x{w}x{cin}->{cout}: {worst} of {scale}"
                     );
                 }
             }

@@ -20,8 +20,9 @@ use serde_json::{json, Value};
 
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::{
-    cpu, ddim_from_latents, ddim_with, gaussian, host, quantile, Config, Jitter, ModelState,
-    NoiseSchedule, Noised, Normalization, OneWindow, PackedNet, SoccerDiffusion, Trained,
+    cpu, ddim_from_latents, ddim_with, gaussian, host, quantile, Config, FrameEncoder, FrameInput,
+    Jitter, ModelState, NoiseSchedule, Noised, Normalization, OneWindow, PackedNet,
+    SoccerDiffusion, Trained,
 };
 use soccerdata::rng::SplitMix;
 
@@ -263,7 +264,7 @@ impl Case {
             .try_to_vec()
             .unwrap_or_default();
         arrays.push(("game_state", Array::I64(game, vec![batch])));
-        if let Some(soccerdata::model::FrameInput::Pixels { pixels, index, .. }) = inputs.frames {
+        if let Some(FrameInput::Pixels { pixels, index, .. }) = inputs.frames {
             let shape = pixels.dims().to_vec();
             let px = pixels
                 .into_data()
@@ -333,7 +334,7 @@ impl Case {
     }
 
     fn tensors(&self, device: &Device) -> Tensors {
-        use soccerdata::model::{FrameInput, Inputs};
+        use soccerdata::model::Inputs;
         let need = |name: &str| {
             self.tensor3(name, device)
                 .unwrap_or_else(|| panic!("case without {name}"))
@@ -577,9 +578,7 @@ fn check(
         m.sample_steps,
     );
     outputs.push(("ddim", soccerdata::model::host(sampled)));
-    if let (Some(enc), Some(soccerdata::model::FrameInput::Pixels { pixels, .. })) =
-        (&net.images, &x.inputs.frames)
-    {
+    if let (Some(enc), Some(FrameInput::Pixels { pixels, .. })) = (&net.images, &x.inputs.frames) {
         let f = enc.frame_features(pixels.clone());
         outputs.push((
             "frame_features",
@@ -615,6 +614,9 @@ struct Ours {
     packed: Option<(PackedNet, OneWindow)>,
     /// A network on the training device and its optimizer, for training rows.
     train: Option<(SoccerDiffusion, Tensors, ModuleOptimizer)>,
+    /// The frame row's ResNet-18, folded once as the inference engine folds it, and the
+    /// frame (`[3, side, side]`) with its side.
+    frame: Option<(FrameEncoder, Vec<f32>, usize)>,
 }
 
 impl Ours {
@@ -635,6 +637,14 @@ impl Ours {
             let window = one_window(&trained, &tensors.inputs);
             (PackedNet::new(&trained.net), window)
         });
+        let frame = match (kind, &trained.net.images, &tensors.inputs.frames) {
+            (Kind::Frame, Some(enc), Some(FrameInput::Pixels { pixels, .. })) => {
+                let px = pixels.clone().narrow(0, 0, 1);
+                let side = px.dims()[2];
+                Some((FrameEncoder::new(enc), host(px), side))
+            }
+            _ => None,
+        };
         Ours {
             trained,
             tensors,
@@ -642,6 +652,7 @@ impl Ours {
             latents,
             packed,
             train,
+            frame,
         }
     }
 
@@ -650,7 +661,6 @@ impl Ours {
     }
 
     fn once(&mut self, kind: Kind) -> f64 {
-        let net = &self.trained.net;
         let x = &self.tensors;
         let t = &self.t;
         match kind {
@@ -697,19 +707,11 @@ impl Ours {
                     drop(x.into_data())
                 })
             }
-            Kind::Frame => {
-                let (enc, px) = match (&net.images, &x.inputs.frames) {
-                    (Some(e), Some(soccerdata::model::FrameInput::Pixels { pixels, .. })) => {
-                        (e, pixels.clone().narrow(0, 0, 1))
-                    }
-                    _ => return f64::NAN,
-                };
-                // The inference engine's path: folded once, then one frame per call.
-                let folded = soccerdata::model::FrameEncoder::new(enc);
-                let side = px.dims()[2];
-                let chw = host(px);
-                timed(|| drop(folded.features(&chw, side)))
-            }
+            // The inference engine's path: folded once, then one frame per call.
+            Kind::Frame => match &self.frame {
+                Some((folded, chw, side)) => timed(|| drop(folded.features(chw, *side))),
+                None => f64::NAN,
+            },
             Kind::Student => {
                 let (packed, window) = self.packed.as_ref().expect("an inference row has it");
                 let x_t = host(x.x_t.clone());
@@ -733,10 +735,10 @@ fn one_window(trained: &Trained, inputs: &soccerdata::model::Inputs) -> OneWindo
         .try_to_vec()
         .unwrap_or_default();
     let frames = match (&inputs.frames, &trained.net.images) {
-        (Some(soccerdata::model::FrameInput::Features(f)), _) => Some(host(f.clone())),
-        (Some(soccerdata::model::FrameInput::Pixels { pixels, index, .. }), Some(enc)) => Some(
-            host(enc.frame_features(pixels.clone()).select(0, index.clone())),
-        ),
+        (Some(FrameInput::Features(f)), _) => Some(host(f.clone())),
+        (Some(FrameInput::Pixels { pixels, index, .. }), Some(enc)) => Some(host(
+            enc.frame_features(pixels.clone()).select(0, index.clone()),
+        )),
         _ => None,
     };
     OneWindow {
