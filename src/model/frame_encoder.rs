@@ -245,6 +245,11 @@ impl FrameEncoder {
     /// One frame, ImageNet-normalised `[3, side, side]` (channel planes), to its features:
     /// what `ImageEncoder::frame_features` gives for it.
     pub fn features(&self, chw: &[f32], side: usize) -> Vec<f32> {
+        // Its ~60 parallel steps from one worker, not each handed over from the caller.
+        super::on_workers(|| self.features_here(chw, side))
+    }
+
+    fn features_here(&self, chw: &[f32], side: usize) -> Vec<f32> {
         let plane = side * side;
         let mut data = vec![0.0; plane * 3];
         for (p, px) in data.chunks_exact_mut(3).enumerate() {

@@ -83,6 +83,14 @@ pub fn quantile(v: &mut [f64], q: f64) -> f64 {
     }
 }
 
+/// Runs `f` on one of rayon's worker threads (inline when called on one). Called from
+/// outside the pool, every parallel step would be handed to the pool and the caller put to
+/// sleep until it is done, two thread wake-ups per step; from a worker the other worker
+/// steals half of it instead.
+pub(crate) fn on_workers<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::scope(|_| f())
+}
+
 /// The CPU device (burn's `flex` backend, multi-threaded through rayon).
 pub fn cpu() -> burn::tensor::Device {
     burn::tensor::Device::flex()

@@ -20,14 +20,8 @@ use std::sync::OnceLock;
 use super::inputs::host;
 use super::layers::{sinusoidal_table, PatchEncoder};
 use super::net::SoccerDiffusion;
+use super::on_workers;
 use super::packed::PackedLinear;
-
-/// Runs `f` on one of rayon's worker threads. Called from outside the pool, every parallel
-/// product would be handed to the pool and the caller put to sleep until it is done, two
-/// thread wake-ups per product; from a worker the other worker steals half of it instead.
-fn on_workers<T: Send>(f: impl FnOnce() -> T + Send) -> T {
-    rayon::scope(|_| f())
-}
 
 /// One window's conditioning on the host, normalised as the network takes it.
 #[derive(Debug, Clone, PartialEq)]
