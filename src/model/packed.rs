@@ -23,6 +23,9 @@ const NARROW: usize = 16;
 const ROWS: usize = 6;
 /// Panel lines per pass over the rows, at most.
 const DEPTH: usize = 768;
+/// How far ahead (in floats: 16 KiB) a call reading its panel from memory asks for it,
+/// past the pages the hardware prefetcher stops at.
+const AHEAD: usize = 4096;
 
 /// `y = x W + b` with `W` `[k, n]` in panels.
 #[derive(Debug, Clone)]
@@ -113,11 +116,28 @@ impl PackedLinear {
         // block of rows passes over them.
         let slices = self.k.div_ceil(DEPTH).max(1);
         let depth = self.k.div_ceil(slices);
-        let call = |b: usize, first: usize, slice| Call {
+        // What a call asks the cache for while it runs, one line of panel per line it
+        // reads (`slice` starting at float `at` of the panels). The first block of rows
+        // reads its slice from memory, faster than one core's share of the memory gives
+        // it, and asks for it 16 KiB ahead; the later blocks read it again from the cache
+        // and would leave the memory idle, so they share out the stretch the next call
+        // reads (the next slice of this panel or the next panel: they lie right after it),
+        // and that call's first block finds it in the cache.
+        let ahead = |b: usize, at: usize, slice: &[f32]| -> &[f32] {
+            if b == 0 {
+                let from = (at + AHEAD).min(all.len());
+                return &all[from..(at + slice.len() + AHEAD).min(all.len())];
+            }
+            let share = (slice.len() / width).div_ceil(blocks - 1) * width;
+            let from = (at + slice.len() + (b - 1) * share).min(all.len());
+            &all[from..(from + share).min(all.len())]
+        };
+        let call = |b: usize, first: usize, at: usize, slice| Call {
             a: &x[start(b) * ldx + first..],
             lda: ldx,
             rows: start(b + 1) - start(b),
             panel: slice,
+            ahead: ahead(b, at, slice),
             accumulate: first > 0,
         };
         let run = |p: usize, out: &mut [f32]| {
@@ -138,7 +158,7 @@ impl PackedLinear {
                 // spent a fifth of their time allocating a heap tile per panel).
                 let mut tile = [0f32; ROWS * WIDE];
                 for b in 0..blocks {
-                    self.isa.kernel(&call(b, 0, panel), &mut tile);
+                    self.isa.kernel(&call(b, 0, p * panel_len, panel), &mut tile);
                     store(b, &tile, out);
                 }
                 return;
@@ -148,7 +168,8 @@ impl PackedLinear {
                 let lines = depth.min(self.k - first);
                 let slice = &panel[first * width..(first + lines) * width];
                 for (b, tile) in tiles.chunks_exact_mut(ROWS * width).enumerate() {
-                    self.isa.kernel(&call(b, first, slice), tile);
+                    let at = p * panel_len + first * width;
+                    self.isa.kernel(&call(b, first, at, slice), tile);
                 }
             }
             for (b, tile) in tiles.chunks_exact(ROWS * width).enumerate() {
@@ -205,6 +226,8 @@ struct Call<'a> {
     lda: usize,
     rows: usize,
     panel: &'a [f32],
+    /// Panel lines to ask the cache for meanwhile, one per line of `panel` read.
+    ahead: &'a [f32],
     /// Add onto the tile (a later slice of the depth) instead of starting from zero.
     accumulate: bool,
 }
@@ -309,12 +332,15 @@ mod avx512 {
                 }
             }
         }
+        let (ahead, asks) = (call.ahead.as_ptr(), call.ahead.len() / PANEL);
         for kk in 0..lines {
-            // The panel streams from memory at batch one (the weights outgrow the caches):
-            // ask for it 16 KiB ahead, past the pages the hardware prefetcher stops at.
-            let ahead = b.wrapping_add((kk + 64) * PANEL) as *const i8;
-            for line in 0..4 {
-                _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64 * line));
+            if kk < asks {
+                // A line of this panel is four cache lines.
+                // SAFETY: kk < asks: inside `ahead`.
+                let line = unsafe { ahead.add(kk * PANEL) } as *const i8;
+                for c in 0..4 {
+                    _mm_prefetch::<_MM_HINT_T0>(line.wrapping_add(64 * c));
+                }
             }
             // SAFETY: kk < lines, so the loads stay inside the panel.
             let w: [__m512; 4] =
@@ -374,9 +400,12 @@ mod avx2 {
                 }
             }
         }
+        let (ahead, asks) = (call.ahead.as_ptr(), call.ahead.len() / PANEL);
         for kk in 0..lines {
-            // The panel streams from memory at batch one: ask for it 16 KiB ahead.
-            _mm_prefetch::<_MM_HINT_T0>(b.wrapping_add((kk + 256) * PANEL) as *const i8);
+            if kk < asks {
+                // SAFETY: kk < asks: inside `ahead`.
+                _mm_prefetch::<_MM_HINT_T0>(unsafe { ahead.add(kk * PANEL) } as *const i8);
+            }
             let set = &mut acc[kk % S];
             // SAFETY: kk < lines: inside the panel.
             let w: [__m256; 2] =
@@ -468,6 +497,7 @@ mod tests {
                         lda,
                         rows,
                         panel: &panel,
+                        ahead: &[],
                         accumulate,
                     };
                     let (mut fast, mut plain) = (start.clone(), start.clone());
