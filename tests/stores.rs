@@ -260,3 +260,146 @@ fn unknown_profile_and_bad_shard_are_usage_errors() {
     ]);
     assert_eq!(code, 1, "a bad argument is a usage error");
 }
+
+/// `embed` with torchvision's ResNet-18 (random weights, random batch-norm statistics)
+/// into both stores: Python's sqlite3 reads `Image.embedding` as float32s equal to
+/// torchvision's features of the same frames; Parquet's features read back equal to the
+/// backbone's; a second run changes nothing; other weights replace them.
+#[test]
+fn embed_stores_torchvisions_resnet18_features_in_both_stores() {
+    use soccerdata::model::{Backbone, FrozenBackbone};
+    use soccerdata::store::embeddings;
+    let dir = scratch("embed");
+    let weights = dir.join("resnet18.safetensors");
+    common::torch_python(
+        "check_embedding.py",
+        &["weights".as_ref(), weights.as_os_str()],
+    );
+    let mut fixture = soccerdata::synth::Fixture::new(dir.join("cam.mcap"));
+    fixture.duration = 1.5;
+    fixture.images = soccerdata::synth::ImageKind::Jpeg;
+    soccerdata::synth::write_fixture(&fixture).unwrap();
+    let backbone = FrozenBackbone::load(Backbone::Resnet18, &weights).unwrap();
+    for format in ["sqlite", "parquet"] {
+        let out = dir.join(format!("ds-{format}"));
+        let (code, text) = import(&[
+            "--profile",
+            "bit-bots",
+            "--format",
+            format,
+            "-o",
+            out.to_str().unwrap(),
+            fixture.output.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{text}");
+        let run = |w: &Path, more: &[&str]| {
+            bin()
+                .arg("embed")
+                .arg(&out)
+                .args([
+                    "--backbone",
+                    "resnet18",
+                    "--batch",
+                    "4",
+                    "--json",
+                    "--weights",
+                ])
+                .arg(w)
+                .args(more)
+                .output()
+                .unwrap()
+        };
+        let embed = |w: &Path| {
+            let o = run(w, &[]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+        };
+        let first = embed(&weights);
+        let ds = Dataset::open(&out).unwrap();
+        let frames = ds.recordings()[0].frame_times_ns.len();
+        assert!(frames >= 10, "{frames} frames");
+        assert_eq!(first["frames"], frames as u64, "{first}");
+        let stored = embeddings::load(&ds, 0).unwrap().expect("features stored");
+        assert_eq!(stored.info.as_ref(), Some(backbone.info()));
+        assert_eq!((stored.dims, stored.features.len()), (512, frames * 512));
+        for f in [0, frames - 1] {
+            let want = backbone.features(&ds.frame_rgb(0, f as u32).unwrap());
+            assert_eq!(
+                &stored.features[f * 512..(f + 1) * 512],
+                &want[..],
+                "frame {f}"
+            );
+        }
+        let again = embed(&weights);
+        assert_eq!(
+            (&again["frames"], &again["unchanged"]),
+            (&0.into(), &1.into()),
+            "{again}"
+        );
+        if format == "sqlite" {
+            // torchvision on the frames as the backbone saw them: resized to 224 x 224.
+            let ids: Vec<i64> = {
+                let conn = rusqlite::Connection::open(&out).unwrap();
+                let mut st = conn
+                    .prepare("SELECT _id FROM \"Image\" ORDER BY stamp, _id")
+                    .unwrap();
+                st.query_map([], |r| r.get(0))
+                    .unwrap()
+                    .map(Result::unwrap)
+                    .collect()
+            };
+            let mut px = Vec::new();
+            for f in 0..frames {
+                let rgb = ds.frame_rgb(0, f as u32).unwrap();
+                px.extend(soccerdata::frame::resize(&rgb, 224, 224).data);
+            }
+            let raw = dir.join("frames.u8");
+            std::fs::write(&raw, &px).unwrap();
+            let ids = serde_json::to_string(&ids).unwrap();
+            common::torch_python(
+                "check_embedding.py",
+                &[
+                    "check".as_ref(),
+                    weights.as_os_str(),
+                    out.as_os_str(),
+                    raw.as_os_str(),
+                    ids.as_ref(),
+                ],
+            );
+        }
+        // Other weights: the features are made again, and the record says whose they are.
+        let other = dir.join("other.safetensors");
+        if !other.exists() {
+            common::torch_python(
+                "check_embedding.py",
+                &["weights".as_ref(), other.as_os_str(), "8".as_ref()],
+            );
+        }
+        let replaced = embed(&other);
+        assert_eq!(replaced["frames"], frames as u64, "{replaced}");
+        let info = embeddings::load(&Dataset::open(&out).unwrap(), 0)
+            .unwrap()
+            .and_then(|e| e.info)
+            .unwrap();
+        assert_eq!(
+            info.weights_sha256, replaced["weights_sha256"],
+            "{replaced}"
+        );
+        assert_ne!(&info, backbone.info());
+        if format == "sqlite" {
+            // Features without soccerdata's record (as SoccerDiffusion's own databases hold
+            // them) are not overwritten unless asked.
+            rusqlite::Connection::open(&out)
+                .unwrap()
+                .execute_batch("DELETE FROM soccerdata_embedding")
+                .unwrap();
+            let refused = run(&weights, &[]);
+            let err = String::from_utf8_lossy(&refused.stderr);
+            assert!(
+                !refused.status.success() && err.contains("--replace"),
+                "{err}"
+            );
+            assert!(run(&weights, &["--replace"]).status.success());
+        }
+    }
+}

@@ -6,6 +6,7 @@ mod cat;
 mod config;
 mod convert;
 mod distill;
+mod embed;
 mod export;
 mod filter;
 mod fixture;
@@ -61,6 +62,8 @@ enum Command {
     Fixture(fixture::Args),
     /// A model preset or config file, resolved: the network it builds, or `--json` the file.
     Config(config::Args),
+    /// Runs a frozen backbone once over every stored frame and stores its features.
+    Embed(embed::Args),
     /// Trains the diffusion policy on a dataset (DDPM, AdamW, checkpoints in MODEL_DIR).
     Train(train::Args),
     /// A sampled trajectory for one window, next to the recorded target.
@@ -89,6 +92,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Export(a) => export::run(a),
         Command::Fixture(a) => fixture::run(a),
         Command::Config(a) => config::run(a),
+        Command::Embed(a) => embed::run(a),
         Command::Train(a) => train::run(a),
         Command::Sample(a) => sample::run(a),
         Command::Distill(a) => distill::run(a),

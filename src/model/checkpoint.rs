@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::config::Config;
 use super::inputs::Normalization;
 use super::net::SoccerDiffusion;
+use super::resnet::ResNet18;
 use super::ModelError;
 use crate::store::write_atomic;
 
@@ -154,13 +155,34 @@ impl Trained {
 /// `safetensors.torch.save_file(torchvision.models.resnet18(weights=...).state_dict(), F)`)
 /// into the image backbone. Returns how many tensors were applied.
 pub fn load_image_weights(net: &mut SoccerDiffusion, path: &Path) -> Result<usize, ModelError> {
-    if net.images.is_none() {
+    let Some(images) = &net.images else {
         return Err(ModelError::NoImageBackbone {
             path: path.to_path_buf(),
         });
-    }
+    };
+    let expected = images.backbone.num_params();
+    load_torchvision_resnet(net, "images.backbone.", expected, path)
+}
+
+/// [`load_image_weights`] into a ResNet-18 of its own (`soccerdata embed`'s backbone).
+pub fn load_resnet18(backbone: &mut ResNet18, path: &Path) -> Result<usize, ModelError> {
+    let expected = backbone.num_params();
+    load_torchvision_resnet(backbone, "", expected, path)
+}
+
+/// torchvision's ResNet-18 tensors into the backbone at `prefix` of `module` (`fc` and
+/// anything else outside it are left out); an error unless some applied and none failed.
+fn load_torchvision_resnet<M: Module>(
+    module: &mut M,
+    prefix: &str,
+    expected: usize,
+    path: &Path,
+) -> Result<usize, ModelError> {
     let remap = KeyRemapper::from_patterns(vec![
-        (r"^(conv1|bn1|layer[1-4])\.", "images.backbone.$1."),
+        (
+            r"^(conv1|bn1|layer[1-4])\.",
+            format!("{prefix}$1.").as_str(),
+        ),
         (r"\.downsample\.0\.", ".downsample.conv."),
         (r"\.downsample\.1\.", ".downsample.bn."),
     ])
@@ -169,19 +191,16 @@ pub fn load_image_weights(net: &mut SoccerDiffusion, path: &Path) -> Result<usiz
         .with_from_adapter(PyTorchToBurnAdapter)
         .remap(remap)
         .allow_partial(true);
-    let result = net
+    let result = module
         .load_from(&mut store)
         .map_err(|e| ModelError::checkpoint(path, e))?;
-    let applied = result
-        .applied
-        .iter()
-        .filter(|k| k.starts_with("images.backbone."))
-        .count();
-    let expected = net
-        .images
-        .as_ref()
-        .map(|i| i.backbone.num_params())
-        .unwrap_or(0);
+    let ours = |k: &&String| {
+        k.starts_with(prefix)
+            && ["conv1.", "bn1.", "layer"]
+                .iter()
+                .any(|s| k[prefix.len()..].starts_with(s))
+    };
+    let applied = result.applied.iter().filter(ours).count();
     if applied == 0 || !result.errors.is_empty() {
         return Err(ModelError::checkpoint(
             path,

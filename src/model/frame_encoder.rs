@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use super::inputs::host;
 use super::net::ImageEncoder;
 use super::packed::PackedLinear;
-use super::resnet::BasicBlock;
+use super::resnet::{BasicBlock, ResNet18};
 use super::winograd::{epilogue, Winograd};
 
 /// A channels-last feature map of one frame: `data[(y * w + x) * c + channel]`.
@@ -233,12 +233,20 @@ pub struct FrameEncoder {
 impl FrameEncoder {
     /// The encoder's weights as they are now (later training does not reach this copy).
     pub fn new(encoder: &ImageEncoder) -> FrameEncoder {
-        let r = &encoder.backbone;
+        FrameEncoder {
+            squeeze: encoder.squeeze.as_ref().map(|c| Conv::fold(c, None)),
+            ..FrameEncoder::pooled(&encoder.backbone)
+        }
+    }
+
+    /// ResNet-18 alone, to its 512 globally average-pooled features (torchvision's
+    /// `resnet18` with `fc` left out).
+    pub fn pooled(r: &ResNet18) -> FrameEncoder {
         let blocks = r.layer1.iter().chain(&r.layer2).chain(&r.layer3);
         FrameEncoder {
             stem: Conv::fold(&r.conv1, Some(&r.bn1)),
             blocks: blocks.chain(&r.layer4).map(Block::fold).collect(),
-            squeeze: encoder.squeeze.as_ref().map(|c| Conv::fold(c, None)),
+            squeeze: None,
         }
     }
 

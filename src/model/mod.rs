@@ -9,6 +9,7 @@ mod config;
 mod conv;
 mod curve;
 mod distill;
+mod embed;
 mod flex_host;
 mod frame_encoder;
 mod gradients;
@@ -30,9 +31,10 @@ mod train;
 mod winograd;
 
 // Configure, train, distill, sample, replay.
-pub use checkpoint::{load_image_weights, LossPoint, ModelState, Trained};
+pub use checkpoint::{load_image_weights, load_resnet18, LossPoint, ModelState, Trained};
 pub use config::{Config, ModelConfig, TrainConfig};
 pub use distill::{distill, DistillOptions, DistillReport, DEFAULT_DISTILL_STEPS};
+pub use embed::{embed, Backbone, EmbedReport, FrozenBackbone};
 pub use modes::{modes, Mode, Modes};
 pub use replay::{replay, ReplayOptions, ReplayReport};
 pub use sample::{mse, score, wrap_angle, SampleScore};
@@ -139,6 +141,12 @@ pub enum ModelError {
     AlreadyDistilled(PathBuf),
     #[error("{path}: image weights given but the config has use_images = false")]
     NoImageBackbone { path: PathBuf },
+    #[error("{dataset}: recording {recording} holds {dims}-float frame features that soccerdata did not make (SoccerDiffusion's own?); --replace overwrites them")]
+    ForeignEmbeddings {
+        dataset: PathBuf,
+        recording: String,
+        dims: usize,
+    },
     #[error("{dataset}: no ticks in the training recordings to fit normalisation on")]
     NoTicks { dataset: PathBuf },
     #[error("{dataset}: no training windows (recordings shorter than history + target?)")]

@@ -158,7 +158,8 @@ impl PackedLinear {
                 // spent a fifth of their time allocating a heap tile per panel).
                 let mut tile = [0f32; ROWS * WIDE];
                 for b in 0..blocks {
-                    self.isa.kernel(&call(b, 0, p * panel_len, panel), &mut tile);
+                    self.isa
+                        .kernel(&call(b, 0, p * panel_len, panel), &mut tile);
                     store(b, &tile, out);
                 }
                 return;

@@ -142,6 +142,14 @@ impl Dataset {
         &self.recordings
     }
 
+    /// SQLite: recording `recording`'s `Image._id` of each frame, in frame order.
+    pub(super) fn image_ids(&self, recording: usize) -> Option<Vec<i64>> {
+        match &self.backend {
+            Backend::Sqlite { image_ids, .. } => image_ids.get(recording).cloned(),
+            Backend::Parquet { .. } => None,
+        }
+    }
+
     /// A recording's index by name.
     pub fn find(&self, name: &str) -> Option<usize> {
         self.recordings.iter().position(|r| r.meta.name == name)

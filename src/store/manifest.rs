@@ -57,6 +57,9 @@ pub struct Entry {
     /// The standing-still mask's rule and counts, once `soccerdata filter` has run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub still: Option<super::still_mask::StillInfo>,
+    /// Which backbone made `embedding.parquet`, once `soccerdata embed` has run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub embedding: Option<super::embeddings::EmbeddingInfo>,
     #[serde(flatten)]
     pub meta: RecordingMeta,
 }

@@ -3,6 +3,7 @@
 //! leaves every earlier recording intact and no partial one visible.
 
 mod dataset;
+pub mod embeddings;
 mod manifest;
 mod parquet;
 mod sqlite;

@@ -314,6 +314,7 @@ impl RecordingWriter for ParquetRecording<'_> {
             },
             stats: stats(rec),
             still: None,
+            embedding: None,
             meta,
         };
         m.recordings

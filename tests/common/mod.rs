@@ -86,10 +86,20 @@ pub fn cat(bag: &soccerdata::bag::Bag) -> Vec<J> {
 
 /// Runs `tests/python/<script>` with `args`; fails the test with its output unless it passes.
 pub fn python(script: &str, args: &[&std::ffi::OsStr]) {
+    python_of(interpreter(), script, args)
+}
+
+/// [`python`] with the PyTorch reference's interpreter ([`torch_interpreter`]).
+#[allow(dead_code)]
+pub fn torch_python(script: &str, args: &[&std::ffi::OsStr]) {
+    python_of(torch_interpreter(), script, args)
+}
+
+fn python_of(interpreter: &Path, script: &str, args: &[&std::ffi::OsStr]) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/python")
         .join(script);
-    let out = std::process::Command::new(interpreter())
+    let out = std::process::Command::new(interpreter)
         .arg(path)
         .args(args)
         .output()
