@@ -19,7 +19,7 @@ pub struct Args {
     /// Nothing is downloaded.
     #[arg(long)]
     weights: PathBuf,
-    /// Frames decoded at a time (on every core) before they are encoded.
+    /// Frames decoded and encoded at a time, side by side on the cores.
     #[arg(long, default_value_t = 32)]
     batch: usize,
     /// Overwrite frame features that soccerdata did not make (SoccerDiffusion's own

@@ -133,8 +133,9 @@ impl FrozenBackbone {
 }
 
 /// Encodes every frame of `dataset` with `backbone` and stores the features, recording by
-/// recording; frames are decoded `batch` at a time on every core, then encoded one after
-/// another, each on every core. Features these weights made already are kept; features
+/// recording (one without frames has none); `batch` frames at a time are decoded and
+/// encoded side by side on the cores (a frame's convolutions share out their steps too, so
+/// a core done early helps with the other's frame). Features these weights made already are kept; features
 /// soccerdata did not make (no record of their backbone: SoccerDiffusion's own
 /// `Image.embedding`) are an error unless `replace`. `progress` hears the frames done and
 /// the total.
@@ -155,6 +156,9 @@ pub fn embed(
     let (mut done, mut encoded, mut unchanged) = (0u64, 0u64, 0usize);
     for (r, rec) in ds.recordings().iter().enumerate() {
         let frames = rec.frame_times_ns.len();
+        if frames == 0 {
+            continue;
+        }
         let stored = embeddings::load(&ds, r)?;
         if let Some(foreign) = stored.as_ref().filter(|s| s.info.is_none() && !replace) {
             return Err(ModelError::ForeignEmbeddings {
@@ -172,13 +176,11 @@ pub fn embed(
         let mut features = Vec::with_capacity(frames * backbone.info.dims);
         for first in (0..frames).step_by(batch.max(1)) {
             let ids: Vec<u32> = (first as u32..(first + batch.max(1)).min(frames) as u32).collect();
-            let inputs: Vec<Vec<f32>> = ids
+            let rows: Vec<Vec<f32>> = ids
                 .par_iter()
-                .map(|&f| Ok(backbone.prepare(&ds.frame_rgb(r, f)?)))
+                .map(|&f| Ok(backbone.features(&ds.frame_rgb(r, f)?)))
                 .collect::<Result<_, crate::store::StoreError>>()?;
-            for chw in &inputs {
-                features.extend(backbone.encoder.features(chw, backbone.side()));
-            }
+            rows.iter().for_each(|row| features.extend_from_slice(row));
             done += ids.len() as u64;
             encoded += ids.len() as u64;
             progress(done, total);
