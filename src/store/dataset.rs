@@ -143,9 +143,9 @@ impl Dataset {
     }
 
     /// SQLite: recording `recording`'s `Image._id` of each frame, in frame order.
-    pub(super) fn image_ids(&self, recording: usize) -> Option<Vec<i64>> {
+    pub(super) fn image_ids(&self, recording: usize) -> Option<&[i64]> {
         match &self.backend {
-            Backend::Sqlite { image_ids, .. } => image_ids.get(recording).cloned(),
+            Backend::Sqlite { image_ids, .. } => image_ids.get(recording).map(Vec::as_slice),
             Backend::Parquet { .. } => None,
         }
     }

@@ -159,7 +159,7 @@ pub fn load(ds: &Dataset, recording: usize) -> Result<Option<Embeddings>, StoreE
                 .map_err(err)?;
             let mut features = Vec::new();
             let mut dims = None;
-            for &id in &ids {
+            for &id in ids {
                 let blob: Option<Vec<u8>> = st.query_row([id], |r| r.get(0)).map_err(err)?;
                 let Some(blob) = blob else {
                     return Ok(None);

@@ -90,7 +90,6 @@ pub fn python(script: &str, args: &[&std::ffi::OsStr]) {
 }
 
 /// [`python`] with the PyTorch reference's interpreter ([`torch_interpreter`]).
-#[allow(dead_code)]
 pub fn torch_python(script: &str, args: &[&std::ffi::OsStr]) {
     python_of(torch_interpreter(), script, args)
 }
