@@ -2,7 +2,9 @@
 //! is ticks `[i-H, i)` (joint states, commands, orientation), the newest K kept camera
 //! frames at or before tick `i-1` (at their own times, not on a grid), the game state at
 //! `i-1`, and the target is the commands at `[i, i+F)`. Joint data are held as contiguous `f32` columns, so a window without images
-//! is a few memory copies.
+//! is a few memory copies. With `features`, each frame shown also comes as the
+//! feature vector `soccerdata embed` stored for it, so a model with a frozen backbone trains
+//! without decoding a pixel.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -14,6 +16,7 @@ use crate::frame::{resize, Rgb};
 use crate::joints::JOINT_COUNT;
 use crate::recording::GameState;
 use crate::rng::SplitMix;
+use crate::store::embeddings::{self, Embeddings};
 use crate::store::Dataset;
 use crate::store::StoreError;
 
@@ -114,6 +117,9 @@ pub struct WindowSpec {
     /// Side of the square images handed out.
     pub image_size: u32,
     pub images: bool,
+    /// Hand out each shown frame's stored feature vector (`soccerdata embed`), zeros where
+    /// padded: every recording with frames must have them.
+    pub features: bool,
     pub orientation: OrientationRep,
     /// Leave standing-still windows out (needs the dataset's still mask).
     pub skip_still: bool,
@@ -129,6 +135,7 @@ impl Default for WindowSpec {
             padding: Padding::Zeros,
             image_size: 224,
             images: true,
+            features: false,
             orientation: OrientationRep::Quaternion,
             skip_still: false,
         }
@@ -156,6 +163,9 @@ pub struct Window {
     pub image_times_ns: Vec<Option<i64>>,
     /// `image_history x size x size x 3`, RGB (empty when images are off).
     pub images: Vec<u8>,
+    /// `image_history x feature dims`: the stored features of the frames shown, zeros
+    /// where padded (empty unless the spec asks for features).
+    pub features: Vec<f32>,
     /// `target x 20`
     pub target: Vec<f32>,
 }
@@ -187,6 +197,9 @@ pub struct Windows {
     /// Every window: (recording, tick).
     index: Vec<(usize, usize)>,
     cache: Mutex<FrameCache>,
+    /// Per recording, its stored frame features (when the spec asks for them; `None` for a
+    /// recording without frames).
+    embeddings: Vec<Option<Embeddings>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -196,6 +209,20 @@ pub enum WindowError {
     Store(#[from] StoreError),
     #[error("{dataset}: {recording} has no standing-still mask: run `soccerdata filter` first")]
     NoStillMask { dataset: PathBuf, recording: String },
+    #[error(
+        "{dataset}: {recording} has frames but no stored features: run `soccerdata embed` first"
+    )]
+    NoFeatures { dataset: PathBuf, recording: String },
+    #[error(
+        "{dataset}: {recording} has features of {found} floats a frame, {first} has {expected}"
+    )]
+    FeatureDims {
+        dataset: PathBuf,
+        recording: String,
+        found: usize,
+        first: String,
+        expected: usize,
+    },
     #[error("stride, history and target must be positive")]
     EmptySpec,
     #[error("no window {index} (of {count})")]
@@ -284,13 +311,34 @@ impl Windows {
             }
             columns.push(c);
         }
+        let embeddings = match spec.features {
+            true => stored_features(&dataset)?,
+            false => Vec::new(),
+        };
         Ok(Windows {
             dataset,
             spec,
             columns,
             index,
             cache: Mutex::new(FrameCache::default()),
+            embeddings,
         })
+    }
+
+    /// Recording `recording`'s stored frame features, when the spec asks for them and it
+    /// has frames: which backbone and weights made them, to check against a model's.
+    pub fn embeddings(&self, recording: usize) -> Option<&Embeddings> {
+        self.embeddings.get(recording)?.as_ref()
+    }
+
+    /// Floats per frame of the features handed out (0 when none are).
+    pub fn feature_dims(&self) -> usize {
+        self.embeddings
+            .iter()
+            .flatten()
+            .map(|e| e.dims)
+            .next()
+            .unwrap_or(0)
     }
 
     pub fn spec(&self) -> &WindowSpec {
@@ -397,6 +445,7 @@ impl Windows {
             },
             image_times_ns: vec![None; spec.image_history],
             images: Vec::new(),
+            features: Vec::new(),
             target: c.command[tick * JOINT_COUNT..(tick + spec.target) * JOINT_COUNT].to_vec(),
         };
         // History rows [tick - h, tick): the real part is one copy per column.
@@ -448,6 +497,19 @@ impl Windows {
                 if let Some(f) = f {
                     let px = self.frame(recording, *f)?;
                     w.images[s * side * side * 3..(s + 1) * side * side * 3].copy_from_slice(&px);
+                }
+            }
+        }
+        if spec.features {
+            let dims = self.feature_dims();
+            w.features = vec![0f32; k * dims];
+            if let Some(e) = self.embeddings(recording) {
+                for (s, f) in frames.iter().enumerate() {
+                    if let Some(f) = f {
+                        let f = *f as usize;
+                        w.features[s * dims..(s + 1) * dims]
+                            .copy_from_slice(&e.features[f * dims..(f + 1) * dims]);
+                    }
                 }
             }
         }
@@ -522,6 +584,37 @@ impl Windows {
     }
 }
 
+/// Every recording's stored features (`None` for one without frames), all of one width.
+fn stored_features(ds: &Dataset) -> Result<Vec<Option<Embeddings>>, WindowError> {
+    let mut all: Vec<Option<Embeddings>> = Vec::new();
+    let mut first: Option<(String, usize)> = None;
+    for (r, rec) in ds.recordings().iter().enumerate() {
+        if rec.frame_times_ns.is_empty() {
+            all.push(None);
+            continue;
+        }
+        let e = embeddings::load(ds, r)?.ok_or_else(|| WindowError::NoFeatures {
+            dataset: ds.path().to_path_buf(),
+            recording: rec.meta.name.clone(),
+        })?;
+        match &first {
+            Some((name, dims)) if *dims != e.dims => {
+                return Err(WindowError::FeatureDims {
+                    dataset: ds.path().to_path_buf(),
+                    recording: rec.meta.name.clone(),
+                    found: e.dims,
+                    first: name.clone(),
+                    expected: *dims,
+                })
+            }
+            Some(_) => {}
+            None => first = Some((rec.meta.name.clone(), e.dims)),
+        }
+        all.push(Some(e));
+    }
+    Ok(all)
+}
+
 /// `n` of `indices` (all if fewer), evenly spread over them, in order.
 pub fn spread(indices: &[usize], n: usize) -> Vec<usize> {
     let n = n.min(indices.len());
@@ -565,6 +658,8 @@ pub struct Batch {
     pub game_state: Vec<GameState>,
     /// `[size, image_history, side, side, 3]`
     pub images: Vec<u8>,
+    /// `[size, image_history, feature dims]`
+    pub features: Vec<f32>,
     /// `[size, image_history]`: the stamp of each frame, `None` for padding.
     pub image_times_ns: Vec<Option<i64>>,
     /// `[size, target, 20]`
@@ -584,6 +679,7 @@ impl Batch {
             pad: Vec::new(),
             game_state: Vec::new(),
             images: Vec::new(),
+            features: Vec::new(),
             image_times_ns: Vec::new(),
             target: Vec::new(),
             tick_time_ns: Vec::new(),
@@ -597,6 +693,7 @@ impl Batch {
             b.pad.extend_from_slice(&w.pad);
             b.game_state.push(w.game_state);
             b.images.extend_from_slice(&w.images);
+            b.features.extend_from_slice(&w.features);
             b.image_times_ns.extend_from_slice(&w.image_times_ns);
             b.target.extend_from_slice(&w.target);
             b.tick_time_ns.push(w.tick_time_ns);

@@ -64,6 +64,7 @@ fn random_model(images: bool) -> Trained {
         norm: Normalization::identity(config.model.orientation.dims()),
         net: SoccerDiffusion::new(&config.model, &d).valid(),
         state: ModelState::new(0),
+        frozen: None,
     }
 }
 

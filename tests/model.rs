@@ -140,6 +140,7 @@ fn save_then_load_gives_identical_outputs() {
         norm: Normalization::identity(config.model.orientation.dims()),
         net,
         state: ModelState::new(0),
+        frozen: None,
     };
     let batch = soccerdata::model::synthetic_batch(&config, 3, true, 4);
     let before = trained.sample_batch(&batch, Some(4), 1, &d);
@@ -406,17 +407,14 @@ fn diffusion_keeps_two_modes_where_regression_averages_them() {
     );
 }
 
-#[test]
-fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
+/// A "pretrained" ResNet-18 of random weights drawn from `seed`, written to `file` as
+/// torchvision names it (downsample.0 / downsample.1, norms as weight/bias, no prefix).
+fn torchvision_resnet18(file: &Path, seed: u64) -> soccerdata::model::ResNet18 {
     use burn::store::{BurnToPyTorchAdapter, KeyRemapper, ModuleSnapshot, SafetensorsStore};
     let d = cpu();
-    d.seed(1);
-    let config = small_config();
-    // A "pretrained" ResNet-18 written as torchvision names it (downsample.0 / downsample.1,
-    // norms as weight/bias, no prefix).
+    d.seed(seed);
     let source = soccerdata::model::ResNet18::new(&d);
-    let file = scratch("image-weights").join("resnet18.safetensors");
-    let mut store = SafetensorsStore::from_file(&file)
+    let mut store = SafetensorsStore::from_file(file)
         .with_to_adapter(BurnToPyTorchAdapter)
         .remap(
             KeyRemapper::from_patterns(vec![
@@ -426,6 +424,124 @@ fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
             .unwrap(),
         );
     source.save_into(&mut store).unwrap();
+    source
+}
+
+/// `image_backbone: frozen`: training refuses a dataset without features, or with
+/// features of other weights; with the right ones it trains on them, and the engine's
+/// feature of a stored frame is the one `embed` stored (the backbone unchanged by training).
+#[test]
+fn a_frozen_backbone_trains_on_the_features_the_engine_computes_live() {
+    use soccerdata::model::{Backbone, Engine, FrozenBackbone, ImageBackbone};
+    let dir = scratch("model-frozen");
+    let mut bag = Fixture::new(dir.join("frozen.mcap"));
+    bag.duration = 6.0;
+    bag.camera_rate = 4.0;
+    bag.images = soccerdata::synth::ImageKind::Jpeg;
+    let ds = import_fixtures(&dir, &[bag]);
+    let (ours, theirs) = (dir.join("ours.safetensors"), dir.join("theirs.safetensors"));
+    torchvision_resnet18(&ours, 3);
+    torchvision_resnet18(&theirs, 4);
+    let mut config = Config::tiny();
+    config.model.use_images = true;
+    config.model.image_size = 224;
+    config.model.image_history = 2;
+    config.model.image_backbone = ImageBackbone::Frozen;
+    config.train.eval_every = 2;
+    let opts = TrainOptions {
+        max_steps: Some(2),
+        image_weights: Some(ours.clone()),
+        ..Default::default()
+    };
+    let train = |config: &Config, opts: &TrainOptions| {
+        soccerdata::model::train(&ds, config.clone(), &dir.join("model"), opts)
+    };
+    let refused = |e: soccerdata::model::ModelError, says: &str| {
+        let e = e.to_string();
+        assert!(e.contains(says), "{e}");
+    };
+    refused(train(&config, &opts).unwrap_err(), "soccerdata embed");
+    let embed = |weights: &Path| {
+        let backbone = FrozenBackbone::load(Backbone::Resnet18, weights).unwrap();
+        soccerdata::model::embed(&ds, &backbone, 8, false, |_, _| {}).unwrap()
+    };
+    let made = embed(&theirs);
+    refused(train(&config, &opts).unwrap_err(), &made.weights_sha256);
+    let without = TrainOptions {
+        image_weights: None,
+        ..opts.clone()
+    };
+    refused(train(&config, &without).unwrap_err(), "--image-weights");
+    let made = embed(&ours);
+    // A window hands out the stored features of the frames it shows.
+    let stored = {
+        let dataset = soccerdata::store::Dataset::open(&ds).unwrap();
+        soccerdata::store::embeddings::load(&dataset, 0)
+            .unwrap()
+            .unwrap()
+    };
+    let w: serde_json::Value = serde_json::from_str(&common::cli(&[
+        "window",
+        ds.to_str().unwrap(),
+        "--recording",
+        "0",
+        "--index",
+        "150",
+        "--features",
+        "--json",
+    ]))
+    .unwrap();
+    let times = soccerdata::store::Dataset::open(&ds).unwrap().recordings()[0]
+        .frame_times_ns
+        .clone();
+    let shown = w["image_times_ns"].as_array().unwrap();
+    let features = w["features"].as_array().unwrap();
+    assert_eq!(features.len(), shown.len());
+    for (t, row) in shown.iter().zip(features) {
+        let row: Vec<f32> = serde_json::from_value(row.clone()).unwrap();
+        let want = match t.as_i64() {
+            Some(t) => {
+                let f = times.iter().position(|&s| s == t).unwrap();
+                stored.features[f * stored.dims..(f + 1) * stored.dims].to_vec()
+            }
+            None => vec![0.0; stored.dims],
+        };
+        assert_eq!(row, want);
+    }
+    assert!(shown.iter().any(|t| t.is_i64()), "{w}");
+    let mut insisting = config.clone();
+    insisting.model.frozen_weights_sha256 = Some("0".repeat(64));
+    refused(train(&insisting, &opts).unwrap_err(), &made.weights_sha256);
+    train(&config, &opts).unwrap();
+    let trained = Trained::load(&dir.join("model"), &cpu()).unwrap();
+    assert_eq!(
+        trained.config.model.frozen_weights_sha256.as_deref(),
+        Some(made.weights_sha256.as_str())
+    );
+    let dataset = soccerdata::store::Dataset::open(&ds).unwrap();
+    let mut engine = Engine::new(trained, None, 0);
+    let times = &dataset.recordings()[0].frame_times_ns;
+    assert!(times.len() >= 20, "{} frames", times.len());
+    for f in [0, times.len() / 2, times.len() - 1] {
+        assert!(engine.push_frame(&dataset.frame_rgb(0, f as u32).unwrap(), times[f]));
+        let live = engine.frame_features().last().unwrap().to_vec();
+        let want = &stored.features[f * stored.dims..(f + 1) * stored.dims];
+        let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = live
+            .iter()
+            .zip(want)
+            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-6 * scale, "frame {f}: {worst} of {scale}");
+    }
+}
+
+#[test]
+fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
+    let d = cpu();
+    let config = small_config();
+    let file = scratch("image-weights").join("resnet18.safetensors");
+    let source = torchvision_resnet18(&file, 1);
     let mut net = SoccerDiffusion::new(&config.model, &d);
     let applied = soccerdata::model::load_image_weights(&mut net, &file).unwrap();
     assert!(applied >= 100, "{applied} tensors applied");
@@ -449,6 +565,7 @@ fn imagenet_weights_in_torchvision_names_load_into_the_backbone() {
         .images
         .unwrap()
         .backbone
+        .unwrap()
         .forward(x)
         .into_data()
         .try_to_vec()

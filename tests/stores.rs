@@ -338,24 +338,7 @@ fn embed_stores_torchvisions_resnet18_features_in_both_stores() {
         );
         if format == "sqlite" {
             // torchvision on the frames as the backbone saw them: resized to 224 x 224.
-            let ids: Vec<i64> = {
-                let conn = rusqlite::Connection::open(&out).unwrap();
-                let mut st = conn
-                    .prepare("SELECT _id FROM \"Image\" ORDER BY stamp, _id")
-                    .unwrap();
-                st.query_map([], |r| r.get(0))
-                    .unwrap()
-                    .map(Result::unwrap)
-                    .collect()
-            };
-            let mut px = Vec::new();
-            for f in 0..frames {
-                let rgb = ds.frame_rgb(0, f as u32).unwrap();
-                px.extend(soccerdata::frame::resize(&rgb, 224, 224).data);
-            }
-            let raw = dir.join("frames.u8");
-            std::fs::write(&raw, &px).unwrap();
-            let ids = serde_json::to_string(&ids).unwrap();
+            let (raw, ids) = frames_as_seen(&out, &ds, &dir);
             common::torch_python(
                 "check_embedding.py",
                 &[
@@ -402,4 +385,102 @@ fn embed_stores_torchvisions_resnet18_features_in_both_stores() {
             assert!(run(&weights, &["--replace"]).status.success());
         }
     }
+}
+
+/// The frames of an SQLite dataset's first recording as a backbone sees them (resized to
+/// 224 x 224, RGB) in `dir/frames.u8`, and their `Image._id`s as JSON, for the Python
+/// oracles.
+fn frames_as_seen(db: &Path, ds: &Dataset, dir: &Path) -> (PathBuf, String) {
+    let ids: Vec<i64> = {
+        let conn = rusqlite::Connection::open(db).unwrap();
+        let mut st = conn
+            .prepare("SELECT _id FROM \"Image\" ORDER BY stamp, _id")
+            .unwrap();
+        st.query_map([], |r| r.get(0))
+            .unwrap()
+            .map(Result::unwrap)
+            .collect()
+    };
+    let mut px = Vec::new();
+    for f in 0..ds.recordings()[0].frame_times_ns.len() {
+        let rgb = ds.frame_rgb(0, f as u32).unwrap();
+        px.extend(soccerdata::frame::resize(&rgb, 224, 224).data);
+    }
+    let raw = dir.join("frames.u8");
+    std::fs::write(&raw, &px).unwrap();
+    (raw, serde_json::to_string(&ids).unwrap())
+}
+
+/// `embed --backbone dinov2-s14`: the stored features are the CLS tokens of
+/// `transformers`' `Dinov2Model` with the same random weights (ViT-S/14's width, two
+/// layers, `facebook/dinov2-small`'s 37 x 37 position grid, which 224 px frames resize
+/// to 16 x 16), read with Python's sqlite3.
+#[test]
+fn embed_stores_the_cls_tokens_of_transformers_dinov2() {
+    let dir = scratch("embed-dinov2");
+    let weights = dir.join("dinov2.safetensors");
+    common::torch_python(
+        "check_dinov2.py",
+        &["weights".as_ref(), weights.as_os_str()],
+    );
+    let mut fixture = soccerdata::synth::Fixture::new(dir.join("cam.mcap"));
+    fixture.duration = 1.0;
+    fixture.images = soccerdata::synth::ImageKind::Jpeg;
+    soccerdata::synth::write_fixture(&fixture).unwrap();
+    let out = dir.join("ds.sqlite");
+    let (code, text) = import(&[
+        "--profile",
+        "bit-bots",
+        "--format",
+        "sqlite",
+        "-o",
+        out.to_str().unwrap(),
+        fixture.output.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let o = bin()
+        .arg("embed")
+        .arg(&out)
+        .args([
+            "--backbone",
+            "dinov2-s14",
+            "--batch",
+            "3",
+            "--json",
+            "--weights",
+        ])
+        .arg(&weights)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let frames = ds.recordings()[0].frame_times_ns.len();
+    assert!(frames >= 5, "{frames} frames");
+    assert_eq!(
+        (&report["frames"], &report["dims"]),
+        (&frames.into(), &384.into()),
+        "{report}"
+    );
+    let (raw, ids) = frames_as_seen(&out, &ds, &dir);
+    common::torch_python(
+        "check_dinov2.py",
+        &[
+            "check".as_ref(),
+            weights.as_os_str(),
+            out.as_os_str(),
+            raw.as_os_str(),
+            ids.as_ref(),
+        ],
+    );
+    // ResNet-18 weights are not a DINOv2: refused, naming the file.
+    let o = bin()
+        .arg("embed")
+        .arg(&out)
+        .args(["--backbone", "dinov2-s14", "--weights"])
+        .arg(dir.join("cam.mcap"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("cam.mcap"), "{err}");
 }

@@ -53,13 +53,17 @@ impl fmt::Display for Summary {
             on(m.use_rotation),
             m.orientation
         )?;
-        let head = match m.frame_channels {
-            None => "average pool".to_string(),
-            Some(c) => format!("1x1 conv to {c} channels"),
+        let backbone = match (m.frozen(), m.frame_channels) {
+            (true, _) => format!(
+                "frozen {} (features stored by `soccerdata embed`)",
+                m.frozen_backbone.name()
+            ),
+            (false, None) => "ResNet-18 with average pool".to_string(),
+            (false, Some(c)) => format!("ResNet-18 with 1x1 conv to {c} channels"),
         };
         writeln!(
             f,
-            "  images{}: {} frames of {} px, ResNet-18 with {head} ({} features), encoder layers over frames: {}",
+            "  images{}: {} frames of {} px, {backbone} ({} features), encoder layers over frames: {}",
             on(m.use_images),
             m.image_history,
             m.image_size,

@@ -11,15 +11,19 @@ use soccerdata::model::{embed, Backbone, FrozenBackbone};
 pub struct Args {
     /// A Parquet dataset directory or an SQLite file.
     dataset: PathBuf,
-    /// `resnet18` (torchvision's state dict names).
+    /// `resnet18` (torchvision's state dict names: 512 pooled features) or `dinov2-s14`
+    /// (Hugging Face `facebook/dinov2-small`'s `Dinov2Model` names: the 384-float CLS
+    /// token).
     #[arg(long)]
     backbone: Backbone,
     /// The backbone's weights, a safetensors file, e.g. torchvision's ImageNet ResNet-18:
-    /// `safetensors.torch.save_file(torchvision.models.resnet18(weights="DEFAULT").state_dict(), "resnet18.safetensors")`.
+    /// `safetensors.torch.save_file(torchvision.models.resnet18(weights="DEFAULT").state_dict(), "resnet18.safetensors")`,
+    /// or `model.safetensors` of `facebook/dinov2-small` from the Hugging Face hub.
     /// Nothing is downloaded.
     #[arg(long)]
     weights: PathBuf,
-    /// Frames decoded and encoded at a time, side by side on the cores.
+    /// Frames decoded and encoded at a time (ResNet-18: side by side on the cores;
+    /// DINOv2: as one batch).
     #[arg(long, default_value_t = 32)]
     batch: usize,
     /// Overwrite frame features that soccerdata did not make (SoccerDiffusion's own

@@ -37,6 +37,9 @@ pub struct Args {
     /// quaternion, axis-angle, roll-pitch or five-d.
     #[arg(long, default_value = "quaternion")]
     orientation: OrientationRep,
+    /// Each shown frame's stored features (`soccerdata embed`) too: `features` in the JSON.
+    #[arg(long)]
+    features: bool,
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
@@ -47,6 +50,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         padding: args.padding,
         orientation: args.orientation,
         images: args.png.is_some(),
+        features: args.features,
         ..Default::default()
     };
     let ds = Arc::new(super::open_dataset(&args.dataset)?);
@@ -56,7 +60,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let w = windows.window(r, tick)?;
     let name = &ds.recordings()[r].meta.name;
     if args.json {
-        let out = serde_json::json!({
+        let mut out = serde_json::json!({
             "recording": name,
             "index": args.index,
             "tick": tick,
@@ -70,17 +74,24 @@ pub fn run(args: Args) -> Result<ExitCode> {
             "target": rows(&w.target, JOINT_COUNT),
             "pad": w.pad,
         });
+        if spec.features {
+            out["features"] = serde_json::json!(rows(&w.features, windows.feature_dims().max(1)));
+        }
         println!("{}", serde_json::to_string(&out)?);
     } else {
         let padded = w.pad.iter().filter(|p| **p).count();
         println!(
             "{name} window {} (tick {tick}, {} ns): {} history steps ({padded} padded), \
-             {} target steps, {} frames, game state {}",
+             {} target steps, {} frames{}, game state {}",
             args.index,
             w.tick_time_ns,
             spec.history,
             spec.target,
             w.image_times_ns.len(),
+            match spec.features {
+                true => format!(" ({} features each)", windows.feature_dims()),
+                false => String::new(),
+            },
             w.game_state.as_str()
         );
     }

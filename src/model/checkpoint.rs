@@ -4,6 +4,7 @@
 //! temporary file and a rename, so an interrupted save leaves the previous checkpoint whole.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use burn::module::Module;
 use burn::store::{
@@ -13,6 +14,7 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 use super::config::Config;
+use super::embed::{sha256_file, FrozenBackbone};
 use super::inputs::Normalization;
 use super::net::SoccerDiffusion;
 use super::resnet::ResNet18;
@@ -67,7 +69,13 @@ pub struct Trained {
     pub norm: Normalization,
     pub net: SoccerDiffusion,
     pub state: ModelState,
+    /// A frozen image backbone (`image_backbone: frozen`): not part of `net`, kept in the
+    /// model directory as `backbone.safetensors`, the weights file it was trained with.
+    pub frozen: Option<Arc<FrozenBackbone>>,
 }
+
+/// A frozen backbone's weights in a model directory.
+const BACKBONE: &str = "backbone.safetensors";
 
 fn json<T: Serialize>(dir: &Path, name: &str, value: &T) -> Result<(), ModelError> {
     let path = dir.join(name);
@@ -105,6 +113,15 @@ impl Trained {
         let path = dir.join(WEIGHTS);
         let bytes = weights_bytes(&self.net, &path)?;
         write_atomic(&path, &bytes).map_err(|e| ModelError::checkpoint(&path, e))?;
+        if let Some(frozen) = &self.frozen {
+            let path = dir.join(BACKBONE);
+            let kept = path.exists() && sha256_file(&path)? == frozen.info().weights_sha256;
+            if !kept {
+                let source = frozen.source();
+                let bytes = std::fs::read(source).map_err(|e| ModelError::io(source, e))?;
+                write_atomic(&path, &bytes).map_err(|e| ModelError::checkpoint(&path, e))?;
+            }
+        }
         json(dir, "state.json", &self.state)
     }
 
@@ -142,12 +159,32 @@ impl Trained {
                 ),
             ));
         }
+        let frozen = match config.model.frozen() {
+            true => Some(Arc::new(load_frozen(dir, &config)?)),
+            false => None,
+        };
         Ok(Trained {
             config,
             norm,
             net: net.valid(),
             state,
+            frozen,
         })
+    }
+}
+
+/// A model directory's frozen backbone, its weights those the config names.
+fn load_frozen(dir: &Path, config: &Config) -> Result<FrozenBackbone, ModelError> {
+    let m = &config.model;
+    let backbone = FrozenBackbone::load(m.frozen_backbone, &dir.join(BACKBONE))?;
+    let found = &backbone.info().weights_sha256;
+    match &m.frozen_weights_sha256 {
+        Some(expected) if expected == found => Ok(backbone),
+        expected => Err(ModelError::FrozenWeightsDiffer {
+            path: dir.join(BACKBONE),
+            expected: expected.clone().unwrap_or_else(|| "none".into()),
+            found: found.clone(),
+        }),
     }
 }
 
@@ -155,12 +192,12 @@ impl Trained {
 /// `safetensors.torch.save_file(torchvision.models.resnet18(weights=...).state_dict(), F)`)
 /// into the image backbone. Returns how many tensors were applied.
 pub fn load_image_weights(net: &mut SoccerDiffusion, path: &Path) -> Result<usize, ModelError> {
-    let Some(images) = &net.images else {
+    let Some(backbone) = net.images.as_ref().and_then(|i| i.backbone.as_ref()) else {
         return Err(ModelError::NoImageBackbone {
             path: path.to_path_buf(),
         });
     };
-    let expected = images.backbone.num_params();
+    let expected = backbone.num_params();
     load_torchvision_resnet(net, "images.backbone.", expected, path)
 }
 

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::embed::Backbone;
 use super::schedule::{Prediction, Weighting};
 use super::ModelError;
 use crate::window::{OrientationRep, Padding, WindowSpec};
@@ -46,6 +47,18 @@ pub struct ModelConfig {
     /// `c` channels, flattened (`c x 7 x 7` at 224 px).
     #[serde(default)]
     pub frame_channels: Option<usize>,
+    /// Whether ResNet-18 learns (`trained`) or is frozen, its features stored by
+    /// `soccerdata embed` (`frozen`; see [`ImageBackbone`]).
+    #[serde(default)]
+    pub image_backbone: ImageBackbone,
+    /// The frozen backbone (`resnet18` or `dinov2-s14`), when `image_backbone` is `frozen`.
+    #[serde(default)]
+    pub frozen_backbone: Backbone,
+    /// A frozen backbone's weights, by SHA-256 (hex): the stored features must have been
+    /// made by them. `train --image-weights` fills it in; a config that names it trains
+    /// only with those weights.
+    #[serde(default)]
+    pub frozen_weights_sha256: Option<String>,
     pub orientation: OrientationRep,
     pub use_joints: bool,
     pub use_commands: bool,
@@ -74,6 +87,21 @@ pub struct ModelConfig {
     /// The cap gamma of the min-SNR weightings.
     #[serde(default = "default_snr_gamma")]
     pub snr_gamma: f64,
+}
+
+/// Where a model's frame features come from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageBackbone {
+    /// ResNet-18 runs over the pixels in every training pass and learns with the rest.
+    #[default]
+    Trained,
+    /// A backbone that never changes (`frozen_backbone`, its weights given to `train
+    /// --image-weights` and copied into the model directory): training reads the features
+    /// `soccerdata embed` stored with the same weights and skips the backbone; the
+    /// inference engine encodes each new live frame with it once. A window's padded
+    /// frames are zeros, in training and live alike.
+    Frozen,
 }
 
 /// The optimisation.
@@ -139,6 +167,9 @@ impl Config {
                 image_history: 10,
                 image_size: 64,
                 frame_channels: None,
+                image_backbone: ImageBackbone::Trained,
+                frozen_backbone: Backbone::Resnet18,
+                frozen_weights_sha256: None,
                 orientation: OrientationRep::Quaternion,
                 use_joints: true,
                 use_commands: true,
@@ -345,7 +376,8 @@ impl Config {
             stride: self.train.stride.max(1),
             padding: Padding::Zeros,
             image_size: m.image_size,
-            images: m.use_images,
+            images: m.use_images && !m.frozen(),
+            features: m.frozen(),
             orientation: m.orientation,
             skip_still: self.train.skip_still,
         }
@@ -353,6 +385,11 @@ impl Config {
 }
 
 impl ModelConfig {
+    /// Whether frames reach the model as a frozen backbone's features.
+    pub fn frozen(&self) -> bool {
+        self.use_images && self.image_backbone == ImageBackbone::Frozen
+    }
+
     /// Heads of the image-sequence transformer.
     pub fn image_heads(&self) -> usize {
         self.image_heads.unwrap_or(self.heads)
@@ -361,6 +398,9 @@ impl ModelConfig {
     /// Width of one frame's features, as ResNet-18's head hands them on (and as the
     /// inference engine caches them).
     pub fn frame_features(&self) -> usize {
+        if self.frozen() {
+            return self.frozen_backbone.dims();
+        }
         match self.frame_channels {
             None => super::resnet::FEATURES,
             // Every stride-2 stage of ResNet-18 rounds up: 224 px -> 7 x 7.
@@ -400,6 +440,14 @@ impl ModelConfig {
         }
         if self.use_images && (self.image_history == 0 || self.image_size < 32) {
             return Err("images need image_history >= 1 and image_size >= 32".into());
+        }
+        if self.frozen() && (self.frame_channels.is_some() || self.image_size != super::embed::SIDE)
+        {
+            return Err(format!(
+                "a frozen backbone hands on the features `soccerdata embed` stores, of {0} px \
+                 frames: it needs frame_channels null and image_size {0}",
+                super::embed::SIDE
+            ));
         }
         Ok(())
     }

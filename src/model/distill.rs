@@ -215,6 +215,7 @@ pub fn distill(
         norm: teacher.norm.clone(),
         net: student.valid(),
         state,
+        frozen: teacher.frozen.clone(),
     };
     let batches = fixed_batches(&data.windows, held_out, tc.eval_batches, tc.batch_size)?;
     let held = compare(&teacher, &student, &schedule, &batches, teacher_steps);

@@ -231,12 +231,13 @@ pub struct FrameEncoder {
 }
 
 impl FrameEncoder {
-    /// The encoder's weights as they are now (later training does not reach this copy).
-    pub fn new(encoder: &ImageEncoder) -> FrameEncoder {
-        FrameEncoder {
+    /// The encoder's weights as they are now (later training does not reach this copy);
+    /// `None` for a frozen backbone's encoder, which has no ResNet-18 of its own.
+    pub fn new(encoder: &ImageEncoder) -> Option<FrameEncoder> {
+        Some(FrameEncoder {
             squeeze: encoder.squeeze.as_ref().map(|c| Conv::fold(c, None)),
-            ..FrameEncoder::pooled(&encoder.backbone)
-        }
+            ..FrameEncoder::pooled(encoder.backbone.as_ref()?)
+        })
     }
 
     /// ResNet-18 alone, to its 512 globally average-pooled features (torchvision's
@@ -351,7 +352,7 @@ mod tests {
             // quick and still has a border at every stage (odd sizes included).
             cfg.image_size = 72;
             let mut enc = ImageEncoder::new(&cfg, &device);
-            let r = &mut enc.backbone;
+            let r = enc.backbone.as_mut().expect("a trained backbone");
             perturb(&mut r.bn1, &device);
             for b in r
                 .layer1
@@ -371,7 +372,9 @@ mod tests {
                 Tensor::<4>::random([1, 3, side, side], Distribution::Normal(0.0, 1.0), &device);
             let chw = host(pixels.clone());
             let theirs = host(enc.frame_features(pixels));
-            let ours = FrameEncoder::new(&enc).features(&chw, side);
+            let ours = FrameEncoder::new(&enc)
+                .expect("a trained backbone")
+                .features(&chw, side);
             assert_eq!(ours.len(), cfg.frame_features(), "{name}");
             let scale = theirs.iter().fold(0f32, |m, v| m.max(v.abs()));
             let diff = ours

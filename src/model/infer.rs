@@ -73,7 +73,7 @@ impl Engine {
         let steps = trained.steps_for(steps);
         let schedule = NoiseSchedule::for_model(&trained.config.model);
         let packed = PackedNet::new(&trained.net);
-        let frame_encoder = trained.net.images.as_ref().map(FrameEncoder::new);
+        let frame_encoder = trained.net.images.as_ref().and_then(FrameEncoder::new);
         Engine {
             trained,
             schedule,
@@ -122,19 +122,33 @@ impl Engine {
             return false;
         }
         let (side, keep) = (m.image_size, m.image_history);
-        let resized;
-        let px = if frame.width == side && frame.height == side {
-            &frame.data
-        } else {
-            resized = resize(frame, side, side);
-            &resized.data
+        let features = match &self.trained.frozen {
+            Some(frozen) => {
+                self.frames_encoded += 1;
+                frozen.features(frame)
+            }
+            None => {
+                let resized;
+                let px = if frame.width == side && frame.height == side {
+                    &frame.data
+                } else {
+                    resized = resize(frame, side, side);
+                    &resized.data
+                };
+                self.encode_frame(px)
+            }
         };
-        let features = self.encode_frame(px);
         self.frames.push_back(features);
         while self.frames.len() > keep {
             self.frames.pop_front();
         }
         true
+    }
+
+    /// The features of the kept frames, oldest first, as the backbone gave them: with a
+    /// frozen backbone, what `soccerdata embed` stores for the same frame.
+    pub fn frame_features(&self) -> impl Iterator<Item = &[f32]> {
+        self.frames.iter().map(Vec::as_slice)
     }
 
     /// Backbone features `[1, frame features]` of one `side x side` RGB frame.
@@ -150,7 +164,7 @@ impl Engine {
     }
 
     /// The conditioning of "now": the buffers, padded in front as the training windows are
-    /// (zeros, the identity orientation, black frames).
+    /// (zeros, the identity orientation, black frames; zeros for a frozen backbone's).
     fn window(&mut self) -> OneWindow {
         let m = self.trained.config.model.clone();
         let h = m.history;
@@ -192,7 +206,11 @@ impl Engine {
             if missing > 0 {
                 let side = m.image_size as usize;
                 if self.black.is_none() {
-                    let black = self.encode_frame(&vec![0u8; side * side * 3]);
+                    // A frozen backbone's stored windows pad with zeros (`ImageBackbone`).
+                    let black = match m.frozen() {
+                        false => self.encode_frame(&vec![0u8; side * side * 3]),
+                        true => vec![0.0; m.frame_features()],
+                    };
                     self.black = Some(black);
                 }
                 let black = self.black.as_deref().unwrap_or_default();

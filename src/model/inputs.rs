@@ -151,7 +151,8 @@ impl Normalization {
         (total > 0).then(|| beyond as f64 / total as f64)
     }
 
-    /// Upload a batch, normalised; `images` decides whether frames are sent.
+    /// Upload a batch, normalised; `images` decides whether frames are sent: as pixels,
+    /// or as the stored features the batch carries instead (a frozen backbone's).
     pub fn inputs(&self, b: &Batch, images: bool, device: &Device) -> Inputs {
         let n = b.size;
         let h = b.pad.len() / n.max(1);
@@ -168,7 +169,19 @@ impl Normalization {
             commands: tensor3(cs, [n, h, JOINT_COUNT], device),
             rotation: tensor3(rs, [n, h, dims], device),
             game_state: Tensor::from_data(TensorData::new(gs, [n]), device),
-            frames: (images && !b.images.is_empty()).then(|| frames(b, device)),
+            frames: match images {
+                true if !b.images.is_empty() => Some(frames(b, device)),
+                true if !b.features.is_empty() => {
+                    let k = b.image_times_ns.len() / n.max(1);
+                    let dims = b.features.len() / (n * k).max(1);
+                    Some(FrameInput::Features(tensor3(
+                        b.features.clone(),
+                        [n, k, dims],
+                        device,
+                    )))
+                }
+                _ => None,
+            },
         }
     }
 

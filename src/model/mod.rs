@@ -8,6 +8,7 @@ mod checkpoint;
 mod config;
 mod conv;
 mod curve;
+mod dinov2;
 mod distill;
 mod embed;
 mod flex_host;
@@ -32,7 +33,7 @@ mod winograd;
 
 // Configure, train, distill, sample, replay.
 pub use checkpoint::{load_image_weights, load_resnet18, LossPoint, ModelState, Trained};
-pub use config::{Config, ModelConfig, TrainConfig};
+pub use config::{Config, ImageBackbone, ModelConfig, TrainConfig};
 pub use distill::{distill, DistillOptions, DistillReport, DEFAULT_DISTILL_STEPS};
 pub use embed::{embed, Backbone, EmbedReport, FrozenBackbone};
 pub use modes::{modes, Mode, Modes};
@@ -139,13 +140,31 @@ pub enum ModelError {
     BadConfig { path: PathBuf, reason: String },
     #[error("{0} is already a distilled one-step model")]
     AlreadyDistilled(PathBuf),
-    #[error("{path}: image weights given but the config has use_images = false")]
+    #[error(
+        "{path}: image weights given but the config has no backbone to train (use_images false)"
+    )]
     NoImageBackbone { path: PathBuf },
     #[error("{dataset}: recording {recording} holds {dims}-float frame features that soccerdata did not make (SoccerDiffusion's own?); --replace overwrites them")]
     ForeignEmbeddings {
         dataset: PathBuf,
         recording: String,
         dims: usize,
+    },
+    #[error("a frozen {backbone} needs its weights: --image-weights FILE, the file `soccerdata embed` was given")]
+    FrozenNeedsWeights { backbone: &'static str },
+    #[error("{path}: its SHA-256 is {found}, the config's frozen_weights_sha256 is {expected}")]
+    FrozenWeightsDiffer {
+        path: PathBuf,
+        expected: String,
+        found: String,
+    },
+    #[error("{dataset}: {recording}'s stored features were made by {made_by}, not by the model's frozen {backbone} {expected}: run `soccerdata embed --backbone {backbone} --weights` with the model's weights")]
+    FeaturesFromOtherWeights {
+        dataset: PathBuf,
+        recording: String,
+        made_by: String,
+        backbone: &'static str,
+        expected: String,
     },
     #[error("{dataset}: no ticks in the training recordings to fit normalisation on")]
     NoTicks { dataset: PathBuf },

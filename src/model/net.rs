@@ -25,7 +25,9 @@ pub const GAME_STATES: usize = 4;
 /// ResNet-18 per frame, then a transformer over the frames of a window.
 #[derive(Module, Debug)]
 pub struct ImageEncoder {
-    pub backbone: ResNet18,
+    /// `None` with a frozen backbone: its features come stored or from the engine's
+    /// [`FrozenBackbone`](super::FrozenBackbone), and it is not part of the network.
+    pub backbone: Option<ResNet18>,
     /// SoccerDiffusion's head in place of the average pool: a 1x1 conv whose map is
     /// flattened (see `ModelConfig::frame_channels`).
     pub squeeze: Option<Conv2d>,
@@ -35,15 +37,17 @@ pub struct ImageEncoder {
 
 impl ImageEncoder {
     pub(super) fn new(cfg: &ModelConfig, device: &Device) -> ImageEncoder {
+        let trained = !cfg.frozen();
         let squeeze = cfg
             .frame_channels
+            .filter(|_| trained)
             .map(|c| Conv2dConfig::new([FEATURES, c], [1, 1]).init(device));
         let temporal = ModelConfig {
             heads: cfg.image_heads(),
             ..cfg.clone()
         };
         ImageEncoder {
-            backbone: ResNet18::new(device),
+            backbone: trained.then(|| ResNet18::new(device)),
             squeeze,
             proj: LinearConfig::new(cfg.frame_features(), cfg.hidden).init(device),
             temporal: encoder(&temporal, cfg.image_layers, device),
@@ -53,10 +57,14 @@ impl ImageEncoder {
     /// `[N, 3, S, S]` to `[N, frame features]`: the per-frame part, computed once per
     /// distinct frame.
     pub fn frame_features(&self, pixels: Tensor<4>) -> Tensor<2> {
+        let backbone = self
+            .backbone
+            .as_ref()
+            .expect("a frozen backbone's model is given stored features, never pixels");
         match &self.squeeze {
-            None => self.backbone.forward(pixels),
+            None => backbone.forward(pixels),
             Some(conv) => {
-                let map = conv.forward(self.backbone.feature_map(pixels));
+                let map = conv.forward(backbone.feature_map(pixels));
                 let [n, c, h, w] = map.dims();
                 map.reshape([n, c * h * w])
             }

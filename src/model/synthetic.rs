@@ -10,7 +10,8 @@ use crate::recording::GameState;
 use crate::rng::SplitMix;
 use crate::window::Batch;
 
-/// A batch of the config's shapes filled with noise; every frame distinct (no sharing).
+/// A batch of the config's shapes filled with noise; every frame distinct (no sharing), as
+/// features for a frozen backbone.
 pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
     let m = &config.model;
     let mut rng = SplitMix(seed);
@@ -18,7 +19,18 @@ pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
         |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gaussian() as f32 * 0.3).collect() };
     let h = m.history;
     let side = m.image_size as usize;
-    let frames = if images { size * m.image_history } else { 0 };
+    // A frozen backbone's model reads stored features, not pixels.
+    let frozen = m.image_backbone == super::config::ImageBackbone::Frozen;
+    let frames = if images && !frozen {
+        size * m.image_history
+    } else {
+        0
+    };
+    let features = if images && frozen {
+        size * m.image_history * m.frame_features()
+    } else {
+        0
+    };
     Batch {
         size,
         joint_state: noise(size * h * JOINT_COUNT),
@@ -29,6 +41,7 @@ pub fn batch(config: &Config, size: usize, images: bool, seed: u64) -> Batch {
         images: (0..frames * side * side * 3)
             .map(|i| (i * 31 % 251) as u8)
             .collect(),
+        features: noise(features),
         image_times_ns: (0..size * m.image_history)
             .map(|i| Some(i as i64))
             .collect(),

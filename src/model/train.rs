@@ -15,7 +15,8 @@ use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::checkpoint::{load_image_weights, LossPoint, ModelState, Trained, OPTIMIZER};
-use super::config::Config;
+use super::config::{Config, ModelConfig};
+use super::embed::FrozenBackbone;
 use super::gradients::gradients;
 use super::inputs::{tensor3, Normalization};
 use super::net::{Inputs, SoccerDiffusion};
@@ -35,9 +36,13 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Continue from the checkpoint in the output directory.
     pub resume: bool,
-    /// ImageNet ResNet-18 weights (torchvision names) to start the backbone from.
+    /// ImageNet ResNet-18 weights (torchvision names) to start the backbone from, or a
+    /// frozen backbone's weights.
     pub image_weights: Option<PathBuf>,
     pub progress: bool,
+    /// Train on the first CUDA GPU instead of the CPU.
+    #[cfg(feature = "cuda")]
+    pub gpu: bool,
 }
 
 /// What a run did.
@@ -480,6 +485,12 @@ pub fn train(
         config.train.max_steps = m;
         config.train.epochs = None;
     }
+    #[cfg(feature = "cuda")]
+    let device = match opts.gpu {
+        true => burn::tensor::Device::cuda(0).autodiff(),
+        false => super::training_device(),
+    };
+    #[cfg(not(feature = "cuda"))]
     let device = super::training_device();
     std::fs::create_dir_all(out).map_err(|e| ModelError::io(out, e))?;
     let resume = opts.resume && out.join("state.json").exists();
@@ -541,17 +552,46 @@ fn start_or_resume(
         return Ok(t);
     }
     device.seed(opts.seed);
+    let mut config = config.clone();
     let mut net = SoccerDiffusion::new(&config.model, device);
-    if let Some(w) = &opts.image_weights {
+    let m = &mut config.model;
+    let frozen = match m.frozen() {
+        true => Some(Arc::new(frozen_backbone(m, opts)?)),
+        false => None,
+    };
+    if let (Some(w), None) = (&opts.image_weights, &frozen) {
         let n = load_image_weights(&mut net, w)?;
         tracing::info!("loaded {n} ResNet-18 tensors from {}", w.display());
     }
     Ok(Trained {
-        config: config.clone(),
         norm: Normalization::identity(config.model.orientation.dims()),
+        config,
         net,
         state: ModelState::new(opts.seed),
+        frozen,
     })
+}
+
+/// A fresh run's frozen backbone, from `--image-weights`: the weights the config names,
+/// if it names any, and named in it from now on.
+fn frozen_backbone(m: &mut ModelConfig, opts: &TrainOptions) -> Result<FrozenBackbone, ModelError> {
+    let w = opts
+        .image_weights
+        .as_ref()
+        .ok_or(ModelError::FrozenNeedsWeights {
+            backbone: m.frozen_backbone.name(),
+        })?;
+    let backbone = FrozenBackbone::load(m.frozen_backbone, w)?;
+    let found = &backbone.info().weights_sha256;
+    if let Some(expected) = m.frozen_weights_sha256.as_ref().filter(|e| *e != found) {
+        return Err(ModelError::FrozenWeightsDiffer {
+            path: w.clone(),
+            expected: expected.clone(),
+            found: found.clone(),
+        });
+    }
+    m.frozen_weights_sha256 = Some(found.clone());
+    Ok(backbone)
 }
 
 /// The recordings to train and validate on. A resumed run trains on the recordings it
@@ -567,6 +607,7 @@ fn training_split(
     } else {
         split(dataset, config, trained.state.seed)?
     };
+    check_stored_features(&split, trained)?;
     if split.validation.is_empty() {
         tracing::warn!(
             "{}: one recording only, so no validation split: validation loss is not reported",
@@ -583,6 +624,45 @@ fn training_split(
         trained.state.validation_recordings = split.validation_recordings.clone();
     }
     Ok(split)
+}
+
+/// With a frozen backbone: every recording trained or validated on that has frames holds
+/// features made by the backbone's own weights, or training would learn from other
+/// features than the engine computes live.
+fn check_stored_features(split: &Split, trained: &Trained) -> Result<(), ModelError> {
+    let Some(frozen) = &trained.frozen else {
+        return Ok(());
+    };
+    let want = frozen.info();
+    let ds = split.windows.dataset();
+    for &r in split.train_set.iter().chain(&split.validation_set) {
+        let Some(e) = split.windows.embeddings(r) else {
+            continue;
+        };
+        if e.info.as_ref() != Some(want) {
+            return Err(ModelError::FeaturesFromOtherWeights {
+                dataset: ds.path().to_path_buf(),
+                recording: ds.recordings()[r].meta.name.clone(),
+                made_by: e.info.as_ref().map_or_else(
+                    || {
+                        format!(
+                            "a backbone soccerdata has no record of ({} floats a frame)",
+                            e.dims
+                        )
+                    },
+                    |i| {
+                        format!(
+                            "{} {} ({} floats a frame)",
+                            i.backbone, i.weights_sha256, i.dims
+                        )
+                    },
+                ),
+                backbone: frozen.backbone().name(),
+                expected: want.weights_sha256.clone(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The optimizer, with its state from `out` when resuming.

@@ -10,13 +10,12 @@
       normalised with ImageNet's mean and std.
 """
 import json
-import sqlite3
 import sys
 
-import numpy as np
 import torch
 import torchvision
 from safetensors.torch import load_file, save_file
+from stored_features import compare, frames
 
 
 def model():
@@ -42,21 +41,6 @@ weights, db, frames_path, ids = sys.argv[2], sys.argv[3], sys.argv[4], json.load
 m = model()
 state = {k: v for k, v in load_file(weights).items() if not k.startswith("fc.")}
 m.load_state_dict(state, strict=True)
-px = np.fromfile(frames_path, dtype=np.uint8).reshape(len(ids), 224, 224, 3)
-x = torch.from_numpy(px.astype(np.float32) / 255.0).permute(0, 3, 1, 2)
-mean = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
-std = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
 with torch.no_grad():
-    want = m((x - mean) / std).numpy()
-con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-worst = 0.0
-for i, image_id in enumerate(ids):
-    (blob,) = con.execute('SELECT embedding FROM "Image" WHERE _id = ?', (image_id,)).fetchone()
-    got = np.frombuffer(blob, dtype="<f4")
-    assert got.shape == (512,), got.shape
-    scale = max(1.0, float(np.abs(want[i]).max()))
-    worst = max(worst, float(np.abs(got - want[i]).max()) / scale)
-record = con.execute("SELECT backbone, dims FROM soccerdata_embedding").fetchall()
-assert record and all(r == ("resnet18", 512) for r in record), record
-print(f"{len(ids)} frames, worst difference {worst:.2e} of the largest feature")
-assert worst < 1e-4, worst
+    want = m(frames(frames_path, len(ids))).numpy()
+compare(db, ids, want, "resnet18")

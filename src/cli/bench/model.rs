@@ -171,6 +171,7 @@ pub fn infer(
             norm: Normalization::identity(m.orientation.dims()),
             net: SoccerDiffusion::new(&m, &device),
             state,
+            frozen: None,
         }
     };
     let fill = |engine: &mut Engine, encodes: &mut Vec<f64>| {

@@ -519,6 +519,7 @@ fn make(net: Net, dir: &Path) -> Result<Trained> {
         net: SoccerDiffusion::new(&config.model, &device).map(&mut Jitter),
         state: ModelState::new(7),
         config,
+        frozen: None,
     };
     trained.save(dir)?;
     Ok(trained)
@@ -641,7 +642,7 @@ impl Ours {
             (Kind::Frame, Some(enc), Some(FrameInput::Pixels { pixels, .. })) => {
                 let px = pixels.clone().narrow(0, 0, 1);
                 let side = px.dims()[2];
-                Some((FrameEncoder::new(enc), host(px), side))
+                FrameEncoder::new(enc).map(|e| (e, host(px), side))
             }
             _ => None,
         };
