@@ -200,6 +200,8 @@ pub struct Windows {
     /// Per recording, its stored frame features (when the spec asks for them; `None` for a
     /// recording without frames).
     embeddings: Vec<Option<Embeddings>>,
+    /// Floats per frame of those features (0 when none are handed out).
+    feature_dims: usize,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -315,6 +317,7 @@ impl Windows {
             true => stored_features(&dataset)?,
             false => Vec::new(),
         };
+        let feature_dims = embeddings.iter().flatten().map(|e| e.dims).next();
         Ok(Windows {
             dataset,
             spec,
@@ -322,6 +325,7 @@ impl Windows {
             index,
             cache: Mutex::new(FrameCache::default()),
             embeddings,
+            feature_dims: feature_dims.unwrap_or(0),
         })
     }
 
@@ -333,12 +337,7 @@ impl Windows {
 
     /// Floats per frame of the features handed out (0 when none are).
     pub fn feature_dims(&self) -> usize {
-        self.embeddings
-            .iter()
-            .flatten()
-            .map(|e| e.dims)
-            .next()
-            .unwrap_or(0)
+        self.feature_dims
     }
 
     pub fn spec(&self) -> &WindowSpec {
