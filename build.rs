@@ -30,7 +30,30 @@ fn collect(dir: &Path, out: &mut Vec<(String, String)>) {
     }
 }
 
+/// Compiles the libjpeg shim (`src/frame/libjpeg.c`) when the system has libjpeg's header
+/// (Debian: `libjpeg-dev`, libjpeg-turbo), and sets `cfg(libjpeg)`; without it, frames go
+/// through the pure-Rust `jpeg-encoder` (about 3x slower here). `SOCCERDATA_NO_LIBJPEG=1`
+/// builds without it where the library is installed.
+fn libjpeg() {
+    println!("cargo:rustc-check-cfg=cfg(libjpeg)");
+    println!("cargo:rerun-if-changed=src/frame/libjpeg.c");
+    println!("cargo:rerun-if-env-changed=SOCCERDATA_NO_LIBJPEG");
+    if std::env::var_os("SOCCERDATA_NO_LIBJPEG").is_some() {
+        return;
+    }
+    let built = cc::Build::new()
+        .file("src/frame/libjpeg.c")
+        .opt_level(2)
+        .cargo_warnings(false)
+        .try_compile("soccerdata_libjpeg");
+    if built.is_ok() {
+        println!("cargo:rustc-link-lib=jpeg");
+        println!("cargo:rustc-cfg=libjpeg");
+    }
+}
+
 fn main() {
+    libjpeg();
     let root = Path::new("schemas/ros2");
     println!("cargo:rerun-if-changed=schemas/ros2");
     let mut files = Vec::new();

@@ -188,6 +188,8 @@ pub struct ImportFigures {
     pub bag_mb: f64,
     pub recorded_s: f64,
     pub bare_scan_s: f64,
+    /// Which JPEG encoder this build has (libjpeg when the build found it).
+    pub jpeg_encoder: &'static str,
     pub runs: Vec<ImportRun>,
 }
 
@@ -195,12 +197,13 @@ impl fmt::Display for ImportFigures {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} ({:.1} MB, {:.1} s recorded); bare scan {:.3} s ({:.0} MB/s)",
+            "{} ({:.1} MB, {:.1} s recorded); bare scan {:.3} s ({:.0} MB/s); JPEG by {}",
             self.bag,
             self.bag_mb,
             self.recorded_s,
             self.bare_scan_s,
-            self.bag_mb / self.bare_scan_s
+            self.bag_mb / self.bare_scan_s,
+            self.jpeg_encoder
         )?;
         for r in &self.runs {
             writeln!(
@@ -284,6 +287,7 @@ pub fn import(
         bag_mb,
         recorded_s,
         bare_scan_s: scan.seconds,
+        jpeg_encoder: soccerdata::frame::JpegEncoder::best().name(),
         runs,
     })
 }

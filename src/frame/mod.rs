@@ -2,6 +2,14 @@
 //! The data model's frame types, shared by import (which converts), the stores (which keep
 //! the bytes) and windows (which resize for the network).
 
+mod jpeg;
+mod resize;
+
+use std::borrow::Cow;
+
+pub use jpeg::{encode as encode_packed_jpeg, encode_with as encode_jpeg_with, JpegEncoder, Order};
+pub use resize::{resize, resize_packed};
+
 /// Why a frame could not be decoded or encoded.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -27,6 +35,10 @@ pub enum FrameError {
     },
     #[error("JPEG encoding failed: {0}")]
     Jpeg(#[from] jpeg_encoder::EncodingError),
+    #[error("libjpeg could not encode a {width}x{height} image")]
+    Libjpeg { width: u32, height: u32 },
+    #[error("a {width}x{height} image is past JPEG's 65535 pixels a side")]
+    JpegSize { width: u32, height: u32 },
 }
 
 /// The stored frame size (SoccerDiffusion's): square, 480 x 480.
@@ -82,6 +94,52 @@ impl RecordedFrame {
     }
 }
 
+impl RecordedFrame {
+    /// The frame's pixels packed, 3 bytes each, with their size and channel order: an
+    /// `rgb8` or `bgr8` frame whose rows are packed as it was recorded (no copy, no
+    /// conversion: resizing and JPEG take either order), anything else decoded to RGB.
+    pub fn packed(&self) -> Result<Packed<'_>, FrameError> {
+        if let RecordedFrame::Raw {
+            encoding,
+            width,
+            height,
+            step,
+            data,
+        } = self
+        {
+            let order = match encoding.as_str() {
+                "rgb8" => Some(Order::Rgb),
+                "bgr8" => Some(Order::Bgr),
+                _ => None,
+            };
+            if let Some(order) = order {
+                let bpp = check_raw(encoding, *width, *height, *step, data.len())?;
+                let len = *width as usize * *height as usize * bpp;
+                if *step as usize == *width as usize * bpp {
+                    return Ok(Packed {
+                        pixels: Cow::Borrowed(&data[..len]),
+                        size: (*width, *height),
+                        order,
+                    });
+                }
+            }
+        }
+        let rgb = self.to_rgb()?;
+        Ok(Packed {
+            pixels: Cow::Owned(rgb.data),
+            size: (rgb.width, rgb.height),
+            order: Order::Rgb,
+        })
+    }
+}
+
+/// A frame's pixels packed 3 bytes each, `size` (width, height), channels in `order`.
+pub struct Packed<'a> {
+    pub pixels: Cow<'a, [u8]>,
+    pub size: (u32, u32),
+    pub order: Order,
+}
+
 /// Converts a raw `sensor_msgs/Image` payload to packed RGB.
 pub fn raw_to_rgb(
     encoding: &str,
@@ -90,28 +148,8 @@ pub fn raw_to_rgb(
     step: u32,
     data: &[u8],
 ) -> Result<Rgb, FrameError> {
+    let bpp = check_raw(encoding, width, height, step, data.len())?;
     let (w, h, step) = (width as usize, height as usize, step as usize);
-    let bpp = match encoding {
-        "rgb8" | "bgr8" => 3,
-        "rgba8" | "bgra8" => 4,
-        "mono8" | "8UC1" => 1,
-        "yuv422" | "uyvy" | "yuv422_yuy2" | "yuyv" => 2,
-        other => return Err(FrameError::UnsupportedEncoding(other.to_string())),
-    };
-    if w == 0 || h == 0 {
-        return Err(FrameError::Empty { width, height });
-    }
-    if step < w * bpp || data.len() < step * (h - 1) + w * bpp {
-        return Err(FrameError::Short {
-            encoding: encoding.to_string(),
-            width,
-            height,
-            min_step: w * bpp,
-            needed: step * (h - 1) + w * bpp,
-            step: step as u32,
-            len: data.len(),
-        });
-    }
     let mut out = Vec::with_capacity(w * h * 3);
     for y in 0..h {
         let row = &data[y * step..y * step + w * bpp];
@@ -154,6 +192,39 @@ pub fn raw_to_rgb(
     })
 }
 
+/// The bytes per pixel of a raw encoding, once its size and step fit `len` bytes.
+fn check_raw(
+    encoding: &str,
+    width: u32,
+    height: u32,
+    step: u32,
+    len: usize,
+) -> Result<usize, FrameError> {
+    let (w, h, step) = (width as usize, height as usize, step as usize);
+    let bpp = match encoding {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" | "8UC1" => 1,
+        "yuv422" | "uyvy" | "yuv422_yuy2" | "yuyv" => 2,
+        other => return Err(FrameError::UnsupportedEncoding(other.to_string())),
+    };
+    if w == 0 || h == 0 {
+        return Err(FrameError::Empty { width, height });
+    }
+    if step < w * bpp || len < step * (h - 1) + w * bpp {
+        return Err(FrameError::Short {
+            encoding: encoding.to_string(),
+            width,
+            height,
+            min_step: w * bpp,
+            needed: step * (h - 1) + w * bpp,
+            step: step as u32,
+            len,
+        });
+    }
+    Ok(bpp)
+}
+
 fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
     let (y, u, v) = (y as f32, u as f32 - 128.0, v as f32 - 128.0);
     let c = |x: f32| x.round().clamp(0.0, 255.0) as u8;
@@ -164,102 +235,15 @@ fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
     ]
 }
 
-/// Per output index along one axis: the first source index and the weights from there.
-fn axis_weights(src: usize, dst: usize) -> Vec<(usize, Vec<f32>)> {
-    let scale = src as f64 / dst as f64;
-    (0..dst)
-        .map(|i| {
-            if scale >= 1.0 {
-                // Shrinking: average the source pixels the output pixel covers, by overlap.
-                let (a, b) = (i as f64 * scale, (i + 1) as f64 * scale);
-                let first = a.floor() as usize;
-                let last = (b.ceil() as usize).min(src);
-                let w: Vec<f32> = (first..last)
-                    .map(|s| ((b.min(s as f64 + 1.0) - a.max(s as f64)) / scale) as f32)
-                    .collect();
-                (first, w)
-            } else {
-                // Enlarging: linear interpolation between pixel centres.
-                let x = ((i as f64 + 0.5) * scale - 0.5).clamp(0.0, (src - 1) as f64);
-                let first = x.floor() as usize;
-                let f = (x - first as f64) as f32;
-                if first + 1 < src {
-                    (first, vec![1.0 - f, f])
-                } else {
-                    (first, vec![1.0])
-                }
-            }
-        })
-        .collect()
-}
-
-/// Resizes with area averaging on an axis that shrinks (linear where one grows).
-pub fn resize(img: &Rgb, width: u32, height: u32) -> Rgb {
-    if img.width == width && img.height == height {
-        return img.clone();
-    }
-    let (sw, sh, dw, dh) = (
-        img.width as usize,
-        img.height as usize,
-        width as usize,
-        height as usize,
-    );
-    let wx = axis_weights(sw, dw);
-    let wy = axis_weights(sh, dh);
-    // Horizontal pass into f32 rows.
-    let mut tmp = vec![0f32; sh * dw * 3];
-    for y in 0..sh {
-        let src = &img.data[y * sw * 3..(y + 1) * sw * 3];
-        let dst = &mut tmp[y * dw * 3..(y + 1) * dw * 3];
-        for ((first, w), d) in wx.iter().zip(dst.chunks_exact_mut(3)) {
-            let (mut r, mut g, mut b) = (0f32, 0f32, 0f32);
-            for (p, &wk) in src[first * 3..].chunks_exact(3).zip(w) {
-                r += wk * p[0] as f32;
-                g += wk * p[1] as f32;
-                b += wk * p[2] as f32;
-            }
-            d[0] = r;
-            d[1] = g;
-            d[2] = b;
-        }
-    }
-    // Vertical pass: whole rows at a time, so the inner loops run over contiguous memory.
-    let row = dw * 3;
-    let mut acc = vec![0f32; row];
-    let mut out = vec![0u8; dh * row];
-    for ((first, w), dst) in wy.iter().zip(out.chunks_exact_mut(row)) {
-        acc.iter_mut().for_each(|a| *a = 0.0);
-        for (k, &wk) in w.iter().enumerate() {
-            let src = &tmp[(first + k) * row..(first + k + 1) * row];
-            for (a, s) in acc.iter_mut().zip(src) {
-                *a += wk * s;
-            }
-        }
-        // `as u8` saturates, so no clamp is needed; +0.5 rounds the non-negative sums.
-        for (d, a) in dst.iter_mut().zip(&acc) {
-            *d = (a + 0.5) as u8;
-        }
-    }
-    Rgb {
-        width,
-        height,
-        data: out,
-    }
-}
-
 /// JPEG bytes of an RGB image.
 pub fn encode_jpeg(img: &Rgb, quality: u8) -> Result<Vec<u8>, FrameError> {
-    let mut out = Vec::with_capacity(img.data.len() / 8);
-    let mut enc = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
-    // 4:2:0 chroma at every quality, as libjpeg, OpenCV and Pillow write by default.
-    enc.set_sampling_factor(jpeg_encoder::SamplingFactor::F_2_2);
-    enc.encode(
-        &img.data,
-        img.width as u16,
-        img.height as u16,
-        jpeg_encoder::ColorType::Rgb,
-    )?;
-    Ok(out)
+    jpeg::encode(&img.data, (img.width, img.height), Order::Rgb, quality)
+}
+
+/// Packed 3-byte pixels with red and blue exchanged (RGB to BGR and back).
+fn swap_red_blue(mut pixels: Vec<u8>) -> Vec<u8> {
+    pixels.chunks_exact_mut(3).for_each(|p| p.swap(0, 2));
+    pixels
 }
 
 /// How the store wants its frames.
@@ -274,12 +258,17 @@ impl FrameEncoding {
     /// One recorded frame decoded, resized to the stored size and encoded; with the camera
     /// size it came from.
     pub fn store(self, frame: &RecordedFrame) -> Result<(Vec<u8>, (u32, u32)), FrameError> {
-        let rgb = frame.to_rgb()?;
-        let size = (rgb.width, rgb.height);
-        let stored = resize(&rgb, STORED_SIZE, STORED_SIZE);
-        let bytes = match self {
-            FrameEncoding::Jpeg(q) => encode_jpeg(&stored, q)?,
-            FrameEncoding::RawRgb => stored.data,
+        let Packed {
+            pixels,
+            size,
+            order,
+        } = frame.packed()?;
+        let stored_size = (STORED_SIZE, STORED_SIZE);
+        let stored = resize_packed(&pixels, size, stored_size);
+        let bytes = match (self, order) {
+            (FrameEncoding::Jpeg(q), _) => jpeg::encode(&stored, stored_size, order, q)?,
+            (FrameEncoding::RawRgb, Order::Rgb) => stored,
+            (FrameEncoding::RawRgb, Order::Bgr) => swap_red_blue(stored),
         };
         Ok((bytes, size))
     }
@@ -288,6 +277,36 @@ impl FrameEncoding {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Per output index along one axis: the first source index and the weights from there.
+    /// The exact weights, in f64-derived f32, that the separable resize must reproduce.
+    fn axis_weights(src: usize, dst: usize) -> Vec<(usize, Vec<f32>)> {
+        let scale = src as f64 / dst as f64;
+        (0..dst)
+            .map(|i| {
+                if scale >= 1.0 {
+                    // Shrinking: average the source pixels the output pixel covers, by overlap.
+                    let (a, b) = (i as f64 * scale, (i + 1) as f64 * scale);
+                    let first = a.floor() as usize;
+                    let last = (b.ceil() as usize).min(src);
+                    let w: Vec<f32> = (first..last)
+                        .map(|s| ((b.min(s as f64 + 1.0) - a.max(s as f64)) / scale) as f32)
+                        .collect();
+                    (first, w)
+                } else {
+                    // Enlarging: linear interpolation between pixel centres.
+                    let x = ((i as f64 + 0.5) * scale - 0.5).clamp(0.0, (src - 1) as f64);
+                    let first = x.floor() as usize;
+                    let f = (x - first as f64) as f32;
+                    if first + 1 < src {
+                        (first, vec![1.0 - f, f])
+                    } else {
+                        (first, vec![1.0])
+                    }
+                }
+            })
+            .collect()
+    }
 
     #[test]
     fn encodings_agree_on_a_pixel() {
@@ -336,7 +355,9 @@ mod tests {
         assert_eq!(resize(&img, 2, 1).data, vec![30, 30, 30, 150, 150, 150]);
     }
 
-    /// The separable resize equals the plain double sum over both axes' weights.
+    /// The separable resize equals the plain double sum over both axes' exact weights
+    /// (area overlaps where an axis shrinks, linear where it grows), to within the rounding
+    /// of its two passes to whole values (at most 0.5 each).
     #[test]
     fn resize_matches_the_direct_sum() {
         let mut rng = crate::rng::SplitMix(4);
@@ -346,6 +367,9 @@ mod tests {
             (64, 48, 60, 60),
             (5, 5, 5, 2),
             (1, 4, 3, 2),
+            (512, 384, 480, 480),
+            (480, 480, 224, 224),
+            (1280, 720, 480, 480),
         ] {
             let data: Vec<u8> = (0..sw * sh * 3).map(|_| rng.below(256) as u8).collect();
             let img = Rgb {
@@ -368,13 +392,78 @@ mod tests {
                         }
                         let v = got.data[(y * dw + x) * 3 + c] as f64;
                         assert!(
-                            (v - acc).abs() <= 0.51,
+                            (v - acc).abs() <= 1.05,
                             "{sw}x{sh}->{dw}x{dh} at {x},{y},{c}: {v} vs {acc}"
                         );
                     }
                 }
             }
         }
+    }
+
+    /// Every JPEG encoder this build has, fed RGB or BGR, writes what an independent
+    /// decoder (`image`'s) reads back close to the frame; at equal quality they are equally
+    /// close and about equally large.
+    #[test]
+    fn jpeg_encoders_agree_on_quality_and_channel_order() {
+        let (w, h) = (480u32, 480u32);
+        let mut rng = crate::rng::SplitMix(9);
+        let mut rgb = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                // Gradients, a few edges and a little noise: a camera frame's kinds of detail.
+                let n = rng.below(12) as u32;
+                let edge = if (x / 60 + y / 80) % 2 == 0 { 40 } else { 0 };
+                rgb.extend([
+                    (x * 200 / w + n + edge) as u8,
+                    (y * 200 / h + n) as u8,
+                    ((x + y) * 100 / (w + h) + 80 + n - edge / 2) as u8,
+                ]);
+            }
+        }
+        let bgr = swap_red_blue(rgb.clone());
+        let psnr = |jpeg: &[u8]| {
+            let back = image::load_from_memory(jpeg).unwrap().to_rgb8().into_raw();
+            let mse = rgb
+                .iter()
+                .zip(&back)
+                .map(|(&a, &b)| (a as f64 - b as f64).powi(2))
+                .sum::<f64>()
+                / rgb.len() as f64;
+            10.0 * (255.0f64 * 255.0 / mse).log10()
+        };
+        let mut seen = Vec::new();
+        for &enc in JpegEncoder::available() {
+            let a = encode_jpeg_with(enc, &rgb, (w, h), Order::Rgb, 90).unwrap();
+            let b = encode_jpeg_with(enc, &bgr, (w, h), Order::Bgr, 90).unwrap();
+            let (pa, pb) = (psnr(&a), psnr(&b));
+            assert!(pa > 36.0, "{}: {pa:.2} dB", enc.name());
+            assert!(
+                (pa - pb).abs() < 0.05,
+                "{}: RGB {pa:.2} dB, BGR {pb:.2} dB",
+                enc.name()
+            );
+            seen.push((enc, pa, a.len()));
+        }
+        if let [(a, pa, la), (b, pb, lb)] = seen[..] {
+            assert!(
+                (pa - pb).abs() < 0.5,
+                "{} {pa:.2} dB, {} {pb:.2} dB",
+                a.name(),
+                b.name()
+            );
+            let ratio = la as f64 / lb as f64;
+            assert!(
+                (0.9..1.1).contains(&ratio),
+                "{} {la} B, {} {lb} B",
+                a.name(),
+                b.name()
+            );
+        }
+        assert!(matches!(
+            encode_jpeg_with(JpegEncoder::best(), &rgb, (70_000, 1), Order::Rgb, 90),
+            Err(FrameError::JpegSize { .. })
+        ));
     }
 
     #[test]
