@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use super::{content_hash, frames, BagImport, ImportError, ImportOptions, ImportProfile};
+use super::{frames, hash_while, BagImport, ImportError, ImportOptions, ImportProfile};
 use crate::bag::{Bag, OpenOptions};
 use crate::recording::ImportReport;
 use crate::store::{DatasetWriter, RecordingWriter};
@@ -125,7 +125,11 @@ fn import_one(
         Ok(b) => b,
         Err(e) => return fail(e.into()),
     };
-    let (hash, bytes) = match content_hash(&bag.files()) {
+    // Pass one runs beside the content hash; a bag already imported has its pass one
+    // thrown away, which costs less than hashing first for every bag.
+    let files: Vec<PathBuf> = bag.files().into_iter().map(Path::to_path_buf).collect();
+    let (hashed, read) = hash_while(&files, || read_bag(bag, profile, options, bar));
+    let (hash, bytes) = match hashed {
         Ok(h) => h,
         Err(e) => return fail(e.into()),
     };
@@ -145,7 +149,12 @@ fn import_one(
             };
         }
     }
-    match write_bag(bag, &hash, bytes, profile, options, store, force, bar) {
+    let mut import = match read {
+        Ok(import) => import,
+        Err(e) => return fail(e),
+    };
+    import.identify(&hash, bytes);
+    match write_bag(import, store, force, bar) {
         Ok(recordings) => BagOutcome {
             bag: path.to_path_buf(),
             status: ImportStatus::Imported,
@@ -156,23 +165,25 @@ fn import_one(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn write_bag(
+/// Pass one, counting messages on the bag's own bar.
+fn read_bag(
     bag: Bag,
-    hash: &str,
-    bytes: u64,
     profile: &ImportProfile,
     options: &ImportOptions,
+    bar: &ProgressBar,
+) -> Result<BagImport, ImportError> {
+    bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} messages"));
+    bar.set_length(bag.topics().iter().map(|t| t.count).sum());
+    BagImport::read(bag, profile, options, &mut |n| bar.set_position(n))
+}
+
+/// Pass two, counting frames on the bag's bar, and each recording committed.
+fn write_bag(
+    mut import: BagImport,
     store: &dyn DatasetWriter,
     force: bool,
     bar: &ProgressBar,
 ) -> Result<Vec<RecordingOutcome>, ImportError> {
-    // Pass one counts messages, pass two frames, on the bag's own bar.
-    bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} messages"));
-    bar.set_length(bag.topics().iter().map(|t| t.count).sum());
-    let mut import = BagImport::read(bag, hash, bytes, profile, options, &mut |n| {
-        bar.set_position(n)
-    })?;
     bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} frames"));
     bar.set_position(0);
     for e in &import.failed_segments {

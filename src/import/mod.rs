@@ -135,16 +135,20 @@ impl BagImport {
                 msg_paths: options.msg_paths.clone(),
             },
         )?;
-        let (hash, bytes) = content_hash(&bag.files())?;
-        BagImport::read(bag, &hash, bytes, profile, options, &mut |_| {})
+        let files: Vec<_> = bag.files().into_iter().map(Path::to_path_buf).collect();
+        let (hashed, read) = hash_while(&files, || {
+            BagImport::read(bag, profile, options, &mut |_| {})
+        });
+        let (hash, bytes) = hashed?;
+        let mut import = read?;
+        import.identify(&hash, bytes);
+        Ok(import)
     }
 
-    /// Pass one and resampling for one opened bag whose content hash is known, reporting
-    /// messages read as it goes.
+    /// Pass one and resampling for one opened bag, reporting messages read as it goes. The
+    /// recordings' source hash is left empty for [`identify`](Self::identify).
     pub fn read(
         bag: Bag,
-        hash: &str,
-        bytes: u64,
         profile: &ImportProfile,
         options: &ImportOptions,
         progress: &mut dyn FnMut(u64),
@@ -161,8 +165,6 @@ impl BagImport {
             match r {
                 Ok(mut rec) => {
                     rec.meta.source_files = files.clone();
-                    rec.meta.source_hash = hash.to_string();
-                    rec.meta.source_bytes = bytes;
                     rec.meta.profile = profile.name.clone();
                     rec.meta.team = profile.team.clone();
                     rec.meta.robot = profile.robot.clone();
@@ -197,6 +199,35 @@ impl BagImport {
     }
 }
 
+impl BagImport {
+    /// Records the bag's content hash and size ([`content_hash`]) in its recordings.
+    pub fn identify(&mut self, hash: &str, bytes: u64) {
+        for rec in &mut self.recordings {
+            rec.meta.source_hash = hash.to_string();
+            rec.meta.source_bytes = bytes;
+        }
+    }
+}
+
+/// `work` (pass one) beside the content hash of a bag's `files` on a thread of its own:
+/// both read the whole bag, and neither needs the other's result until the end.
+pub fn hash_while<T: Send>(
+    files: &[std::path::PathBuf],
+    work: impl FnOnce() -> T + Send,
+) -> (Result<(String, u64), BagError>, T) {
+    std::thread::scope(|s| {
+        let hashing = s.spawn(|| {
+            let files: Vec<&Path> = files.iter().map(|f| f.as_path()).collect();
+            content_hash(&files)
+        });
+        let done = work();
+        let hashed = hashing
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (hashed, done)
+    })
+}
+
 /// game_controller_hl's team colours (BLUE 0, RED 1, ...), as SoccerDiffusion names them.
 fn team_color_name(c: i64) -> Option<&'static str> {
     [
@@ -226,14 +257,16 @@ pub fn projected_fields(type_name: &str) -> Option<&'static [&'static str]> {
     })
 }
 
-/// A stored frame's bytes and the camera size it came from.
-type ConvertedFrame = Result<(Vec<u8>, (u32, u32)), FrameError>;
+/// A frame read for recording `.0` as its frame `.1`.
+type ReadFrame = (usize, u32, RecordedFrame);
+/// That frame's stored bytes and the camera size it came from.
+type Converted = (usize, u32, Result<(Vec<u8>, (u32, u32)), FrameError>);
 
 /// Frames converted in parallel, this many at a time (bounds memory: raw 512x384 frames).
 const FRAME_BATCH: usize = 32;
 
 /// Pass two for recording `which` of the bag: reads the frames it keeps, converts them in
-/// parallel and hands each to `sink(frame index, bytes)` in frame order.
+/// parallel and hands each to `sink(frame index, bytes)` in frame order, on this thread.
 pub fn frames(
     import: &mut BagImport,
     which: usize,
@@ -253,30 +286,63 @@ pub fn frames(
         return Ok(());
     }
     let mut reader = FrameReader::new(&import.bag, &topic)?;
-    let mut order = InOrder::new(import.recordings.len(), encoding);
-    let mut ordinal = 0u64;
-    let mut next = 0usize;
-    import.bag.read(
-        &Filter::topics([topic.clone()]),
-        |m| -> Result<Flow, ImportError> {
-            let this = ordinal;
-            ordinal += 1;
-            while next < wanted.len() && wanted[next].0 == this {
-                let (_, r, f) = wanted[next];
-                next += 1;
-                order.batch.push((r, f, reader.read(&m)?));
+    let mut order = InOrder::new(import.recordings.len());
+    // `&mut`: a `.db3` bag's connection may move to another thread but not be shared.
+    let bag = &mut import.bag;
+    // Three stages at once, a batch apart: the reading of the bag on a thread of its own, the
+    // conversion of the batch before on rayon's workers, and the sink of the one before
+    // that here. The channels hold one batch each, which bounds the frames in memory.
+    std::thread::scope(|s| -> Result<(), ImportError> {
+        let (to_convert, read) = std::sync::mpsc::sync_channel::<Vec<ReadFrame>>(1);
+        let (to_sink, converted) = std::sync::mpsc::sync_channel::<Vec<Converted>>(1);
+        s.spawn(move || {
+            for batch in read {
+                let done = batch
+                    .into_par_iter()
+                    .map(|(r, f, frame)| (r, f, encoding.store(&frame)))
+                    .collect();
+                if to_sink.send(done).is_err() {
+                    break;
+                }
             }
-            if order.batch.len() >= FRAME_BATCH {
-                order.flush(&mut sink)?;
-            }
-            Ok(if next >= wanted.len() {
-                Flow::Stop
-            } else {
-                Flow::Continue
-            })
-        },
-    )?;
-    order.flush(&mut sink)?;
+        });
+        let reading = s.spawn(move || -> Result<(), ImportError> {
+            let mut batch = Vec::with_capacity(FRAME_BATCH);
+            let mut ordinal = 0u64;
+            let mut next = 0usize;
+            bag.read(
+                &Filter::topics([topic.clone()]),
+                |m| -> Result<Flow, ImportError> {
+                    let this = ordinal;
+                    ordinal += 1;
+                    while next < wanted.len() && wanted[next].0 == this {
+                        let (_, r, f) = wanted[next];
+                        next += 1;
+                        batch.push((r, f, reader.read(&m)?));
+                    }
+                    // A failed send: the sink stopped with an error, which it reports.
+                    if batch.len() >= FRAME_BATCH
+                        && to_convert.send(std::mem::take(&mut batch)).is_err()
+                    {
+                        return Ok(Flow::Stop);
+                    }
+                    Ok(if next >= wanted.len() {
+                        Flow::Stop
+                    } else {
+                        Flow::Continue
+                    })
+                },
+            )?;
+            let _ = to_convert.send(batch);
+            Ok(())
+        });
+        for batch in converted {
+            order.sink(batch, &mut sink)?;
+        }
+        reading
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    })?;
     check_complete(import, which, &order)
 }
 
@@ -356,11 +422,8 @@ impl FrameReader {
     }
 }
 
-/// Frames read but not yet converted, and converted frames handed on in frame order.
+/// Converted frames handed on in frame order.
 struct InOrder {
-    encoding: FrameEncoding,
-    /// (recording, frame, recorded frame), waiting to be converted.
-    batch: Vec<(usize, u32, RecordedFrame)>,
     /// Per recording: converted frames waiting for their predecessors (reordered frames).
     pending: Vec<std::collections::BTreeMap<u32, Vec<u8>>>,
     /// Per recording: the next frame index the sink gets.
@@ -370,28 +433,21 @@ struct InOrder {
 }
 
 impl InOrder {
-    fn new(recordings: usize, encoding: FrameEncoding) -> Self {
+    fn new(recordings: usize) -> Self {
         InOrder {
-            encoding,
-            batch: Vec::with_capacity(FRAME_BATCH),
             pending: vec![Default::default(); recordings],
             expected: vec![0; recordings],
             camera_size: None,
         }
     }
 
-    /// Converts the batch in parallel and hands `sink` every frame whose predecessors it has had.
-    fn flush(
+    /// Hands `sink` every frame of `batch` whose predecessors it has had.
+    fn sink(
         &mut self,
+        batch: Vec<Converted>,
         sink: &mut impl FnMut(u32, &[u8]) -> Result<(), ImportError>,
     ) -> Result<(), ImportError> {
-        let encoding = self.encoding;
-        let converted: Vec<ConvertedFrame> = self
-            .batch
-            .par_iter()
-            .map(|(_, _, f)| encoding.store(f))
-            .collect();
-        for ((r, f, _), c) in self.batch.drain(..).zip(converted) {
+        for (r, f, c) in batch {
             let (bytes, size) = c?;
             self.camera_size.get_or_insert(size);
             self.pending[r].insert(f, bytes);
