@@ -215,6 +215,7 @@ impl DatasetWriter for SqliteWriter {
             frame_times: rec.frame_times_ns.clone(),
             t0_ns: rec.meta.t0_ns,
             open: true,
+            writeback: Writeback::new(&self.path),
         };
         let result = (|| -> rusqlite::Result<()> {
             if force {
@@ -276,6 +277,45 @@ struct SqliteRecording<'a> {
     t0_ns: i64,
     /// A transaction is open (rolled back on drop unless committed).
     open: bool,
+    /// Starts the disk writes of the frames written so far (raw frames are large).
+    writeback: Writeback,
+}
+
+/// The disk writes of a file's written pages started every so many bytes, so that they run
+/// beside the import instead of all in the commit's `fsync`: SQLite spills the transaction's
+/// pages to the file as its cache fills, but the kernel would hold them back for 30 s (or
+/// until a tenth of memory is dirty). A 60 s raw bag writes 415 MB, 0.85 s at this disk's
+/// 520 MB/s. Only a hint: the commit's `fsync` still makes them durable.
+struct Writeback {
+    file: Option<std::fs::File>,
+    since: usize,
+}
+
+impl Writeback {
+    /// How many bytes between two starts.
+    const EVERY: usize = 32 << 20;
+
+    fn new(path: &Path) -> Writeback {
+        Writeback {
+            file: std::fs::File::open(path).ok(),
+            since: 0,
+        }
+    }
+
+    fn wrote(&mut self, bytes: usize) {
+        self.since += bytes;
+        if self.since < Self::EVERY {
+            return;
+        }
+        self.since = 0;
+        #[cfg(target_os = "linux")]
+        if let Some(f) = &self.file {
+            use std::os::fd::AsRawFd;
+            // SAFETY: a plain syscall on a file descriptor we own; it only asks the kernel
+            // to start writing the file's dirty pages, and its result changes nothing here.
+            unsafe { libc::sync_file_range(f.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
+        }
+    }
 }
 
 impl Drop for SqliteRecording<'_> {
@@ -314,6 +354,7 @@ impl RecordingWriter for SqliteRecording<'_> {
             .map_err(serr(path))?;
         st.execute(params![image, self.recording_id, time])
             .map_err(serr(path))?;
+        self.writeback.wrote(bytes.len());
         Ok(())
     }
 
