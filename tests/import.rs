@@ -540,3 +540,69 @@ fn every_camera_frame_is_kept_at_its_own_time_and_a_fast_camera_thinned_evenly()
         assert_eq!(shown.into_iter().collect::<Vec<_>>(), visible, "{case}");
     }
 }
+
+/// The stored frames are the recorded `bgr8` frames with their channels put in RGB order,
+/// resized, in frame order: SQLite's raw RGB exactly, Parquet's JPEG within its loss and far
+/// from the frames with red and blue left swapped. (Import resizes `bgr8` frames as they
+/// come and swaps after; here the swap comes first, by hand, from the generator's pixels.)
+#[test]
+fn stored_frames_are_the_recorded_ones_in_rgb_order() {
+    use soccerdata::frame::{resize, FrameEncoding, Rgb};
+    let dir = scratch("import_frame_order");
+    let path = generate(&dir, "raw.mcap", |f| f.images = ImageKind::Raw);
+    let mut import = BagImport::open(&path, &bitbots(), &ImportOptions::default()).unwrap();
+    let ordinals = import.recordings[0].frame_ordinals.clone();
+    assert!(ordinals.len() >= 20, "{} frames", ordinals.len());
+    let want = |ordinal: u64, swap: bool| {
+        let mut bgr = Vec::new();
+        synth::paint_frame(ordinal, &mut bgr);
+        let data = bgr
+            .chunks_exact(3)
+            .flat_map(|p| {
+                if swap {
+                    [p[2], p[1], p[0]]
+                } else {
+                    [p[0], p[1], p[2]]
+                }
+            })
+            .collect();
+        let raw = Rgb {
+            width: 512,
+            height: 384,
+            data,
+        };
+        resize(&raw, 480, 480).data
+    };
+    let mean_error = |a: &[u8], b: &[u8]| {
+        a.iter()
+            .zip(b)
+            .map(|(&x, &y)| (x as f64 - y as f64).abs())
+            .sum::<f64>()
+            / a.len() as f64
+    };
+    for encoding in [FrameEncoding::RawRgb, FrameEncoding::Jpeg(90)] {
+        let mut stored = Vec::new();
+        soccerdata::import::frames(&mut import, 0, encoding, |f, bytes| {
+            stored.push((f, bytes.to_vec()));
+            Ok(())
+        })
+        .unwrap();
+        let indices: Vec<u32> = stored.iter().map(|(f, _)| *f).collect();
+        assert_eq!(indices, (0..ordinals.len() as u32).collect::<Vec<_>>());
+        for (f, bytes) in &stored {
+            let ordinal = ordinals[*f as usize];
+            match encoding {
+                FrameEncoding::RawRgb => assert!(*bytes == want(ordinal, true), "frame {f}"),
+                FrameEncoding::Jpeg(_) => {
+                    let got = image::load_from_memory(bytes).unwrap().to_rgb8().into_raw();
+                    let right = mean_error(&got, &want(ordinal, true));
+                    let swapped = mean_error(&got, &want(ordinal, false));
+                    assert!(
+                        right < 10.0 && right * 3.0 < swapped,
+                        "frame {f}: {right:.2} from the frame, {swapped:.2} from it swapped"
+                    );
+                }
+            }
+        }
+    }
+}
