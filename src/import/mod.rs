@@ -145,6 +145,14 @@ impl BagImport {
         Ok(import)
     }
 
+    /// Records the bag's content hash and size ([`content_hash`]) in its recordings.
+    pub fn identify(&mut self, hash: &str, bytes: u64) {
+        for rec in &mut self.recordings {
+            rec.meta.source_hash = hash.to_string();
+            rec.meta.source_bytes = bytes;
+        }
+    }
+
     /// Pass one and resampling for one opened bag, reporting messages read as it goes. The
     /// recordings' source hash is left empty for [`identify`](Self::identify).
     pub fn read(
@@ -199,19 +207,9 @@ impl BagImport {
     }
 }
 
-impl BagImport {
-    /// Records the bag's content hash and size ([`content_hash`]) in its recordings.
-    pub fn identify(&mut self, hash: &str, bytes: u64) {
-        for rec in &mut self.recordings {
-            rec.meta.source_hash = hash.to_string();
-            rec.meta.source_bytes = bytes;
-        }
-    }
-}
-
 /// `work` (pass one) beside the content hash of a bag's `files` on a thread of its own:
 /// both read the whole bag, and neither needs the other's result until the end.
-pub fn hash_while<T: Send>(
+pub(crate) fn hash_while<T: Send>(
     files: &[std::path::PathBuf],
     work: impl FnOnce() -> T + Send,
 ) -> (Result<(String, u64), BagError>, T) {
