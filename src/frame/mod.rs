@@ -7,7 +7,7 @@ mod resize;
 
 use std::borrow::Cow;
 
-pub use jpeg::{encode as encode_packed_jpeg, encode_with as encode_jpeg_with, JpegEncoder, Order};
+pub use jpeg::{encode_with as encode_jpeg_with, JpegEncoder, Order};
 pub use resize::{resize, resize_packed};
 
 /// Why a frame could not be decoded or encoded.
@@ -92,9 +92,7 @@ impl RecordedFrame {
             } => raw_to_rgb(encoding, *width, *height, *step, data),
         }
     }
-}
 
-impl RecordedFrame {
     /// The frame's pixels packed, 3 bytes each, with their size and channel order: an
     /// `rgb8` or `bgr8` frame whose rows are packed as it was recorded (no copy, no
     /// conversion: resizing and JPEG take either order), anything else decoded to RGB.
@@ -278,8 +276,8 @@ impl FrameEncoding {
 mod tests {
     use super::*;
 
-    /// Per output index along one axis: the first source index and the weights from there.
-    /// The exact weights, in f64-derived f32, that the separable resize must reproduce.
+    /// The exact weights the resize must reproduce, per output index along one axis: the
+    /// first source index and the weights from there (area overlaps or linear, in f64).
     fn axis_weights(src: usize, dst: usize) -> Vec<(usize, Vec<f32>)> {
         let scale = src as f64 / dst as f64;
         (0..dst)
