@@ -67,8 +67,10 @@
 //!   shuffled [`Batch`](window::Batch) stream from a dataset.
 //! - [`synth`]: [`write_fixture`](synth::write_fixture) writes a generated bag.
 //! - [`tools`]: [`stats`](tools::stats), [`html_report`](tools::html_report),
-//!   [`filter`](tools::filter), [`export`](tools::export), [`copy_into`](tools::copy_into),
-//!   [`window_picture`](tools::window_picture).
+//!   [`filter`](tools::filter), [`export`](tools::export), [`copy_into`](tools::copy_into).
+//! - [`picture`] draws a window ([`window_picture`](picture::window_picture)), sampled
+//!   futures ([`sample_picture`](picture::sample_picture)), loss curves
+//!   ([`loss_svg`](picture::loss_svg)).
 //! - [`model`]: [`Config`](model::Config), [`train`](model::train),
 //!   [`distill`](model::distill), [`Trained`](model::Trained) (load, sample),
 //!   [`Engine`](model::Engine) and [`Player`](model::Player) for live control,
@@ -90,6 +92,7 @@ pub mod joints;
 pub mod model;
 pub mod names;
 mod orientation;
+pub mod picture;
 pub mod recording;
 mod resample;
 pub mod rng;

@@ -30,8 +30,9 @@ fn allowed() -> BTreeMap<&'static str, Vec<&'static str>> {
     m.insert("synth", vec!["bag"]);
     m.insert("import", vec!["bag", "store"]);
     m.insert("window", vec!["store"]);
+    m.insert("picture", vec!["window"]);
     m.insert("tools", vec!["bag", "store", "window"]);
-    m.insert("model", vec!["bag", "import", "store", "window"]);
+    m.insert("model", vec!["bag", "import", "picture", "store", "window"]);
     m.insert("fuzzing", vec!["bag", "import"]);
     m
 }

@@ -227,11 +227,16 @@ fn export_then_import_gives_the_same_ticks() {
                    "/camera/image_proc/compressed": rec.frame_times_ns.len()},
         "first_position": rec.ticks.joint_state[0].to_vec(),
     });
+    // The viewer layout beside it: its panels and message paths checked against the
+    // independently decoded messages.
+    let layout = soccerdata::tools::layout_path(&mcap);
+    assert_eq!(layout, dir.join("exported.layout.json"));
     common::python(
         "check_export.py",
         &[
             mcap.as_os_str(),
             std::ffi::OsStr::new(&expected.to_string()),
+            layout.as_os_str(),
         ],
     );
     let second = dir.join("second");

@@ -1,4 +1,4 @@
-//! `soccerdata export`: one recording back to a ROS 2 MCAP.
+//! `soccerdata export`: one recording back to a ROS 2 MCAP, with a viewer layout beside it.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,6 +19,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let r = super::find_recording(&ds, &args.recording)?;
     let n = soccerdata::tools::export(&ds, r, &args.output)
         .with_context(|| format!("exporting to {}", args.output.display()))?;
-    println!("wrote {n} messages to {}", args.output.display());
+    println!(
+        "wrote {n} messages to {} and a Foxglove/Lichtblick layout to {}",
+        args.output.display(),
+        soccerdata::tools::layout_path(&args.output).display()
+    );
     Ok(ExitCode::SUCCESS)
 }

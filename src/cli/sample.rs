@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use soccerdata::joints::{CANONICAL_JOINTS, JOINT_COUNT};
-use soccerdata::model::{cpu, modes, trajectories, Trained};
+use soccerdata::model::{cpu, modes, Trained};
 use soccerdata::model::{mse, wrap_angle};
 use soccerdata::window::Windows;
 
@@ -39,7 +39,7 @@ pub struct Args {
     /// summary.
     #[arg(long)]
     json: bool,
-    /// Also plot trajectory and target per joint.
+    /// Also draw, per joint, the history, the recorded future and every sample over it.
     #[arg(long)]
     png: Option<PathBuf>,
 }
@@ -56,7 +56,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
     let mut spec = trained.config.window_spec();
     spec.stride = 1;
     spec.skip_still = false;
-    let windows = Windows::new(ds.clone(), spec)?;
+    let windows = Windows::new(ds.clone(), spec.clone())?;
     let w = windows.window(r, args.index)?;
     let drawn = trained.samples_of(&w, args.samples, args.steps, args.seed, &device);
     let per = trained.config.model.target * JOINT_COUNT;
@@ -93,7 +93,19 @@ pub fn run(args: Args) -> Result<ExitCode> {
         eprintln!("{} samples: {modes}", args.samples);
     }
     if let Some(png) = args.png {
-        trajectories(&trajectory, &target)
+        let kind = match trained.state.distilled {
+            true => "one step of the distilled model".to_string(),
+            false => format!("DDIM, {steps} steps"),
+        };
+        let title = format!(
+            "{}, window {}: {} sample{} ({kind}), mse {error:.5} rad^2 for the first",
+            ds.recordings()[r].meta.name,
+            args.index,
+            args.samples,
+            if args.samples == 1 { "" } else { "s" },
+        );
+        soccerdata::picture::sample_picture(&w, &spec, &drawn, trained.state.distilled, &title)?
+            .image
             .save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
     }

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use soccerdata::joints::{CANONICAL_JOINTS, JOINT_COUNT};
+use soccerdata::recording::TICK_HZ;
 use soccerdata::window::{OrientationRep, Padding, WindowSpec, Windows};
 
 use super::rows;
@@ -22,7 +23,8 @@ pub struct Args {
     /// The whole window as one JSON object; without it, a summary.
     #[arg(long)]
     json: bool,
-    /// Also write a picture of the window.
+    /// Also draw the window: its frames with their times, roll and pitch, the game state,
+    /// and per joint the history and the target on one time axis.
     #[arg(long)]
     png: Option<PathBuf>,
     #[arg(long, default_value_t = 100)]
@@ -49,7 +51,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         stride: args.stride,
         padding: args.padding,
         orientation: args.orientation,
-        images: args.png.is_some(),
+        images: false,
         features: args.features,
         ..Default::default()
     };
@@ -96,7 +98,21 @@ pub fn run(args: Args) -> Result<ExitCode> {
         );
     }
     if let Some(png) = args.png {
-        soccerdata::tools::window_picture(&w, &spec)
+        // Drawn with roll and pitch, whatever form the JSON carries; a row of frames only
+        // where the recording has frames.
+        let spec = WindowSpec {
+            orientation: OrientationRep::RollPitch,
+            images: !ds.recordings()[r].frame_times_ns.is_empty(),
+            ..spec
+        };
+        let w = Windows::new(ds.clone(), spec.clone())?.window(r, tick)?;
+        let title = format!(
+            "{name}, window {} (tick {tick}, {:.2} s into the recording)",
+            args.index,
+            tick as f64 / TICK_HZ
+        );
+        soccerdata::picture::window_picture(&w, &spec, &title)?
+            .image
             .save(&png)
             .with_context(|| format!("writing {}", png.display()))?;
     }

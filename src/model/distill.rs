@@ -231,12 +231,14 @@ pub fn distill(
         windows_per_s,
     };
     student.save(out)?;
+    let path = out.join("loss.svg");
     let svg = curve::svg(
         &student.state.losses,
         "distillation MSE (student vs. teacher DDIM)",
-    );
-    crate::store::write_atomic(&out.join("loss.svg"), svg.as_bytes())
-        .map_err(|e| ModelError::checkpoint(&out.join("loss.svg"), e))?;
+    )
+    .map_err(|e| ModelError::checkpoint(&path, e))?;
+    crate::store::write_atomic(&path, svg.as_bytes())
+        .map_err(|e| ModelError::checkpoint(&path, e))?;
     Ok(report)
 }
 

@@ -22,7 +22,6 @@ mod net;
 mod packed;
 mod packed_net;
 mod player;
-mod plot;
 mod replay;
 mod resnet;
 mod sample;
@@ -55,8 +54,6 @@ pub use sample::{ddim_from_latents, ddim_with, one_step};
 pub use schedule::{NoiseSchedule, Prediction, Weighting};
 pub use synthetic::{batch as synthetic_batch, Jitter};
 pub use train::{diffusion_loss, gaussian, Noised};
-// Pictures.
-pub use plot::trajectories;
 
 use crate::store::StoreError;
 use crate::window::WindowError;

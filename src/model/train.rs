@@ -932,8 +932,9 @@ fn checkpoint(trained: &Trained, optim: &ModuleOptimizer, out: &Path) -> Result<
         .into_bytes()
         .map_err(|e| ModelError::checkpoint(&path, e))?;
     write_atomic(&path, &bytes).map_err(|e| ModelError::checkpoint(&path, e))?;
-    let svg = curve::svg(&trained.state.losses, "denoising loss");
     let path = out.join("loss.svg");
+    let svg = curve::svg(&trained.state.losses, "denoising loss")
+        .map_err(|e| ModelError::checkpoint(&path, e))?;
     write_atomic(&path, svg.as_bytes()).map_err(|e| ModelError::checkpoint(&path, e))?;
     trained.save(out)
 }

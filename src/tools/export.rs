@@ -6,6 +6,7 @@ use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use super::layout::{foxglove_layout, Topics};
 use crate::bag::values::{floats, header, joint_names, quaternion};
 use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::encode_jpeg;
@@ -46,7 +47,17 @@ fn game_state_code(g: GameState) -> u64 {
     }
 }
 
-/// Writes recording `r` of `dataset` to `out` (through a temporary name).
+/// The topics an export writes.
+const TOPICS: Topics = Topics {
+    joint_states: "/joint_states",
+    commands: "/DynamixelController/command",
+    imu: "/imu/data",
+    camera: "/camera/image_proc/compressed",
+    game_state: "/gamestate",
+};
+
+/// Writes recording `r` of `dataset` to `out` (through a temporary name), and beside it a
+/// viewer layout ([`layout_path`]) that opens it in Foxglove or Lichtblick.
 pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportError> {
     let rec = dataset
         .recordings()
@@ -59,17 +70,14 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
     let lib = MsgLibrary::with_paths(&[]);
     let mut w = BagWriter::create(out, &WriterOptions::new("soccerdata-export"))?;
     let mut add = |topic: &str, ty: &str| w.add_topic(&lib, topic, ty, &BTreeMap::new());
-    let joint_states = add("/joint_states", "sensor_msgs/msg/JointState")?;
-    let commands = add(
-        "/DynamixelController/command",
-        "bitbots_msgs/msg/JointCommand",
+    let joint_states = add(TOPICS.joint_states, "sensor_msgs/msg/JointState")?;
+    let commands = add(TOPICS.commands, "bitbots_msgs/msg/JointCommand")?;
+    let imu = add(TOPICS.imu, "sensor_msgs/msg/Imu")?;
+    let camera = add(TOPICS.camera, "sensor_msgs/msg/CompressedImage")?;
+    let gamestate = add(
+        TOPICS.game_state,
+        "game_controller_hl_interfaces/msg/GameState",
     )?;
-    let imu = add("/imu/data", "sensor_msgs/msg/Imu")?;
-    let camera = add(
-        "/camera/image_proc/compressed",
-        "sensor_msgs/msg/CompressedImage",
-    )?;
-    let gamestate = add("/gamestate", "game_controller_hl_interfaces/msg/GameState")?;
     // Messages are written in time order, frames interleaved at their own times.
     let mut events: Vec<(i64, u8, usize)> = Vec::new();
     for k in 0..rec.ticks.len() {
@@ -138,5 +146,13 @@ pub fn export(dataset: &Dataset, r: usize, out: &Path) -> Result<u64, ExportErro
     }
     let written = w.counts().values().sum();
     w.finish()?;
+    let layout = serde_json::to_vec_pretty(&foxglove_layout(&TOPICS))
+        .map_err(|e| crate::store::StoreError::io(out)(std::io::Error::other(e)))?;
+    crate::store::write_atomic(&layout_path(out), &layout)?;
     Ok(written)
+}
+
+/// Where [`export`] writes the viewer layout for `out`: `match.mcap` -> `match.layout.json`.
+pub fn layout_path(out: &Path) -> PathBuf {
+    out.with_extension("layout.json")
 }
