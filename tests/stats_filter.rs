@@ -238,9 +238,33 @@ fn statistics_equal_counts_taken_from_the_tables() {
     ]);
     let page = std::fs::read_to_string(&html).unwrap();
     assert!(
-        page.matches("<svg").count() >= 23,
-        "durations, 20 joints, game states, still"
+        page.matches("<svg").count() >= 24,
+        "durations, 20 joints, game states, timelines, still"
     );
+    for joint in soccerdata::joints::CANONICAL_JOINTS {
+        assert!(page.contains(&format!(">{joint}<")), "{joint}'s histogram");
+    }
+    // A timeline per recording: its name and three lanes.
+    let timelines = &page[page.find("Timelines").expect("the timelines")..];
+    let timelines = &timelines[..timelines.find("</figure>").unwrap()];
+    for r in stats["recordings"].as_array().unwrap() {
+        assert!(timelines.contains(r["name"].as_str().unwrap()));
+    }
+    for lane in ["game state", "standing still", "frames"] {
+        assert_eq!(timelines.matches(&format!(">{lane}<")).count(), 3, "{lane}");
+    }
+    // Each recording's commonest game state has a run in its row.
+    for r in stats["recordings"].as_array().unwrap() {
+        let states = r["game_state_ticks"].as_object().unwrap();
+        let (top, _) = states
+            .iter()
+            .max_by_key(|(_, n)| n.as_u64().unwrap())
+            .unwrap();
+        let name = r["name"].as_str().unwrap();
+        let row = &timelines[timelines.find(name).unwrap()..];
+        let row = &row[..row[1..].find("font-size=\"12\">").unwrap_or(row.len() - 1)];
+        assert!(row.contains(&format!("<title>{top} ")), "{name}: {top}");
+    }
     assert!(
         !page.contains("http://") && !page.contains("https://"),
         "self-contained"

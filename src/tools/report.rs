@@ -2,8 +2,9 @@
 
 use std::fmt::Write;
 
-use super::stats::{Stats, Table};
+use super::stats::{fresh_ticks, Stats, Table};
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
+use crate::still::{still_mask, StillRule};
 use crate::store::Dataset;
 
 const COLORS: [&str; 4] = ["#2ca02c", "#1f77b4", "#d62728", "#7f7f7f"];
@@ -124,6 +125,107 @@ fn game_states(stats: &Stats) -> String {
     s
 }
 
+/// Columns of a timeline row (one recording's whole length, whatever it is).
+const BINS: usize = 520;
+
+/// Per recording, along its whole length: the game state, the standing-still spans and the
+/// ticks with a fresh camera frame, each binned into [`BINS`] columns and drawn as runs.
+fn timelines(ds: &Dataset) -> String {
+    let rule = StillRule::default();
+    let lane = |s: &mut String, y: usize, label: &str, runs: Vec<(usize, usize, &str, String)>| {
+        let _ = write!(
+            s,
+            "<text x=\"222\" y=\"{}\" text-anchor=\"end\" font-size=\"10\" fill=\"#666\">{label}</text>",
+            y + 9
+        );
+        for (from, to, color, tip) in runs {
+            let _ = write!(
+                s,
+                "<rect x=\"{}\" y=\"{y}\" width=\"{}\" height=\"10\" fill=\"{color}\"><title>{tip}</title></rect>",
+                230 + from,
+                to - from
+            );
+        }
+    };
+    let rows = ds.recordings().len();
+    let mut s = format!(
+        "<figure><figcaption>Timelines: game state, standing still, frame coverage (each recording along its own length)</figcaption><svg width=\"820\" height=\"{}\" role=\"img\">",
+        rows * 64 + 30
+    );
+    for (i, r) in ds.recordings().iter().enumerate() {
+        let n = r.ticks.len();
+        let y = 8 + i * 64;
+        let minutes = n as f64 / crate::recording::TICK_HZ / 60.0;
+        let _ = write!(
+            s,
+            "<text x=\"0\" y=\"{}\" font-size=\"12\">{}</text><text x=\"{}\" y=\"{}\" font-size=\"10\" fill=\"#666\">{minutes:.1} min</text>",
+            y + 24,
+            esc(&r.meta.name),
+            234 + BINS,
+            y + 24
+        );
+        let bin = |b: usize| (b * n / BINS)..((b + 1) * n / BINS).max(b * n / BINS + 1).min(n);
+        let span = |from: usize, to: usize| {
+            let m = |b: usize| b as f64 * minutes / BINS as f64;
+            format!("{:.2}-{:.2} min", m(from), m(to))
+        };
+        // Runs of equal bins, coloured by `color` (None: not drawn).
+        let runs = |value: &dyn Fn(usize) -> Option<(&'static str, String)>| {
+            let mut out = Vec::new();
+            let mut b = 0;
+            while n > 0 && b < BINS {
+                let v = value(b);
+                let mut e = b + 1;
+                while e < BINS && value(e) == v {
+                    e += 1;
+                }
+                if let Some((color, what)) = v {
+                    out.push((b, e, color, format!("{what} {}", span(b, e))));
+                }
+                b = e;
+            }
+            out
+        };
+        let game = |b: usize| {
+            let mut counts = [0usize; 4];
+            for t in bin(b) {
+                counts[r.ticks.game_state[t] as usize] += 1;
+            }
+            let k = (0..4).max_by_key(|&k| counts[k]).unwrap_or(3);
+            Some((COLORS[k], STATES[k].to_string()))
+        };
+        let share = |mask: &[bool], b: usize| {
+            let range = bin(b);
+            let len = range.len().max(1);
+            mask[range].iter().filter(|v| **v).count() * 2 > len
+        };
+        let still = still_mask(&r.ticks.joint_command, &rule);
+        let fresh = fresh_ticks(r);
+        lane(&mut s, y + 4, "game state", runs(&game));
+        lane(
+            &mut s,
+            y + 18,
+            "standing still",
+            runs(&|b| share(&still, b).then(|| ("#ff7f0e", "standing still".to_string()))),
+        );
+        lane(
+            &mut s,
+            y + 32,
+            "frames",
+            runs(&|b| match share(&fresh, b) {
+                true => Some(("#2ca02c", "fresh frames".to_string())),
+                false => Some(("#eeeeee", "no fresh frame".to_string())),
+            }),
+        );
+    }
+    let y = rows * 64 + 12;
+    for (k, name) in STATES.iter().enumerate() {
+        let _ = write!(s, "<rect x=\"{}\" y=\"{y}\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{}\" y=\"{}\" font-size=\"12\">{name}</text>", 230 + k * 130, COLORS[k], 246 + k * 130, y + 11);
+    }
+    s.push_str("</svg></figure>");
+    s
+}
+
 fn table_html(title: &str, t: &Table) -> String {
     let d = &t.duration_minutes;
     let s = &t.samples;
@@ -169,13 +271,14 @@ figure{{margin:24px 0}}figcaption{{font-weight:bold;margin-bottom:6px}}.grid{{di
 </style></head><body><h1>Dataset {title}</h1><p>{n} recordings, {total:.1} minutes at 50 Hz.</p>\
 <table><tr><th></th><th>recordings</th><th>min [min]</th><th>mean ± SD [min]</th><th>max [min]</th><th>total [min]</th>\
 <th>image</th><th>rotation</th><th>joint state</th><th>joint command</th><th>game state</th><th>total samples</th></tr>{rows}</table>\
-{durations}{hist}{games}{still}{fresh}</body></html>",
+{durations}{hist}{games}{timelines}{still}{fresh}</body></html>",
         title = esc(&ds.path().display().to_string()),
         n = stats.dataset.recordings,
         total = stats.dataset.duration_minutes.total,
         durations = bars("Recording durations", &durations, "min", "#1f77b4"),
         hist = histograms(ds),
         games = game_states(stats),
+        timelines = timelines(ds),
         still = bars("Standing still (windows whose commands move < 0.01 rad)", &still, "%", "#ff7f0e"),
         fresh = bars(&fresh_title, &fresh, "%", "#2ca02c"),
     )

@@ -69,19 +69,23 @@ pub struct FrameCoverage {
 /// keeps every tick fresh despite its jitter; one missing frame shows.
 pub const FRESH_NS: i64 = (1.5e9 / crate::recording::IMAGE_HZ) as i64;
 
+/// Per tick: whether its newest camera frame is at most [`FRESH_NS`] old.
+pub(super) fn fresh_ticks(r: &Recording) -> Vec<bool> {
+    r.ticks
+        .time_ns
+        .iter()
+        .map(|&t| {
+            let n = r.frames_until(t);
+            n > 0 && t - r.frame_times_ns[n - 1] <= FRESH_NS
+        })
+        .collect()
+}
+
 fn frame_coverage(r: &Recording) -> FrameCoverage {
     let (Some(&first), Some(&last)) = (r.ticks.time_ns.first(), r.ticks.time_ns.last()) else {
         return FrameCoverage::default();
     };
-    let fresh = r
-        .ticks
-        .time_ns
-        .iter()
-        .filter(|&&t| {
-            let n = r.frames_until(t);
-            n > 0 && t - r.frame_times_ns[n - 1] <= FRESH_NS
-        })
-        .count();
+    let fresh = fresh_ticks(r).iter().filter(|f| **f).count();
     let mut edges = vec![first];
     edges.extend(
         r.frame_times_ns
