@@ -158,6 +158,29 @@ fn window_and_stats_json_have_the_contracted_fields() {
     let s: J = serde_json::from_str(&cli(&["stats", ds.to_str().unwrap(), "--json"])).unwrap();
     assert!(s["dataset"]["duration_minutes"]["total"].as_f64().unwrap() > 0.19);
     assert_eq!(s["recordings"].as_array().unwrap().len(), 1);
+    // Pictures and reports to bare file names, in the working directory (a bare name once
+    // failed after writing: its parent, "", could not be synced).
+    let run = |args: &[&str]| common::cli_in(&dir, args);
+    let ds = ds.to_str().unwrap();
+    run(&["stats", ds, "--html", "report.html"]);
+    assert!(std::fs::read_to_string(dir.join("report.html"))
+        .unwrap()
+        .contains("Timelines"));
+    run(&[
+        "window",
+        ds,
+        "--recording",
+        "sample",
+        "--index",
+        "120",
+        "--png",
+        "w.png",
+    ]);
+    // No frames were imported: no row of frames in the picture.
+    assert_eq!(
+        image::image_dimensions(dir.join("w.png")).unwrap(),
+        (1200, 56 + 130 + 34 + 5 * 170)
+    );
 }
 
 /// Every name `fixture --help` offers parses, the defaults included (a lost name once made

@@ -182,8 +182,14 @@ fn venv(name: &str, requirements: &str) -> PathBuf {
 
 /// Runs the `soccerdata` binary; fails the test unless it succeeds; returns its stdout.
 pub fn cli(args: &[&str]) -> String {
+    cli_in(Path::new("."), args)
+}
+
+/// [`cli`] in the working directory `dir`.
+pub fn cli_in(dir: &Path, args: &[&str]) -> String {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_soccerdata"))
         .args(args)
+        .current_dir(dir)
         .output()
         .unwrap();
     assert!(
