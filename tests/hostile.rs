@@ -268,3 +268,41 @@ fn a_reader_during_an_import_sees_only_complete_recordings() {
         );
     }
 }
+
+/// A chunk's CRC is checked once per open file (an import's pass two skips the chunks pass
+/// one checked), but only once it matched: a corrupt chunk fails every read.
+#[test]
+fn a_chunk_whose_crc_fails_fails_on_every_read() {
+    use soccerdata::bag::{Bag, BagError, Filter, Flow};
+    let dir = scratch("hostile_crc_twice");
+    let mut a = Fixture::new(dir.join("plain.mcap"));
+    a.duration = 2.0;
+    a.compression = ChunkCompression::None;
+    a.chunk_size = 64 * 1024;
+    synth::write_fixture(&a).unwrap();
+    let good = Bag::open(&a.output).unwrap();
+    let count = || {
+        let mut n = 0;
+        good.read(&Filter::default(), |_| {
+            n += 1;
+            Ok::<_, BagError>(Flow::Continue)
+        })
+        .map(|()| n)
+    };
+    let first = count().unwrap();
+    assert!(first > 100);
+    assert_eq!(count().unwrap(), first, "a second read sees every message");
+    let mut bytes = std::fs::read(&a.output).unwrap();
+    let at = bytes.len() / 3;
+    bytes[at] ^= 0xff;
+    let bad = dir.join("bad.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let bag = Bag::open(&bad).unwrap();
+    for read in 0..2 {
+        let e = bag
+            .read(&Filter::default(), |_| Ok::<_, BagError>(Flow::Continue))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("CRC"), "read {read}: {e}");
+    }
+}

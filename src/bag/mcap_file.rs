@@ -111,6 +111,9 @@ pub struct McapFile {
     pub(crate) stats: FileStats,
     /// How a discovery walk of a file without summary ended.
     pub(crate) recovery: Option<Recovery>,
+    /// Offsets of the chunks whose CRC an indexed read has checked: a second pass over the
+    /// same chunks (an import's pass two) does not hash them again.
+    crc_checked: std::sync::Mutex<std::collections::HashSet<u64>>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -163,6 +166,7 @@ impl McapFile {
             channels: BTreeMap::new(),
             stats: FileStats::default(),
             recovery: None,
+            crc_checked: Default::default(),
         };
         let summary = if summary_is_sane(&file.map) {
             mcap::Summary::read(&file.map[..])
@@ -363,7 +367,17 @@ impl McapFile {
         for ci in chunks {
             let offset = ci.chunk_start_offset;
             let (header, body) = self.chunk_at(offset)?;
-            let data = decompress_chunk(&self.path, offset, &header, body)?;
+            // Checked on the first read only; a poisoned set checks every time.
+            let check = self
+                .crc_checked
+                .lock()
+                .map_or(true, |checked| !checked.contains(&offset));
+            let data = decompress_chunk(&self.path, offset, &header, body, check)?;
+            if check {
+                if let Ok(mut checked) = self.crc_checked.lock() {
+                    checked.insert(offset);
+                }
+            }
             if let Flow::Stop = walk_chunk(&self.path, offset, &data, &mut on_message)? {
                 break;
             }
@@ -602,7 +616,7 @@ fn walk(
         match rec {
             Record::Chunk { header, data } => {
                 let data: &[u8] = &data;
-                let plain = decompress_chunk(path, offset, &header, data)?;
+                let plain = decompress_chunk(path, offset, &header, data, true)?;
                 if let Flow::Stop = walk_chunk(path, offset, &plain, visit)? {
                     return Ok(WalkEnd::Complete);
                 }
@@ -709,12 +723,14 @@ fn walk_chunk(
 }
 
 /// A chunk's records: borrowed when stored plain, else decompressed into a buffer that can
-/// never grow past the size the chunk declares (nor past what the input really expands to).
+/// never grow past the size the chunk declares (nor past what the input really expands to);
+/// its CRC checked when `check_crc` (and the writer stored one).
 fn decompress_chunk<'a>(
     path: &Path,
     offset: u64,
     header: &records::ChunkHeader,
     data: &'a [u8],
+    check_crc: bool,
 ) -> Result<Cow<'a, [u8]>, BagError> {
     let corrupt = |reason: String| BagError::Corrupt {
         path: path.to_path_buf(),
@@ -754,7 +770,7 @@ fn decompress_chunk<'a>(
             out.len()
         )));
     }
-    if header.uncompressed_crc != 0 {
+    if check_crc && header.uncompressed_crc != 0 {
         let crc = crc32fast::hash(&out);
         if crc != header.uncompressed_crc {
             return Err(corrupt(format!(

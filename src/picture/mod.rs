@@ -165,6 +165,25 @@ mod tests {
     }
 
     #[test]
+    fn a_window_taken_under_another_spec_is_refused_not_drawn() {
+        let (w, spec) = window(0);
+        let quaternions = WindowSpec {
+            orientation: OrientationRep::Quaternion,
+            ..spec.clone()
+        };
+        let e = window_picture(&w, &quaternions, "x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("orientation"), "{e}");
+        let longer = WindowSpec {
+            history: 60,
+            ..spec.clone()
+        };
+        assert!(window_picture(&w, &longer, "x").is_err());
+        assert!(sample_picture(&w, &spec, &[0.0; 7], false, "x").is_err());
+    }
+
+    #[test]
     fn a_sample_picture_overlays_every_sample_and_names_them() {
         let (w, spec) = window(0);
         let samples: Vec<f32> = (0..3)

@@ -7,7 +7,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{Drawn, PictureError, FONT};
+use crate::joints::JOINT_COUNT;
 use crate::recording::{GameState, TICK_HZ};
+use crate::window::{Window, WindowSpec};
 
 pub(super) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
@@ -38,6 +40,35 @@ pub(super) fn history_time(t: usize, h: usize) -> f64 {
 /// Seconds from "now" of target step `k` (the first is now).
 pub(super) fn target_time(k: usize) -> f64 {
     k as f64 / TICK_HZ
+}
+
+/// Refuses a window whose arrays do not have the lengths `spec` gives (a window taken
+/// under another spec): the pictures index them by those lengths.
+pub(super) fn check(w: &Window, spec: &WindowSpec) -> Result<(), PictureError> {
+    let (h, f) = (spec.history, spec.target);
+    let lengths = [
+        ("joint states", w.joint_state.len(), h * JOINT_COUNT),
+        ("commands", w.joint_command_history.len(), h * JOINT_COUNT),
+        (
+            "orientation",
+            w.orientation.len(),
+            h * spec.orientation.dims(),
+        ),
+        ("padding mask", w.pad.len(), h),
+        ("target", w.target.len(), f * JOINT_COUNT),
+    ];
+    match lengths.iter().find(|(_, got, want)| got != want) {
+        Some((what, got, want)) => Err(PictureError(format!(
+            "the window's {what} hold {got} values, its spec says {want}"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The seconds a panel spans: from history step `from` of `h` to one tick past the last of
+/// `f` target steps.
+pub(super) fn time_axis(from: usize, h: usize, f: usize) -> Range<f64> {
+    history_time(from, h)..target_time(f)
 }
 
 /// One series: (seconds, value) points in a colour; `alpha` below 1 for the many lines of

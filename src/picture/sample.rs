@@ -22,12 +22,19 @@ pub fn sample_picture(
     title: &str,
 ) -> Result<Picture, PictureError> {
     font()?;
+    panel::check(w, spec)?;
     let (h, f) = (spec.history, spec.target);
     let per = f * JOINT_COUNT;
-    let count = samples.len() / per.max(1);
+    if per == 0 || samples.len() % per != 0 {
+        return Err(PictureError(format!(
+            "{} sample values are not whole {f}-step trajectories",
+            samples.len()
+        )));
+    }
+    let count = samples.len() / per;
     let shown = (2 * f).max(25).min(h);
     let first = (h - shown).max(w.pad.iter().position(|p| !p).unwrap_or(h));
-    let x = history_time(h - shown, h)..target_time(f.saturating_sub(1)) + 0.02;
+    let x = panel::time_axis(h - shown, h, f);
     let pad_until = (first > h - shown).then(|| history_time(first, h));
     let sampled = match (distilled, count) {
         (true, 1) => "one-step sample (distilled model)".to_string(),

@@ -38,12 +38,13 @@ const COMPONENT_COLORS: [RGBColor; 5] = [
 /// with [`OrientationRep::RollPitch`] for a picture; other forms are drawn as their parts.
 pub fn window_picture(w: &Window, spec: &WindowSpec, title: &str) -> Result<Picture, PictureError> {
     font()?;
+    panel::check(w, spec)?;
     let (h, f) = (spec.history, spec.target);
     let frames = (!w.images.is_empty()).then_some(w.image_times_ns.len());
     let thumb = frames.map_or(0, |k| THUMB.min((WIDTH - 20) / k.max(1) as u32));
     let frames_h = frames.map_or(0, |_| thumb + 24);
     let rows = JOINT_COUNT.div_ceil(COLS) as u32;
-    let x = history_time(0, h)..target_time(f.saturating_sub(1)) + 0.02;
+    let x = panel::time_axis(0, h, f);
     let first_real = w.pad.iter().position(|p| !p).unwrap_or(h);
     let pad_until = (first_real > 0).then(|| history_time(first_real, h));
     let legend = [
