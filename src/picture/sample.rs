@@ -25,7 +25,7 @@ pub fn sample_picture(
     panel::check(w, spec)?;
     let (h, f) = (spec.history, spec.target);
     let per = f * JOINT_COUNT;
-    if per == 0 || samples.len() % per != 0 {
+    if per == 0 || !samples.len().is_multiple_of(per) {
         return Err(PictureError(format!(
             "{} sample values are not whole {f}-step trajectories",
             samples.len()
