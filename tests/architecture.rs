@@ -31,7 +31,7 @@ fn allowed() -> BTreeMap<&'static str, Vec<&'static str>> {
     m.insert("import", vec!["bag", "store"]);
     m.insert("window", vec!["store"]);
     m.insert("picture", vec!["window"]);
-    m.insert("tools", vec!["bag", "store", "window"]);
+    m.insert("tools", vec!["bag", "picture", "store", "window"]);
     m.insert("model", vec!["bag", "import", "picture", "store", "window"]);
     m.insert("fuzzing", vec!["bag", "import"]);
     m

@@ -368,10 +368,10 @@ impl McapFile {
             let offset = ci.chunk_start_offset;
             let (header, body) = self.chunk_at(offset)?;
             // Checked on the first read only; a poisoned set checks every time.
-            let check = self
+            let check = !self
                 .crc_checked
                 .lock()
-                .map_or(true, |checked| !checked.contains(&offset));
+                .is_ok_and(|checked| checked.contains(&offset));
             let data = decompress_chunk(&self.path, offset, &header, body, check)?;
             if check {
                 if let Ok(mut checked) = self.crc_checked.lock() {

@@ -125,23 +125,22 @@ pub fn loss_svg(curves: &Curves, title: &str) -> Result<String, PictureError> {
                     .drawn()?
                     .label("learning rate")
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], LR));
-                chart
-                    .draw_series(LineSeries::new(
-                        train.iter().copied(),
-                        TRAIN.stroke_width(2),
-                    ))
-                    .drawn()?
-                    .label("train")
-                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], TRAIN));
-                if !validation.is_empty() {
-                    chart
-                        .draw_series(LineSeries::new(
-                            validation.iter().copied(),
-                            VALIDATION.stroke_width(2),
-                        ))
-                        .drawn()?
-                        .label("validation")
-                        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], VALIDATION));
+                for (name, color, points) in [
+                    ("train", TRAIN, &train),
+                    ("validation", VALIDATION, &validation),
+                ] {
+                    if !points.is_empty() {
+                        chart
+                            .draw_series(LineSeries::new(
+                                points.iter().copied(),
+                                color.stroke_width(2),
+                            ))
+                            .drawn()?
+                            .label(name)
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 20, y)], color)
+                            });
+                    }
                 }
                 chart
                     .configure_series_labels()

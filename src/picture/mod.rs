@@ -8,6 +8,7 @@ mod sample;
 mod window;
 
 pub use loss::{loss_svg, Curves};
+pub use panel::game_state_rgb;
 pub use sample::sample_picture;
 pub use window::window_picture;
 

@@ -22,14 +22,19 @@ const PAD: RGBColor = RGBColor(236, 236, 236);
 const NOW: RGBColor = RGBColor(120, 120, 120);
 const TEXT: RGBColor = RGBColor(40, 40, 40);
 
-/// The report's game-state colours (`tools::report`).
-pub(super) fn game_state_color(g: GameState) -> RGBColor {
+/// A game state's colour, in every picture and in the HTML report (`tools::report`).
+pub fn game_state_rgb(g: GameState) -> [u8; 3] {
     match g {
-        GameState::Playing => RGBColor(44, 160, 44),
-        GameState::Positioning => RGBColor(31, 119, 180),
-        GameState::Stopped => RGBColor(214, 39, 40),
-        GameState::Unknown => RGBColor(127, 127, 127),
+        GameState::Playing => [44, 160, 44],
+        GameState::Positioning => [31, 119, 180],
+        GameState::Stopped => [214, 39, 40],
+        GameState::Unknown => [127, 127, 127],
     }
+}
+
+pub(super) fn game_state_color(g: GameState) -> RGBColor {
+    let [r, gr, b] = game_state_rgb(g);
+    RGBColor(r, gr, b)
 }
 
 /// Seconds from "now" of history step `t` of `h` (the newest is one tick before now).

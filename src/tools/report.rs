@@ -4,11 +4,29 @@ use std::fmt::Write;
 
 use super::stats::{fresh_ticks, Stats, Table};
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
+use crate::recording::GameState;
 use crate::still::{still_mask, StillRule};
 use crate::store::Dataset;
 
-const COLORS: [&str; 4] = ["#2ca02c", "#1f77b4", "#d62728", "#7f7f7f"];
-const STATES: [&str; 4] = ["PLAYING", "POSITIONING", "STOPPED", "UNKNOWN"];
+const STATES: [GameState; 4] = [
+    GameState::Playing,
+    GameState::Positioning,
+    GameState::Stopped,
+    GameState::Unknown,
+];
+
+/// A game state's colour, the pictures' ([`crate::picture::game_state_rgb`]), as CSS.
+fn color(g: GameState) -> String {
+    let [r, gr, b] = crate::picture::game_state_rgb(g);
+    format!("#{r:02x}{gr:02x}{b:02x}")
+}
+
+/// The game states' legend: a swatch and a name each, from `x` along `y`.
+fn state_legend(s: &mut String, x: usize, y: usize) {
+    for (k, g) in STATES.iter().enumerate() {
+        let _ = write!(s, "<rect x=\"{}\" y=\"{y}\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{}\" y=\"{}\" font-size=\"12\">{}</text>", x + k * 130, color(*g), x + 16 + k * 130, y + 11, g.as_str());
+    }
+}
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -92,7 +110,7 @@ fn game_states(stats: &Stats) -> String {
                 r.name.clone(),
                 STATES
                     .iter()
-                    .map(|k| r.game_state_ticks.get(*k).copied().unwrap_or(0))
+                    .map(|g| r.game_state_ticks.get(g.as_str()).copied().unwrap_or(0))
                     .collect(),
             )
         })
@@ -113,14 +131,11 @@ fn game_states(stats: &Stats) -> String {
         );
         for (k, c) in counts.iter().enumerate() {
             let w = 500.0 * *c as f64 / sum;
-            let _ = write!(s, "<rect x=\"{x:.1}\" y=\"{y}\" width=\"{w:.1}\" height=\"16\" fill=\"{}\"><title>{} {:.1}%</title></rect>", COLORS[k], STATES[k], 100.0 * *c as f64 / sum);
+            let _ = write!(s, "<rect x=\"{x:.1}\" y=\"{y}\" width=\"{w:.1}\" height=\"16\" fill=\"{}\"><title>{} {:.1}%</title></rect>", color(STATES[k]), STATES[k].as_str(), 100.0 * *c as f64 / sum);
             x += w;
         }
     }
-    let y = 20 + rows.len() * 22 + 8;
-    for (k, name) in STATES.iter().enumerate() {
-        let _ = write!(s, "<rect x=\"{}\" y=\"{y}\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{}\" y=\"{}\" font-size=\"12\">{name}</text>", 220 + k * 130, COLORS[k], 236 + k * 130, y + 11);
-    }
+    state_legend(&mut s, 220, 20 + rows.len() * 22 + 8);
     s.push_str("</svg></figure>");
     s
 }
@@ -132,7 +147,10 @@ const BINS: usize = 520;
 /// ticks with a fresh camera frame, each binned into [`BINS`] columns and drawn as runs.
 fn timelines(ds: &Dataset) -> String {
     let rule = StillRule::default();
-    let lane = |s: &mut String, y: usize, label: &str, runs: Vec<(usize, usize, &str, String)>| {
+    let lane = |s: &mut String,
+                y: usize,
+                label: &str,
+                runs: Vec<(usize, usize, String, String)>| {
         let _ = write!(
             s,
             "<text x=\"222\" y=\"{}\" text-anchor=\"end\" font-size=\"10\" fill=\"#666\">{label}</text>",
@@ -170,7 +188,7 @@ fn timelines(ds: &Dataset) -> String {
             format!("{:.2}-{:.2} min", m(from), m(to))
         };
         // Runs of equal bins, coloured by `color` (None: not drawn).
-        let runs = |value: &dyn Fn(usize) -> Option<(&'static str, String)>| {
+        let runs = |value: &dyn Fn(usize) -> Option<(String, String)>| {
             let mut out = Vec::new();
             let mut b = 0;
             while n > 0 && b < BINS {
@@ -187,12 +205,13 @@ fn timelines(ds: &Dataset) -> String {
             out
         };
         let game = |b: usize| {
-            let mut counts = [0usize; 4];
-            for t in bin(b) {
-                counts[r.ticks.game_state[t] as usize] += 1;
-            }
-            let k = (0..4).max_by_key(|&k| counts[k]).unwrap_or(3);
-            Some((COLORS[k], STATES[k].to_string()))
+            let ticks = &r.ticks.game_state[bin(b)];
+            let count = |g: &GameState| ticks.iter().filter(|t| *t == g).count();
+            let g = STATES
+                .iter()
+                .max_by_key(|g| count(g))
+                .unwrap_or(&GameState::Unknown);
+            Some((color(*g), g.as_str().to_string()))
         };
         let share = |mask: &[bool], b: usize| {
             let range = bin(b);
@@ -206,22 +225,19 @@ fn timelines(ds: &Dataset) -> String {
             &mut s,
             y + 18,
             "standing still",
-            runs(&|b| share(&still, b).then(|| ("#ff7f0e", "standing still".to_string()))),
+            runs(&|b| share(&still, b).then(|| ("#ff7f0e".into(), "standing still".into()))),
         );
         lane(
             &mut s,
             y + 32,
             "frames",
             runs(&|b| match share(&fresh, b) {
-                true => Some(("#2ca02c", "fresh frames".to_string())),
-                false => Some(("#eeeeee", "no fresh frame".to_string())),
+                true => Some(("#2ca02c".into(), "fresh frames".into())),
+                false => Some(("#eeeeee".into(), "no fresh frame".into())),
             }),
         );
     }
-    let y = rows * 64 + 12;
-    for (k, name) in STATES.iter().enumerate() {
-        let _ = write!(s, "<rect x=\"{}\" y=\"{y}\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{}\" y=\"{}\" font-size=\"12\">{name}</text>", 230 + k * 130, COLORS[k], 246 + k * 130, y + 11);
-    }
+    state_legend(&mut s, 230, rows * 64 + 12);
     s.push_str("</svg></figure>");
     s
 }
