@@ -400,15 +400,57 @@ impl Windows {
 
     /// Window `k` of the whole index.
     pub fn get(&self, k: usize) -> Result<Window, WindowError> {
-        let (r, i) = self.position(k).ok_or_else(|| WindowError::NoWindow {
+        let (r, i) = self.located(k)?;
+        self.window(r, i)
+    }
+
+    /// (recording, tick) of window `k`, or the error that names the count.
+    fn located(&self, k: usize) -> Result<(usize, usize), WindowError> {
+        self.position(k).ok_or_else(|| WindowError::NoWindow {
             index: k,
             count: self.len(),
-        })?;
-        self.window(r, i)
+        })
     }
 
     /// The window whose "now" is tick `tick` of recording `recording`.
     pub fn window(&self, recording: usize, tick: usize) -> Result<Window, WindowError> {
+        let (mut w, frames) = self.without_pixels(recording, tick)?;
+        if self.spec.images {
+            w.images = vec![0u8; self.image_bytes()];
+            self.fill_pixels(recording, &frames, &mut w.images)?;
+        }
+        Ok(w)
+    }
+
+    /// Bytes of one window's frames.
+    fn image_bytes(&self) -> usize {
+        let side = self.spec.image_size as usize;
+        self.spec.image_history * side * side * 3
+    }
+
+    /// Writes the frames `frames` (`None`: padding, left black) of `recording` into `out`,
+    /// one window's worth.
+    fn fill_pixels(
+        &self,
+        recording: usize,
+        frames: &[Option<u32>],
+        out: &mut [u8],
+    ) -> Result<(), WindowError> {
+        let per = out.len() / self.spec.image_history.max(1);
+        for (slot, f) in out.chunks_exact_mut(per.max(1)).zip(frames) {
+            if let Some(f) = f {
+                slot.copy_from_slice(&self.frame(recording, *f)?);
+            }
+        }
+        Ok(())
+    }
+
+    /// The window without its pixels, and the kept frame shown in each image step.
+    fn without_pixels(
+        &self,
+        recording: usize,
+        tick: usize,
+    ) -> Result<(Window, Vec<Option<u32>>), WindowError> {
         let rec =
             self.dataset
                 .recordings()
@@ -489,16 +531,6 @@ impl Windows {
         for (slot, f) in w.image_times_ns.iter_mut().zip(&frames) {
             *slot = f.map(|f| rec.frame_times_ns[f as usize]);
         }
-        if spec.images {
-            let side = spec.image_size as usize;
-            w.images = vec![0u8; spec.image_history * side * side * 3];
-            for (s, f) in frames.iter().enumerate() {
-                if let Some(f) = f {
-                    let px = self.frame(recording, *f)?;
-                    w.images[s * side * side * 3..(s + 1) * side * side * 3].copy_from_slice(&px);
-                }
-            }
-        }
         if spec.features {
             let dims = self.feature_dims();
             w.features = vec![0f32; k * dims];
@@ -512,7 +544,7 @@ impl Windows {
                 }
             }
         }
-        Ok(w)
+        Ok((w, frames))
     }
 
     /// A frame decoded and resized to the spec's image size, through the cache.
@@ -544,13 +576,27 @@ impl Windows {
         Ok(px)
     }
 
-    /// Windows `ks` stacked into one batch (built in parallel).
+    /// Windows `ks` stacked into one batch (built in parallel). Pixels are copied from the
+    /// frame cache straight into the batch, once: with ten 224 px frames a window is 1.5 MB.
     pub fn batch(&self, ks: &[usize]) -> Result<Batch, WindowError> {
-        let windows: Vec<Window> = ks
+        let parts: Vec<(Window, Vec<Option<u32>>)> = ks
             .par_iter()
-            .map(|&k| self.get(k))
+            .map(|&k| {
+                let (r, i) = self.located(k)?;
+                self.without_pixels(r, i)
+            })
             .collect::<Result<_, _>>()?;
-        Ok(Batch::stack(&windows))
+        let (windows, frames): (Vec<Window>, Vec<Vec<Option<u32>>>) = parts.into_iter().unzip();
+        let mut b = Batch::stack(&windows);
+        if self.spec.images {
+            let per = self.image_bytes();
+            b.images = vec![0u8; windows.len() * per];
+            b.images
+                .par_chunks_mut(per.max(1))
+                .zip(windows.par_iter().zip(&frames))
+                .try_for_each(|(out, (w, f))| self.fill_pixels(w.recording, f, out))?;
+        }
+        Ok(b)
     }
 
     /// Shuffled batches of `indices` (every index once per pass), built ahead of time on a
@@ -629,6 +675,14 @@ pub fn shuffle(indices: &mut [usize], seed: u64) {
     }
 }
 
+/// `indices` in the order epoch `epoch` of a training run seeded `seed` walks them (a fresh
+/// shuffle per epoch, as `soccerdata train` and the Python loader take them).
+pub fn epoch_order(indices: &[usize], seed: u64, epoch: u64) -> Vec<usize> {
+    let mut order = indices.to_vec();
+    shuffle(&mut order, seed ^ epoch.wrapping_mul(0x9E37_79B9));
+    order
+}
+
 /// Prefetched batches; see [`Windows::batches`].
 pub struct BatchIter {
     rx: std::sync::mpsc::Receiver<Result<Batch, WindowError>>,
@@ -670,19 +724,24 @@ pub struct Batch {
 
 impl Batch {
     pub fn stack(windows: &[Window]) -> Batch {
+        // Each column allocated once at its final size (with frames a batch is 100 MB).
+        fn sized<T>(windows: &[Window], len: impl Fn(&Window) -> usize) -> Vec<T> {
+            Vec::with_capacity(windows.iter().map(len).sum())
+        }
+        let n = windows.len();
         let mut b = Batch {
-            size: windows.len(),
-            joint_state: Vec::new(),
-            joint_command_history: Vec::new(),
-            orientation: Vec::new(),
-            pad: Vec::new(),
-            game_state: Vec::new(),
-            images: Vec::new(),
-            features: Vec::new(),
-            image_times_ns: Vec::new(),
-            target: Vec::new(),
-            tick_time_ns: Vec::new(),
-            positions: Vec::new(),
+            size: n,
+            joint_state: sized(windows, |w| w.joint_state.len()),
+            joint_command_history: sized(windows, |w| w.joint_command_history.len()),
+            orientation: sized(windows, |w| w.orientation.len()),
+            pad: sized(windows, |w| w.pad.len()),
+            game_state: Vec::with_capacity(n),
+            images: sized(windows, |w| w.images.len()),
+            features: sized(windows, |w| w.features.len()),
+            image_times_ns: sized(windows, |w| w.image_times_ns.len()),
+            target: sized(windows, |w| w.target.len()),
+            tick_time_ns: Vec::with_capacity(n),
+            positions: Vec::with_capacity(n),
         };
         for w in windows {
             b.joint_state.extend_from_slice(&w.joint_state);

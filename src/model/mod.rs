@@ -46,7 +46,7 @@ pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // implementations.
 pub use frame_encoder::FrameEncoder;
 pub use gradients::gradients;
-pub use inputs::{host, tensor3, Normalization};
+pub use inputs::{game_state_index, host, tensor3, Normalization};
 pub use net::{FrameInput, Inputs, Memory, SoccerDiffusion};
 pub use packed_net::{OneWindow, PackedMemory, PackedNet};
 pub use resnet::ResNet18;

@@ -27,7 +27,7 @@ use crate::joints::JOINT_COUNT;
 use crate::rng::SplitMix;
 use crate::store::write_atomic;
 use crate::store::Dataset;
-use crate::window::{shuffle, spread, Batch, Windows};
+use crate::window::{epoch_order, spread, Batch, Windows};
 
 #[derive(Debug, Clone, Default)]
 pub struct TrainOptions {
@@ -770,8 +770,7 @@ impl<'a> Run<'a> {
         let (seed, batch_size) = (self.trained.state.seed, self.config.train.batch_size);
         while self.step < self.total {
             let epoch = self.step / self.per_epoch;
-            let mut order = split.train.clone();
-            shuffle(&mut order, seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9));
+            let mut order = epoch_order(&split.train, seed, epoch as u64);
             let skip = (self.step % self.per_epoch) * batch_size;
             let rest = order.split_off(skip.min(order.len()));
             for batch in split.windows.batches_in_order(rest, batch_size) {
