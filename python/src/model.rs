@@ -53,11 +53,11 @@ impl Model {
     /// The windows of `dataset` as this model takes them (its history, target, frames and
     /// rotation), every tick (stride 1, still windows kept, as `soccerdata sample`).
     #[pyo3(signature = (dataset, *, threads=0))]
-    fn windows(&self, dataset: &Dataset, threads: usize) -> PyResult<Windows> {
+    fn windows(&self, py: Python<'_>, dataset: &Dataset, threads: usize) -> PyResult<Windows> {
         let mut spec = self.lock()?.config.window_spec();
         spec.stride = 1;
         spec.skip_still = false;
-        Windows::serve(dataset, spec, threads)
+        Windows::serve(py, dataset, spec, threads)
     }
 
     /// Sampled futures in radians for one window (`[target, 20]`; with `samples=n`,

@@ -31,9 +31,17 @@ pub struct Windows {
 }
 
 impl Windows {
-    pub(crate) fn serve(dataset: &Dataset, spec: WindowSpec, threads: usize) -> PyResult<Self> {
+    pub(crate) fn serve(
+        py: Python<'_>,
+        dataset: &Dataset,
+        spec: WindowSpec,
+        threads: usize,
+    ) -> PyResult<Self> {
         same_process(dataset.pid, "Dataset")?;
-        let inner = window::Windows::new(dataset.inner.clone(), spec).map_err(error)?;
+        let ds = dataset.inner.clone();
+        let inner = py
+            .detach(|| window::Windows::new(ds, spec))
+            .map_err(error)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -67,6 +75,7 @@ impl Windows {
         skip_still=false, threads=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         dataset: &Dataset,
         history: usize,
         target: usize,
@@ -101,7 +110,7 @@ impl Windows {
             orientation: orientation.parse::<OrientationRep>().map_err(bad)?,
             skip_still,
         };
-        Windows::serve(dataset, spec, threads)
+        Windows::serve(py, dataset, spec, threads)
     }
 
     fn __len__(&self) -> usize {

@@ -59,3 +59,11 @@ def test_epochs_reshuffle(datasets):
     dl.sampler.set_epoch(1)
     second = np.concatenate([b["tick"] for b in batches(dl)])
     assert sorted(first) == sorted(second) and list(first) != list(second)
+
+
+def test_sample_takes_a_window_of_tensors(datasets, model):
+    m = soccerdata.Model(model)
+    w = m.windows(soccerdata.open(datasets["parquet"]))
+    x = w[120]
+    tensors = {k: torch.from_numpy(v) if isinstance(v, np.ndarray) else v for k, v in x.items()}
+    np.testing.assert_array_equal(soccerdata.sample(m, tensors), soccerdata.sample(m, x))
