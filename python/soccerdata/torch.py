@@ -21,7 +21,7 @@ import torch.utils.data
 
 from . import Dataset, Windows
 
-__all__ = ["WindowDataset", "BatchSampler", "loader"]
+__all__ = ["WindowDataset", "WindowStream", "BatchSampler", "loader"]
 
 
 def _tensors(d: Dict[str, Any]) -> Dict[str, Any]:
@@ -117,6 +117,42 @@ class BatchSampler(torch.utils.data.Sampler):
     def __len__(self) -> int:
         n = len(self.indices)
         return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+
+
+class WindowStream(torch.utils.data.IterableDataset):
+    """Whole batches as a stream, for `DataLoader(stream, batch_size=None, num_workers=n)`:
+    the batches of `indices` (default: every window), in the order `soccerdata train` takes
+    with `shuffle` (`set_epoch` picks the epoch). Worker `i` of `n` builds batches `i`,
+    `i + n`, ...; torch takes them from the workers in turn, so any number of workers yields
+    the same batches in the same order. Takes `Windows`' keyword arguments."""
+
+    def __init__(
+        self,
+        path: "os.PathLike[str] | str",
+        indices: Optional[Sequence[int]] = None,
+        *,
+        batch_size: int,
+        shuffle: bool = False,
+        seed: int = 0,
+        drop_last: bool = False,
+        **spec: Any,
+    ) -> None:
+        self.data = WindowDataset(path, **spec)
+        every = range(len(self.data)) if indices is None else indices
+        self.sampler = BatchSampler(every, batch_size, shuffle=shuffle, seed=seed, drop_last=drop_last)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.sampler.set_epoch(epoch)
+
+    def __len__(self) -> int:
+        return len(self.sampler)
+
+    def __iter__(self) -> Iterator[Dict[str, Any]]:
+        info = torch.utils.data.get_worker_info()
+        mine, workers = (0, 1) if info is None else (info.id, info.num_workers)
+        for i, batch in enumerate(self.sampler):
+            if i % workers == mine:
+                yield self.data[batch]
 
 
 def loader(

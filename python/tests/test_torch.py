@@ -6,7 +6,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import soccerdata  # noqa: E402
-from soccerdata.torch import WindowDataset, loader  # noqa: E402
+from soccerdata.torch import WindowDataset, WindowStream, loader  # noqa: E402
 
 
 def batches(dl):
@@ -67,3 +67,14 @@ def test_sample_takes_a_window_of_tensors(datasets, model):
     x = w[120]
     tensors = {k: torch.from_numpy(v) if isinstance(v, np.ndarray) else v for k, v in x.items()}
     np.testing.assert_array_equal(soccerdata.sample(m, tensors), soccerdata.sample(m, x))
+
+
+def test_the_stream_yields_the_loaders_batches_whatever_the_workers(datasets):
+    data = WindowDataset(datasets["sqlite"], history=20, images=False)
+    indices = list(range(3, len(data), 5))
+    want = batches(loader(data, indices, batch_size=10, shuffle=True, seed=4))
+    for workers in (0, 2):
+        stream = WindowStream(datasets["sqlite"], indices, batch_size=10, shuffle=True, seed=4, history=20, images=False)
+        got = batches(torch.utils.data.DataLoader(stream, batch_size=None, num_workers=workers))
+        assert_equal_batches(got, want)
+    assert len(stream) == len(want)
