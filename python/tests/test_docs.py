@@ -2,7 +2,11 @@
 
 import re
 
+import pytest
+
 from conftest import REPO, SAMPLE
+
+torch = pytest.importorskip("torch")
 
 
 def test_the_python_page_runs(datasets, model, tmp_path):
@@ -15,9 +19,12 @@ def test_the_python_page_runs(datasets, model, tmp_path):
         "OUT_DIR": tmp_path,
         "MODEL": model,
     }
+    torch.manual_seed(0)
     for code in blocks:
         exec(compile(code, "docs/python.md", "exec"), namespace)
     assert namespace["future"].shape == (10, 20)
     assert namespace["several"].shape == (4, 10, 20)
     assert [o["status"] for o in namespace["outcomes"]] == ["imported"]
-    assert namespace["loss"].item() < 1.0
+    # The loop learned: its last loss is below that of predicting zeros for the same batch.
+    last = namespace["b"]["target"]
+    assert namespace["loss"].item() < 0.5 * (last**2).mean().item()
