@@ -36,10 +36,10 @@ def main():
     rows = []
 
     def timed(name, images, passes, batches):
-        """Each pass over `batches` (an iterable of batch dicts) as one row."""
+        """Each pass over `batches()` (an iterable of batch dicts) as one row."""
         for which in passes:
             t = time.perf_counter()
-            n = sum(len(b["tick"]) for b in batches)
+            n = sum(len(b["tick"]) for b in batches())
             rate = n / (time.perf_counter() - t)
             rows.append(
                 {
@@ -60,23 +60,18 @@ def main():
         chunks = [picks[i : i + a.batch] for i in range(0, n, a.batch)]
         label = "10 frames of 224 px" if images else "no frames"
         passes = ["cold", "warm"] if images else ["warm"]
-
-        class Direct:
-            def __iter__(self):
-                return (w.batch(c) for c in chunks)
-
-        timed(f"Windows.batch({a.batch}), {label}", images, passes, Direct())
+        timed(f"Windows.batch({a.batch}), {label}", images, passes, lambda: (w.batch(c) for c in chunks))
         data = WindowDataset(a.dataset, **spec)
         for workers in (0, 2):
             extra = {"persistent_workers": True} if workers else {}
             dl = loader(data, picks, batch_size=a.batch, num_workers=workers, **extra)
-            timed(f"soccerdata.torch.loader, {workers} workers, {label}", images, passes, dl)
+            timed(f"soccerdata.torch.loader, {workers} workers, {label}", images, passes, lambda: dl)
             del dl
         plain = torch.utils.data.DataLoader(
             torch.utils.data.Subset(data, picks), batch_size=a.batch, num_workers=2,
             persistent_workers=True,
         )
-        timed(f"DataLoader(batch_size={a.batch}), 2 workers, {label}", images, passes, plain)
+        timed(f"DataLoader(batch_size={a.batch}), 2 workers, {label}", images, passes, lambda: plain)
         del plain
     if a.json:
         json.dump(rows, sys.stdout, indent=1)

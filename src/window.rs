@@ -422,10 +422,15 @@ impl Windows {
         Ok(w)
     }
 
+    /// Bytes of one frame as handed out.
+    fn frame_bytes(&self) -> usize {
+        let side = self.spec.image_size as usize;
+        side * side * 3
+    }
+
     /// Bytes of one window's frames.
     fn image_bytes(&self) -> usize {
-        let side = self.spec.image_size as usize;
-        self.spec.image_history * side * side * 3
+        self.spec.image_history * self.frame_bytes()
     }
 
     /// Writes the frames `frames` (`None`: padding, left black) of `recording` into `out`,
@@ -436,8 +441,7 @@ impl Windows {
         frames: &[Option<u32>],
         out: &mut [u8],
     ) -> Result<(), WindowError> {
-        let per = out.len() / self.spec.image_history.max(1);
-        for (slot, f) in out.chunks_exact_mut(per.max(1)).zip(frames) {
+        for (slot, f) in out.chunks_exact_mut(self.frame_bytes().max(1)).zip(frames) {
             if let Some(f) = f {
                 slot.copy_from_slice(&self.frame(recording, *f)?);
             }

@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::game_state_index;
 use soccerdata::recording::GameState;
-use soccerdata::window::{Batch, WindowSpec};
+use soccerdata::window::{Batch, Window, WindowSpec};
 
 /// Every game state; a window's `game_state` is its code, the model's embedding row.
 const GAME_STATES: [GameState; 4] = [
@@ -40,6 +40,13 @@ fn array<'py, T: numpy::Element>(
     Ok(PyArray1::from_vec(py, v).reshape(shape)?.into_any())
 }
 
+/// `rest` behind a leading batch axis of `n`, or alone for one window (`single`).
+fn with_batch_axis(single: bool, n: usize, rest: &[usize]) -> Vec<usize> {
+    let mut s = if single { vec![] } else { vec![n] };
+    s.extend_from_slice(rest);
+    s
+}
+
 /// A batch as a dict of arrays with a leading batch axis of `b.size`; `single` drops that
 /// axis (one window, as `Windows[k]` hands it out).
 pub fn batch_dict<'py>(
@@ -51,11 +58,7 @@ pub fn batch_dict<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let n = b.size;
     let (h, f, k) = (spec.history, spec.target, spec.image_history);
-    let lead = |rest: &[usize]| -> Vec<usize> {
-        let mut s = if single { vec![] } else { vec![n] };
-        s.extend_from_slice(rest);
-        s
-    };
+    let lead = |rest: &[usize]| with_batch_axis(single, n, rest);
     let d = PyDict::new(py);
     let ints = |v: Vec<i64>| -> PyResult<Bound<'py, PyAny>> {
         if single {
@@ -115,33 +118,32 @@ pub struct Expected<'a> {
     pub feature_dims: usize,
 }
 
-/// The dict `d` (one window, or a batch with a leading axis) as a [`Batch`], every array
-/// checked against `want`: a wrong shape is a `ValueError` naming the field.
-pub fn dict_batch(d: &Bound<'_, PyDict>, want: &Expected<'_>) -> PyResult<Batch> {
+/// The windows of the dict `d` (one window, or a batch with a leading axis), every array
+/// checked against `want` (a wrong shape is a `ValueError` naming the field), and whether it
+/// held one window.
+pub fn dict_windows(d: &Bound<'_, PyDict>, want: &Expected<'_>) -> PyResult<(Vec<Window>, bool)> {
     let spec = want.spec;
     let js: PyReadonlyArrayDyn<'_, f32> = field(d, "joint_state")?.extract()?;
     let single = js.ndim() == 2;
     let n = if single { 1 } else { js.shape()[0] };
     let (h, f, k) = (spec.history, spec.target, spec.image_history);
-    let shape = |rest: &[usize]| -> Vec<usize> {
-        let mut s = if single { vec![] } else { vec![n] };
-        s.extend_from_slice(rest);
-        s
-    };
-    let joint_state = floats(d, "joint_state", &shape(&[h, JOINT_COUNT]))?;
-    let joint_command_history = floats(d, "joint_command_history", &shape(&[h, JOINT_COUNT]))?;
-    let orientation = floats(d, "rotation", &shape(&[h, spec.orientation.dims()]))?;
+    let shape = |rest: &[usize]| with_batch_axis(single, n, rest);
+    let joint_state = typed::<f32>(d, "joint_state", &shape(&[h, JOINT_COUNT]))?;
+    let commands = typed::<f32>(d, "joint_command_history", &shape(&[h, JOINT_COUNT]))?;
+    let orientation = typed::<f32>(d, "rotation", &shape(&[h, spec.orientation.dims()]))?;
     let pad = typed::<bool>(d, "pad", &shape(&[h]))?;
     let target = match d.get_item("target")? {
-        Some(_) => floats(d, "target", &shape(&[f, JOINT_COUNT]))?,
+        Some(_) => typed::<f32>(d, "target", &shape(&[f, JOINT_COUNT]))?,
         None => vec![0.0; n * f * JOINT_COUNT],
     };
-    let codes = match single {
-        true => vec![field(d, "game_state")?.extract::<i64>()?],
-        false => typed::<i64>(d, "game_state", &[n])?,
+    let ints = |name: &str| -> PyResult<Vec<i64>> {
+        match single {
+            true => Ok(vec![field(d, name)?.extract::<i64>()?]),
+            false => typed::<i64>(d, name, &[n]),
+        }
     };
     let mut game_state = Vec::with_capacity(n);
-    for c in codes {
+    for c in ints("game_state")? {
         game_state.push(game_state_of(c).ok_or_else(|| {
             PyValueError::new_err(format!(
                 "game_state {c}: the codes are 0 to {} ({})",
@@ -152,7 +154,7 @@ pub fn dict_batch(d: &Bound<'_, PyDict>, want: &Expected<'_>) -> PyResult<Batch>
     }
     let times = typed::<i64>(d, "image_times_ns", &shape(&[k]))?;
     let image_pad = typed::<bool>(d, "image_pad", &shape(&[k]))?;
-    let image_times_ns = times
+    let image_times_ns: Vec<Option<i64>> = times
         .iter()
         .zip(&image_pad)
         .map(|(&t, &p)| (!p).then_some(t))
@@ -163,37 +165,41 @@ pub fn dict_batch(d: &Bound<'_, PyDict>, want: &Expected<'_>) -> PyResult<Batch>
         false => Vec::new(),
     };
     let features = match spec.features {
-        true => floats(d, "features", &shape(&[k, want.feature_dims]))?,
+        true => typed::<f32>(d, "features", &shape(&[k, want.feature_dims]))?,
         false => Vec::new(),
     };
     let tick_time_ns = match d.get_item("tick_time_ns")? {
-        Some(_) if single => vec![field(d, "tick_time_ns")?.extract::<i64>()?],
-        Some(_) => typed::<i64>(d, "tick_time_ns", &[n])?,
+        Some(_) => ints("tick_time_ns")?,
         None => vec![0; n],
     };
-    Ok(Batch {
-        size: n,
-        joint_state,
-        joint_command_history,
-        orientation,
-        pad,
-        game_state,
-        images,
-        features,
-        image_times_ns,
-        target,
-        tick_time_ns,
-        positions: vec![(0, 0); n],
-    })
+    let windows = (0..n)
+        .map(|i| Window {
+            recording: 0,
+            tick: 0,
+            tick_time_ns: tick_time_ns[i],
+            joint_state: part(&joint_state, i, n),
+            joint_command_history: part(&commands, i, n),
+            orientation: part(&orientation, i, n),
+            pad: part(&pad, i, n),
+            game_state: game_state[i],
+            image_times_ns: part(&image_times_ns, i, n),
+            images: part(&images, i, n),
+            features: part(&features, i, n),
+            target: part(&target, i, n),
+        })
+        .collect();
+    Ok((windows, single))
+}
+
+/// Window `i`'s share of a field holding `n` windows' values, one after the other.
+fn part<T: Clone>(v: &[T], i: usize, n: usize) -> Vec<T> {
+    let each = v.len() / n;
+    v[i * each..(i + 1) * each].to_vec()
 }
 
 fn field<'py>(d: &Bound<'py, PyDict>, name: &str) -> PyResult<Bound<'py, PyAny>> {
     d.get_item(name)?
         .ok_or_else(|| PyValueError::new_err(format!("the window has no `{name}`")))
-}
-
-fn floats(d: &Bound<'_, PyDict>, name: &str, shape: &[usize]) -> PyResult<Vec<f32>> {
-    typed::<f32>(d, name, shape)
 }
 
 /// Field `name` as a flat vector of `T`, which must have `shape`.
@@ -215,22 +221,4 @@ fn typed<T: numpy::Element + Copy>(
         )));
     }
     Ok(a.as_array().iter().copied().collect())
-}
-
-/// A one-window batch `n` times over (samples of one window, each from its own noise).
-pub fn repeat(b: &Batch, n: usize) -> Batch {
-    Batch {
-        size: b.size * n,
-        joint_state: b.joint_state.repeat(n),
-        joint_command_history: b.joint_command_history.repeat(n),
-        orientation: b.orientation.repeat(n),
-        pad: b.pad.repeat(n),
-        game_state: b.game_state.repeat(n),
-        images: b.images.repeat(n),
-        features: b.features.repeat(n),
-        image_times_ns: b.image_times_ns.repeat(n),
-        target: b.target.repeat(n),
-        tick_time_ns: b.tick_time_ns.repeat(n),
-        positions: b.positions.repeat(n),
-    }
 }

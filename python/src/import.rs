@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use soccerdata::import::{self, ImportOptions, ImportProfile, ImportStatus};
 use soccerdata::store::{self, Format};
 
-use crate::{error, to_python, SoccerdataError};
+use crate::{error, to_python, unknown, SoccerdataError};
 
 /// Imports `bags` into the dataset `out` with `profile` (a shipped name or a `.toml`);
 /// returns each bag's outcome. With `strict`, a failed bag raises after the others
@@ -28,11 +28,7 @@ pub fn import_bags<'py>(
     location: Option<String>,
     strict: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let format: Format = format
-        .parse()
-        .map_err(|e: soccerdata::names::UnknownName| {
-            pyo3::exceptions::PyValueError::new_err(e.to_string())
-        })?;
+    let format: Format = format.parse().map_err(unknown)?;
     let profile = ImportProfile::load(profile).map_err(error)?;
     let options = ImportOptions {
         images,

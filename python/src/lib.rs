@@ -39,6 +39,12 @@ fn error(e: impl std::error::Error) -> PyErr {
     SoccerdataError::new_err(text)
 }
 
+/// An unknown name among an argument's choices (a format, padding, orientation) as the
+/// `ValueError` that lists them.
+fn unknown(e: soccerdata::names::UnknownName) -> PyErr {
+    pyo3::exceptions::PyValueError::new_err(e.to_string())
+}
+
 /// A handle made in a parent process is not used in a forked child: SQLite connections and
 /// thread pools do not survive `fork`, so each process (each `DataLoader` worker) opens its
 /// own.

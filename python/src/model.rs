@@ -9,8 +9,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::{cpu, Trained};
+use soccerdata::window::Batch;
 
-use crate::arrays::{dict_batch, repeat, Expected};
+use crate::arrays::{dict_windows, Expected};
 use crate::dataset::Dataset;
 use crate::windows::Windows;
 use crate::{error, to_python};
@@ -82,24 +83,27 @@ impl Model {
             spec: &spec,
             feature_dims,
         };
-        let mut batch = dict_batch(window, &want)?;
-        let single = window
-            .get_item("joint_state")?
-            .map(|a| a.getattr("ndim").and_then(|n| n.extract::<usize>()))
-            .transpose()?
-            == Some(2);
-        if let Some(n) = samples {
-            if !single || n == 0 {
+        let (windows, single) = dict_windows(window, &want)?;
+        let device = cpu();
+        let (out, size) = match samples {
+            Some(n) if single && n > 0 => (
+                py.detach(|| trained.samples_of(&windows[0], n, steps, seed, &device)),
+                n,
+            ),
+            Some(_) => {
                 return Err(pyo3::exceptions::PyValueError::new_err(
                     "samples=n takes one window and n >= 1",
-                ));
+                ))
             }
-            batch = repeat(&batch, n);
-        }
-        let size = batch.size;
+            None => {
+                let batch = Batch::stack(&windows);
+                (
+                    py.detach(|| trained.sample_batch(&batch, steps, seed, &device)),
+                    batch.size,
+                )
+            }
+        };
         let f = trained.config.model.target;
-        let device = cpu();
-        let out = py.detach(|| trained.sample_batch(&batch, steps, seed, &device));
         let shape: Vec<usize> = match (single, samples) {
             (true, None) => vec![f, JOINT_COUNT],
             _ => vec![size, f, JOINT_COUNT],

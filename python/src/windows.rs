@@ -10,7 +10,7 @@ use soccerdata::window::{self, Batch, OrientationRep, Padding, WindowSpec};
 
 use crate::arrays::batch_dict;
 use crate::dataset::Dataset;
-use crate::{error, same_process};
+use crate::{error, same_process, unknown};
 
 /// `images=`: frames as pixels (`True`), none (`False`), or each frame's stored feature
 /// vector (`"features"`, from `soccerdata embed`).
@@ -97,17 +97,16 @@ impl Windows {
                 )))
             }
         };
-        let bad = |e: soccerdata::names::UnknownName| PyValueError::new_err(e.to_string());
         let spec = WindowSpec {
             history,
             target,
             image_history,
             stride,
-            padding: padding.parse::<Padding>().map_err(bad)?,
+            padding: padding.parse::<Padding>().map_err(unknown)?,
             image_size,
             images,
             features,
-            orientation: orientation.parse::<OrientationRep>().map_err(bad)?,
+            orientation: orientation.parse::<OrientationRep>().map_err(unknown)?,
             skip_still,
         };
         Windows::serve(py, dataset, spec, threads)
