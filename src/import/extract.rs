@@ -6,7 +6,9 @@ use std::collections::BTreeMap;
 
 use super::profile::{ImportProfile, ImuSourceRule, TimeSource};
 use super::{ImportError, ImportOptions};
-use crate::bag::{Bag, Extracted, Filter, Flow, Message, Projection};
+use std::path::Path;
+
+use crate::bag::{Bag, Extracted, Filter, Flow, Message, Projection, Topic};
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::orientation as imu;
 use crate::recording::GameState;
@@ -80,21 +82,22 @@ impl Streams {
     }
 }
 
-/// Which topic of the profile's list this bag has (the first decodable one).
-fn pick<'b>(bag: &'b Bag, candidates: &[String]) -> Option<&'b crate::bag::Topic> {
+/// Which topic of the profile's list is on offer (the first decodable one with messages).
+fn pick<'b>(available: &'b [Topic], candidates: &[String]) -> Option<&'b Topic> {
     candidates
         .iter()
-        .filter_map(|c| bag.topic(c))
+        .filter_map(|c| available.iter().find(|t| t.name == *c))
         .find(|t| t.decoder.is_ok() && t.count > 0)
 }
 
 fn require<'b>(
-    bag: &'b Bag,
+    source: &Path,
+    available: &'b [Topic],
     what: &str,
     candidates: &[String],
-) -> Result<&'b crate::bag::Topic, ImportError> {
-    pick(bag, candidates).ok_or_else(|| ImportError::MissingTopic {
-        path: bag.path().to_path_buf(),
+) -> Result<&'b Topic, ImportError> {
+    pick(available, candidates).ok_or_else(|| ImportError::MissingTopic {
+        path: source.to_path_buf(),
         what: what.to_string(),
         candidates: candidates.to_vec(),
     })
@@ -109,11 +112,7 @@ struct Reader {
 }
 
 impl Reader {
-    fn new(
-        topic: &crate::bag::Topic,
-        fields: &[&str],
-        time: TimeSource,
-    ) -> Result<Self, ImportError> {
+    fn new(topic: &Topic, fields: &[&str], time: TimeSource) -> Result<Self, ImportError> {
         let plan = topic.decoder.as_ref().map_err(|e| ImportError::Schema {
             topic: topic.name.clone(),
             reason: e.clone(),
@@ -220,7 +219,7 @@ pub fn read_streams(
     options: &ImportOptions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<Streams, ImportError> {
-    let topics = Topics::choose(bag, profile, options)?;
+    let topics = Topics::choose(bag.path(), bag.topics(), profile, options)?;
     let mut pass = PassOne::new(topics, profile, options)?;
     let mut names: Vec<String> = pass.c.topics.values().cloned().collect();
     names.dedup();
@@ -243,49 +242,59 @@ pub fn read_streams(
 }
 
 /// The topics pass one reads, by role.
-struct Topics<'b> {
-    joint_states: &'b crate::bag::Topic,
-    joint_commands: &'b crate::bag::Topic,
-    imu: Option<&'b crate::bag::Topic>,
+pub(super) struct Topics<'b> {
+    joint_states: &'b Topic,
+    joint_commands: &'b Topic,
+    imu: Option<&'b Topic>,
     /// Only when there is no IMU topic: orientation then comes from `/tf`.
-    tf: Option<&'b crate::bag::Topic>,
-    images: Option<&'b crate::bag::Topic>,
-    game_state: Option<&'b crate::bag::Topic>,
+    tf: Option<&'b Topic>,
+    pub(super) images: Option<&'b Topic>,
+    game_state: Option<&'b Topic>,
 }
 
 impl<'b> Topics<'b> {
-    /// Picks each role's topic from the profile's candidates; fails when a required one is
-    /// missing.
-    fn choose(
-        bag: &'b Bag,
+    /// Picks each role's topic from the profile's candidates among `available` (a bag's
+    /// topics, or those a live node found published); fails, naming `source`, when a
+    /// required one is missing.
+    pub(super) fn choose(
+        source: &Path,
+        available: &'b [Topic],
         profile: &ImportProfile,
         options: &ImportOptions,
     ) -> Result<Self, ImportError> {
-        let joint_states = require(bag, "joint states", &profile.topics.joint_states)?;
-        let joint_commands = require(bag, "joint commands", &profile.topics.joint_commands)?;
+        let joint_states = require(
+            source,
+            available,
+            "joint states",
+            &profile.topics.joint_states,
+        )?;
+        let joint_commands = require(
+            source,
+            available,
+            "joint commands",
+            &profile.topics.joint_commands,
+        )?;
         let imu = match profile.imu.source {
             ImuSourceRule::Tf => None,
-            ImuSourceRule::Imu => Some(require(bag, "IMU", &profile.topics.imu)?),
-            ImuSourceRule::Auto => pick(bag, &profile.topics.imu),
+            ImuSourceRule::Imu => Some(require(source, available, "IMU", &profile.topics.imu)?),
+            ImuSourceRule::Auto => pick(available, &profile.topics.imu),
         };
-        let tf =
-            match imu {
-                Some(_) => None,
-                None => Some(pick(bag, &profile.topics.tf).ok_or_else(|| {
-                    ImportError::MissingTopic {
-                        path: bag.path().to_path_buf(),
-                        what: "IMU or tf".into(),
-                        candidates: [profile.topics.imu.clone(), profile.topics.tf.clone()]
-                            .concat(),
-                    }
-                })?),
-            };
+        let tf = match imu {
+            Some(_) => None,
+            None => Some(pick(available, &profile.topics.tf).ok_or_else(|| {
+                ImportError::MissingTopic {
+                    path: source.to_path_buf(),
+                    what: "IMU or tf".into(),
+                    candidates: [profile.topics.imu.clone(), profile.topics.tf.clone()].concat(),
+                }
+            })?),
+        };
         let images = if options.images {
-            pick(bag, &profile.topics.images)
+            pick(available, &profile.topics.images)
         } else {
             None
         };
-        let game_state = pick(bag, &profile.topics.game_state);
+        let game_state = pick(available, &profile.topics.game_state);
         Ok(Topics {
             joint_states,
             joint_commands,
@@ -297,7 +306,7 @@ impl<'b> Topics<'b> {
     }
 
     /// Each role with its topic, under the names [`Streams::topics`] uses.
-    fn roles(&self) -> [(&'static str, Option<&'b crate::bag::Topic>); 6] {
+    fn roles(&self) -> [(&'static str, Option<&'b Topic>); 6] {
         [
             ("joint_states", Some(self.joint_states)),
             ("joint_commands", Some(self.joint_commands)),
@@ -310,7 +319,7 @@ impl<'b> Topics<'b> {
 }
 
 /// True when `topic` is the bag topic named `name`.
-fn is_topic(topic: Option<&crate::bag::Topic>, name: &str) -> bool {
+fn is_topic(topic: Option<&Topic>, name: &str) -> bool {
     topic.is_some_and(|t| t.name == name)
 }
 
@@ -325,7 +334,7 @@ struct JointStream {
 
 impl JointStream {
     fn new(
-        topic: &crate::bag::Topic,
+        topic: &Topic,
         fields: &[&str],
         time: TimeSource,
         late: &'static str,
@@ -340,10 +349,10 @@ impl JointStream {
 }
 
 /// Pass one's state: a reader per stream, the shared timeline, and what was collected.
-struct PassOne<'b, 'p> {
+pub(super) struct PassOne<'b, 'p> {
     profile: &'p ImportProfile,
     time: TimeSource,
-    topics: Topics<'b>,
+    pub(super) topics: Topics<'b>,
     joint_states: JointStream,
     joint_commands: JointStream,
     /// The IMU's or tf's reader, whichever is the orientation source.
@@ -355,12 +364,12 @@ struct PassOne<'b, 'p> {
     /// Joint names the profile does not know, in the order first seen.
     unknown: Vec<String>,
     image_ordinal: u64,
-    c: Streams,
+    pub(super) c: Streams,
 }
 
 impl<'b, 'p> PassOne<'b, 'p> {
     /// Compiles the projections of every chosen topic.
-    fn new(
+    pub(super) fn new(
         topics: Topics<'b>,
         profile: &'p ImportProfile,
         options: &ImportOptions,
@@ -442,10 +451,7 @@ impl<'b, 'p> PassOne<'b, 'p> {
     }
 
     /// The camera's size fields (raw images) and stamp; `None` when nothing is needed.
-    fn image_reader(
-        t: &crate::bag::Topic,
-        time: TimeSource,
-    ) -> Result<Option<Reader>, ImportError> {
+    fn image_reader(t: &Topic, time: TimeSource) -> Result<Option<Reader>, ImportError> {
         let fields: &[&str] = if t.type_name.ends_with("CompressedImage") {
             &[]
         } else {
@@ -459,7 +465,7 @@ impl<'b, 'p> PassOne<'b, 'p> {
     }
 
     /// The profile's state (and penalty) fields, with `team_color` when the type has it.
-    fn game_reader(t: &crate::bag::Topic, profile: &ImportProfile) -> Result<Reader, ImportError> {
+    fn game_reader(t: &Topic, profile: &ImportProfile) -> Result<Reader, ImportError> {
         let time = profile.time_source;
         let mut fields = vec![profile.game_state.field.as_str()];
         if let Some(p) = &profile.game_state.penalized_field {
@@ -470,7 +476,7 @@ impl<'b, 'p> PassOne<'b, 'p> {
     }
 
     /// Hands one message to its stream.
-    fn visit(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
+    pub(super) fn visit(&mut self, m: &Message<'_>) -> Result<(), ImportError> {
         let name = m.topic.name.as_str();
         if name == self.topics.joint_states.name {
             self.joints(m, false)
@@ -637,8 +643,17 @@ impl<'b, 'p> PassOne<'b, 'p> {
         Ok(())
     }
 
+    /// Moves the joint samples read so far into `c` (as `finish` does), for a reader that
+    /// takes samples as they come.
+    pub(super) fn collect_joints(&mut self) {
+        self.c.joint_states.append(&mut self.joint_states.samples);
+        self.c
+            .joint_commands
+            .append(&mut self.joint_commands.samples);
+    }
+
     /// What was collected, with a warning naming the joints the profile did not know.
-    fn finish(self) -> Streams {
+    pub(super) fn finish(self) -> Streams {
         let mut c = self.c;
         c.joint_states = self.joint_states.samples;
         c.joint_commands = self.joint_commands.samples;

@@ -8,6 +8,7 @@
 mod batch;
 pub(crate) mod build;
 pub(crate) mod extract;
+mod live;
 mod profile;
 
 use std::path::{Path, PathBuf};
@@ -15,6 +16,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 pub use batch::{import_all, shard, BagOutcome, ImportStatus, RecordingOutcome};
+pub use live::{LiveInputs, Waiting};
 pub use profile::{GameStateRule, ImportProfile, ImuRule, ImuSourceRule, TimeSource, Topics};
 
 use crate::bag::{Bag, BagError, Filter, Flow, OpenOptions, Projection};
@@ -283,7 +285,14 @@ pub fn frames(
     if wanted.is_empty() {
         return Ok(());
     }
-    let mut reader = FrameReader::new(&import.bag, &topic)?;
+    let t = import
+        .bag
+        .topic(&topic)
+        .ok_or_else(|| ImportError::Schema {
+            topic: topic.clone(),
+            reason: "vanished".into(),
+        })?;
+    let mut reader = FrameReader::new(t)?;
     let mut order = InOrder::new(import.recordings.len());
     // `&mut`: a `.db3` bag's connection may move to another thread but not be shared.
     let bag = &mut import.bag;
@@ -364,11 +373,8 @@ struct FrameReader {
 }
 
 impl FrameReader {
-    fn new(bag: &Bag, topic: &str) -> Result<Self, ImportError> {
-        let t = bag.topic(topic).ok_or_else(|| ImportError::Schema {
-            topic: topic.to_string(),
-            reason: "vanished".into(),
-        })?;
+    fn new(t: &crate::bag::Topic) -> Result<Self, ImportError> {
+        let topic = &t.name;
         let plan = t.decoder.as_ref().map_err(|e| ImportError::Schema {
             topic: topic.to_string(),
             reason: e.clone(),
