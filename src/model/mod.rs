@@ -11,6 +11,7 @@ mod curve;
 mod dinov2;
 mod distill;
 mod embed;
+mod execution;
 mod flex_host;
 mod frame_encoder;
 mod gradients;
@@ -35,8 +36,9 @@ pub use checkpoint::{load_image_weights, load_resnet18, LossPoint, ModelState, T
 pub use config::{Config, ImageBackbone, ModelConfig, TrainConfig};
 pub use distill::{distill, DistillOptions, DistillReport, DEFAULT_DISTILL_STEPS};
 pub use embed::{embed, Backbone, EmbedReport, FrozenBackbone};
+pub use execution::ExecutionScore;
 pub use modes::{modes, Mode, Modes};
-pub use replay::{replay, ReplayOptions, ReplayReport};
+pub use replay::{replay, write_commands, ReplayOptions, ReplayReport};
 pub use sample::{mse, score, wrap_angle, SampleScore};
 pub use train::{split, train, Split, SplitChanges, TrainOptions, TrainReport};
 // Run the policy live: the engine and the delay-compensating player.

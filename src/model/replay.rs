@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::checkpoint::Trained;
+use super::execution::ExecutionScore;
 use super::infer::{Engine, TickInput};
 use super::player::{FakeClock, Player, Trajectory};
 use super::{quantile, ModelError};
@@ -48,18 +49,10 @@ pub struct ReplayReport {
     /// Wall time to encode one new frame through ResNet-18 (median), if the model sees images.
     pub frame_encode_ms_p50: Option<f64>,
     pub frames_encoded: usize,
-    /// Ticks with an executed command, and the MSE of those against the recorded ones (rad²).
-    pub executed_ticks: usize,
-    pub executed_mse: f64,
-    /// The same ticks predicted by holding the command from before each inference started.
-    pub hold_mse: f64,
-    /// Ticks whose trajectory had run out (its last point held).
-    pub stale_ticks: usize,
-    /// Trajectory points whose time had passed when their trajectory arrived.
-    pub dropped_points: usize,
-    /// How many executed ticks took each trajectory point (index 0 = the tick the
-    /// prediction started at): where the delay compensation lands.
-    pub executed_points: Vec<usize>,
+    /// The executed ticks against the recorded commands (point 0 is for the tick the
+    /// prediction started at).
+    #[serde(flatten)]
+    pub score: ExecutionScore,
 }
 
 impl std::fmt::Display for ReplayReport {
@@ -73,10 +66,10 @@ impl std::fmt::Display for ReplayReport {
             self.steps,
             self.latency_ms_p50,
             self.latency_ms_p99,
-            self.executed_mse,
-            self.hold_mse,
-            self.stale_ticks,
-            self.dropped_points
+            self.score.executed_mse,
+            self.score.hold_mse,
+            self.score.stale_ticks,
+            self.score.dropped_points
         )
     }
 }
@@ -137,10 +130,9 @@ pub fn replay(
     let mut current_hold: Option<usize> = None;
     let mut busy_until = i64::MIN;
     let mut pushed_frames = 0usize;
-    let (mut sq, mut hold_sq, mut executed, mut stale) = (0.0, 0.0, 0usize, 0usize);
+    let mut score = ExecutionScore::new(m.target);
     let mut out_times = Vec::new();
     let mut out_commands = Vec::new();
-    let mut executed_points = vec![0usize; m.target];
     for i in 0..n {
         let now = tk.time_ns[i];
         player.clock().set(now);
@@ -155,15 +147,7 @@ pub fn replay(
         if let Some(e) = player.step() {
             let rec_cmd = &tk.joint_command[i];
             let hold = current_hold.map_or(rec_cmd, |h| &tk.joint_command[h]);
-            for j in 0..JOINT_COUNT {
-                sq += (e.command[j] as f64 - rec_cmd[j]).powi(2);
-                hold_sq += (hold[j] - rec_cmd[j]).powi(2);
-            }
-            executed += 1;
-            stale += e.stale as usize;
-            if let Some(c) = executed_points.get_mut(e.index) {
-                *c += 1;
-            }
+            score.add(&e, rec_cmd, hold);
             out_times.push(now);
             out_commands.push(e.command.map(|v| v as f64));
         }
@@ -195,10 +179,9 @@ pub fn replay(
     }
     bar.finish_and_clear();
     if let Some(out) = &opts.output {
-        write_commands(out, &out_times, &out_commands)?;
+        write_commands(out, "/replay/command", &out_times, &out_commands)?;
     }
     let inferences = latencies.len();
-    let c = (executed * JOINT_COUNT).max(1) as f64;
     Ok(ReplayReport {
         recording: rec.meta.name.clone(),
         ticks: n,
@@ -208,19 +191,15 @@ pub fn replay(
         latency_ms_p99: quantile(&mut latencies, 0.99),
         frame_encode_ms_p50: (!encodes.is_empty()).then(|| quantile(&mut encodes, 0.5)),
         frames_encoded: engine.frames_encoded,
-        executed_ticks: executed,
-        executed_mse: sq / c,
-        hold_mse: hold_sq / c,
-        stale_ticks: stale,
-        dropped_points: player.dropped,
-        executed_points,
+        score: score.finish(player.dropped),
     })
 }
 
-/// The executed commands as Bit-Bots `JointCommand`s on `/replay/command`, one per tick,
-/// for viewing beside the original bag.
-fn write_commands(
+/// Executed commands as Bit-Bots `JointCommand`s on `topic`, one per instant, for viewing
+/// beside the original bag (`replay -o`, `drive -o`).
+pub fn write_commands(
     out: &Path,
+    topic: &str,
     times_ns: &[i64],
     commands: &[[f64; JOINT_COUNT]],
 ) -> Result<(), WriteError> {
@@ -228,7 +207,7 @@ fn write_commands(
     let mut w = BagWriter::create(out, &WriterOptions::new("soccerdata-replay"))?;
     let topic = w.add_topic(
         &lib,
-        "/replay/command",
+        topic,
         "bitbots_msgs/msg/JointCommand",
         &Default::default(),
     )?;

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::PathBuf;
 
-use crate::bag::values::{floats, header, joint_names, quaternion};
+use crate::bag::values::{self, floats, header, joint_names, quaternion};
 use crate::bag::{BagWriter, MsgLibrary, TopicId, Value, WriteError, WriterOptions};
 use crate::joints::{HEAD_JOINTS, JOINT_COUNT};
 use crate::rng::SplitMix;
@@ -577,22 +577,8 @@ fn command_message(args: &Fixture, motion: &Motion, e: &Event) -> Value<'static>
             .filter(|j| !HEAD_JOINTS.contains(j))
             .collect()
     };
-    let minus_one = || floats(joints.iter().map(|_| -1.0));
-    Value::Struct(vec![
-        ("header", header(e.stamp_ns, "")),
-        ("from_hcm", Value::Bool(false)),
-        ("joint_names", joint_names(joints.iter().copied())),
-        (
-            "positions",
-            floats(joints.iter().map(|&j| motion.command(j, t))),
-        ),
-        ("velocities", minus_one()),
-        ("accelerations", minus_one()),
-        ("max_currents", minus_one()),
-        ("max_torques", minus_one()),
-        ("kp", minus_one()),
-        ("kd", minus_one()),
-    ])
+    let positions: Vec<f64> = joints.iter().map(|&j| motion.command(j, t)).collect();
+    values::joint_command(e.stamp_ns, joint_names(joints.iter().copied()), &positions)
 }
 
 /// `/tf`: odometry, the torso's orientation (as base_link -> base_footprint) and the neck.
