@@ -76,6 +76,8 @@
 //!   [`Engine`](model::Engine) and [`Player`](model::Player) for live control,
 //!   [`replay`](model::replay); the network and the schedule for checking against other
 //!   implementations.
+//! - [`ros2`]: the policy as a live ROS 2 node ([`drive`](ros2::drive)) and a bag published
+//!   over DDS ([`play`](ros2::play)), with no ROS installed.
 //!
 //! Every error is a typed enum carrying the file it is about; the `soccerdata` binary adds
 //! context and prints the chain.
@@ -96,6 +98,7 @@ pub mod picture;
 pub mod recording;
 mod resample;
 pub mod rng;
+pub mod ros2;
 mod sqlite_file;
 pub mod still;
 pub mod store;

@@ -34,6 +34,7 @@ fn allowed() -> BTreeMap<&'static str, Vec<&'static str>> {
     m.insert("tools", vec!["bag", "picture", "store", "window"]);
     m.insert("model", vec!["bag", "import", "picture", "store", "window"]);
     m.insert("fuzzing", vec!["bag", "import"]);
+    m.insert("ros2", vec!["bag", "import", "model"]);
     m
 }
 

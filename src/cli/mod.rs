@@ -6,6 +6,7 @@ mod cat;
 mod config;
 mod convert;
 mod distill;
+mod drive;
 mod embed;
 mod export;
 mod filter;
@@ -13,6 +14,7 @@ mod fixture;
 mod import;
 mod info;
 mod merge;
+mod play;
 mod replay;
 mod sample;
 mod stats;
@@ -74,6 +76,10 @@ enum Command {
     /// Runs a model over a recorded bag as if live: latency per step and the error of the
     /// executed (delay-compensated) commands against the recorded ones.
     Replay(replay::Args),
+    /// Publishes a recorded bag over ROS 2 (DDS) in real time, for `drive` or any ROS 2 tool.
+    Play(play::Args),
+    /// Runs the policy as a live ROS 2 node: the robot's sensors in, its joint commands out.
+    Drive(drive::Args),
     /// Benchmarks (figures on stdout, never asserted).
     Bench(bench::Args),
 }
@@ -97,8 +103,26 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Sample(a) => sample::run(a),
         Command::Distill(a) => distill::run(a),
         Command::Replay(a) => replay::run(a),
+        Command::Play(a) => play::run(a),
+        Command::Drive(a) => drive::run(a),
         Command::Bench(a) => bench::run(a),
     }
+}
+
+/// Set by Ctrl-C (SIGINT) or SIGTERM once this is called: long-running commands watch it
+/// and stop cleanly, reporting what they did.
+fn stop_on_ctrl_c() -> &'static std::sync::atomic::AtomicBool {
+    static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    extern "C" fn on_signal(_: libc::c_int) {
+        STOP.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+    &STOP
 }
 
 /// A result on stdout: JSON for scripts, else its summary.

@@ -1,0 +1,830 @@
+//! `drive`: the policy as a live ROS 2 node. It finds the profile's topics among those
+//! published in the domain (the first of each list on offer, as import picks them in a
+//! bag), reads them through import's own projections ([`LiveInputs`]), and at every 50 Hz
+//! tick hands the engine the resampled tick; the engine runs on a thread of its own, one
+//! prediction whenever it is idle, and the delay-compensating player executes the newest
+//! trajectory at the point whose time is now, published as the robot's command message.
+//!
+//! What it does around that, as a robot needs: nothing is published until every modality
+//! has a sample (and it says which ones it is waiting for); a joint state older than the
+//! stale limit holds the last published command (counted, never extrapolated); a status
+//! line each second (and `/diagnostics`); `stop` ends it cleanly.
+
+use std::borrow::Cow;
+use std::cell::Cell;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use super::dds::{Cdr, Delivery, Domain, Reader, Writer};
+use super::play::CLOCK_TYPE;
+use super::Ros2Error;
+use crate::bag::{values, DecodePlan, Message, MsgLibrary, Topic, Value};
+use crate::frame::{resize, Rgb};
+use crate::import::{ImportError, ImportOptions, ImportProfile, LiveInputs, TimeSource, Waiting};
+use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
+use crate::model::{
+    quantile, write_commands, Clock, Engine, ExecutionScore, Player, TickInput, Trained, Trajectory,
+};
+use crate::recording::TICK_HZ;
+
+#[derive(Debug, Clone)]
+pub struct DriveOptions {
+    pub domain_id: u16,
+    /// DDIM steps for a teacher (a distilled model always uses one).
+    pub steps: Option<usize>,
+    pub seed: u64,
+    /// Commands published per second.
+    pub rate_hz: f64,
+    /// No joint state for longer than this (ms) makes the inputs stale.
+    pub stale_ms: f64,
+    /// Where the commands go (default: the profile's joint-command topic in use).
+    pub command_topic: Option<String>,
+    /// Their type (default: the type the robot's commands are published as).
+    pub command_type: Option<String>,
+    /// Stop after publishing for this many seconds.
+    pub duration: Option<f64>,
+    /// Time from `/clock` (a bag played with its clock) instead of the system's.
+    pub use_sim_time: bool,
+    /// Write every published command (its instant, its positions) to this MCAP, topic
+    /// `/drive/command`.
+    pub output: Option<PathBuf>,
+    pub msg_paths: Vec<PathBuf>,
+}
+
+impl Default for DriveOptions {
+    fn default() -> Self {
+        DriveOptions {
+            domain_id: 0,
+            steps: None,
+            seed: 0,
+            rate_hz: TICK_HZ,
+            stale_ms: 100.0,
+            command_topic: None,
+            command_type: None,
+            duration: None,
+            use_sim_time: false,
+            output: None,
+            msg_paths: Vec::new(),
+        }
+    }
+}
+
+/// What the node tells its caller while it runs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DriveEvent {
+    /// Still missing (publishers of a topic, or a first sample of a modality).
+    Waiting(Vec<String>),
+    /// Every modality has a sample: ticks start.
+    Started { topics: BTreeMap<String, String> },
+    /// The last status period.
+    Status(Status),
+}
+
+/// One status period (a second).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Status {
+    pub rate_hz: f64,
+    pub latency_ms_p50: f64,
+    pub latency_ms_p99: f64,
+    pub dropped_points: usize,
+    pub stale_ticks: usize,
+    pub stale_input_ticks: usize,
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:.1} Hz, latency p50 {:.1} ms p99 {:.1} ms, {} points dropped, {} stale ticks, {} ticks on stale input",
+            self.rate_hz,
+            self.latency_ms_p50,
+            self.latency_ms_p99,
+            self.dropped_points,
+            self.stale_ticks,
+            self.stale_input_ticks
+        )
+    }
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DriveReport {
+    /// The topic used for each role.
+    pub topics: BTreeMap<String, String>,
+    pub command_topic: String,
+    pub command_type: String,
+    /// Seconds from joining the domain to the first tick.
+    pub waited_s: f64,
+    pub ticks: usize,
+    pub published: usize,
+    pub inferences: usize,
+    pub steps: usize,
+    pub latency_ms_p50: f64,
+    pub latency_ms_p99: f64,
+    pub frame_encode_ms_p50: Option<f64>,
+    pub frames_encoded: usize,
+    /// The executed commands against the robot's command held at the same instant, as
+    /// `replay` scores them against the recording (point 0 is for the tick after the
+    /// newest one the prediction saw).
+    #[serde(flatten)]
+    pub score: ExecutionScore,
+    /// Published instants with a joint state older than the stale limit: the last command
+    /// held (not scored).
+    pub stale_input_ticks: usize,
+    /// Ticks the loop came to late by more than a tick (skipped, not bunched).
+    pub late_ticks: usize,
+    /// Messages that did not decode (each named in a warning).
+    pub bad_messages: usize,
+}
+
+impl std::fmt::Display for DriveReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} commands on {} ({}) over {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms; executed MSE {:.5} rad^2 (hold {:.5}), {} stale ticks, {} on stale input, {} points dropped",
+            self.published,
+            self.command_topic,
+            self.command_type,
+            self.ticks,
+            self.inferences,
+            self.steps,
+            self.latency_ms_p50,
+            self.latency_ms_p99,
+            self.score.executed_mse,
+            self.score.hold_mse,
+            self.score.stale_ticks,
+            self.stale_input_ticks,
+            self.score.dropped_points
+        )
+    }
+}
+
+/// The node's time: the system clock as nanoseconds since the epoch (ROS time), or the
+/// newest `/clock` message.
+#[derive(Clone)]
+struct NodeClock {
+    base: Instant,
+    base_ns: i64,
+    sim: Option<Rc<Cell<Option<i64>>>>,
+}
+
+impl NodeClock {
+    fn new(sim: bool) -> NodeClock {
+        let base_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i64);
+        NodeClock {
+            base: Instant::now(),
+            base_ns,
+            sim: sim.then(|| Rc::new(Cell::new(None))),
+        }
+    }
+
+    /// `None` while simulated time has not started.
+    fn now(&self) -> Option<i64> {
+        match &self.sim {
+            Some(c) => c.get(),
+            None => Some(self.base_ns + self.base.elapsed().as_nanos() as i64),
+        }
+    }
+}
+
+impl Clock for NodeClock {
+    fn now_ns(&self) -> i64 {
+        self.now().unwrap_or(0)
+    }
+}
+
+/// Work for the engine's thread, in order.
+enum Job {
+    Tick(Box<TickInput>),
+    Frame(Rgb, i64),
+    Infer {
+        start_ns: i64,
+        hold: [f64; JOINT_COUNT],
+    },
+}
+
+/// A finished prediction.
+struct Done {
+    trajectory: Trajectory,
+    hold: [f64; JOINT_COUNT],
+    ms: f64,
+}
+
+/// The engine's thread: ticks and frames pushed as they come, a prediction per request.
+fn engine_thread(
+    trained: Trained,
+    steps: Option<usize>,
+    seed: u64,
+    jobs: mpsc::Receiver<Job>,
+    done: mpsc::Sender<Done>,
+) -> (usize, usize, Vec<f64>) {
+    let mut engine = Engine::new(trained, steps, seed);
+    let dt = (1e9 / TICK_HZ) as i64;
+    let mut encodes = Vec::new();
+    for job in jobs {
+        match job {
+            Job::Tick(t) => engine.push_tick(*t),
+            Job::Frame(f, t) => {
+                let began = Instant::now();
+                if engine.push_frame(&f, t) {
+                    encodes.push(began.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+            Job::Infer { start_ns, hold } => {
+                let began = Instant::now();
+                let flat = engine.infer();
+                let ms = began.elapsed().as_secs_f64() * 1e3;
+                let trajectory = Trajectory::from_flat(start_ns, dt, &flat);
+                if done
+                    .send(Done {
+                        trajectory,
+                        hold,
+                        ms,
+                    })
+                    .is_err()
+                {
+                    break;
+                }
+            }
+        }
+    }
+    (engine.steps(), engine.frames_encoded, encodes)
+}
+
+/// A topic of `type_name`, with its decoder from the built-in (and `--msg-path`)
+/// definitions.
+fn topic_of(lib: &MsgLibrary, name: String, type_name: String) -> Topic {
+    Topic {
+        decoder: DecodePlan::compile(&lib.registry, &type_name)
+            .map(Arc::new)
+            .map_err(|e| e.to_string()),
+        name,
+        type_name,
+        message_encoding: "cdr".into(),
+        count: 1,
+        latched: false,
+    }
+}
+
+/// The topics published in the domain, and whether this node is the robot's only source of
+/// commands: when no one publishes any of the profile's joint-command topics, its own
+/// commands (on the first of them, as `command_type`) are the command history.
+fn offered(
+    domain: &Domain,
+    lib: &MsgLibrary,
+    profile: &ImportProfile,
+    command_type: &str,
+) -> (Vec<Topic>, bool) {
+    let mut topics: Vec<Topic> = domain
+        .published()
+        .into_iter()
+        .map(|p| topic_of(lib, p.topic, p.type_name))
+        .collect();
+    let candidates = &profile.topics.joint_commands;
+    let commanded = topics.iter().any(|t| candidates.contains(&t.name));
+    match candidates.first() {
+        Some(own) if !commanded => {
+            topics.push(topic_of(lib, own.clone(), command_type.to_string()));
+            (topics, true)
+        }
+        _ => (topics, false),
+    }
+}
+
+/// Waits until the profile's required topics are published; the topics then on offer.
+fn discover(
+    domain: &Domain,
+    lib: &MsgLibrary,
+    profile: &ImportProfile,
+    options: &ImportOptions,
+    command_type: &str,
+    stop: &AtomicBool,
+    on_event: &mut dyn FnMut(DriveEvent),
+) -> Result<(Vec<Topic>, bool), Ros2Error> {
+    let label = domain.label();
+    let mut last = None;
+    let mut found_at: Option<Instant> = None;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return Err(Ros2Error::Stopped);
+        }
+        let (topics, alone) = offered(domain, lib, profile, command_type);
+        let inputs = LiveInputs::new(&label, &topics, profile, options);
+        // A model that sees images needs a camera as much as joint states.
+        let inputs = match inputs {
+            Ok(i) if options.images && !i.topics().contains_key("images") => {
+                Err(ImportError::MissingTopic {
+                    path: label.clone(),
+                    what: "camera images".into(),
+                    candidates: profile.topics.images.clone(),
+                })
+            }
+            other => other,
+        };
+        match inputs {
+            // Once the required ones are there, a moment more for the optional ones
+            // (an IMU announced just after tf).
+            Ok(_) => match found_at {
+                Some(t) if t.elapsed() >= Duration::from_millis(500) => return Ok((topics, alone)),
+                Some(_) => {}
+                None => found_at = Some(Instant::now()),
+            },
+            Err(ImportError::MissingTopic {
+                what, candidates, ..
+            }) => {
+                let w = vec![format!(
+                    "a publisher of {what} ({})",
+                    candidates.join(" or ")
+                )];
+                if last.as_ref() != Some(&w) {
+                    on_event(DriveEvent::Waiting(w.clone()));
+                    last = Some(w);
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The recorded name of each canonical joint under `profile` (the canonical name when the
+/// profile maps none to it).
+fn recorded_names(profile: &ImportProfile) -> Value<'static> {
+    Value::Array(
+        CANONICAL_JOINTS
+            .iter()
+            .map(|c| {
+                let name = profile
+                    .joints
+                    .iter()
+                    .find(|(_, canonical)| canonical == c)
+                    .map_or(c.to_string(), |(recorded, _)| recorded.clone());
+                Value::String(Cow::Owned(name))
+            })
+            .collect(),
+    )
+}
+
+/// A topic's writer with its message plan.
+struct Out {
+    writer: Writer,
+    plan: DecodePlan,
+}
+
+impl Out {
+    fn new(
+        domain: &Domain,
+        lib: &MsgLibrary,
+        topic: &str,
+        type_name: &str,
+    ) -> Result<Out, Ros2Error> {
+        Ok(Out {
+            writer: domain.writer(topic, type_name, Delivery::Reliable { depth: 10 })?,
+            plan: DecodePlan::compile(&lib.registry, type_name)?,
+        })
+    }
+
+    fn encode(&self, v: &Value<'_>) -> Result<Vec<u8>, Ros2Error> {
+        self.plan.encode(v).map_err(|source| Ros2Error::Encode {
+            topic: self.writer.topic.clone(),
+            source,
+        })
+    }
+
+    fn send(&self, v: &Value<'_>) -> Result<(), Ros2Error> {
+        Ok(self.writer.write(Cdr(self.encode(v)?))?)
+    }
+}
+
+/// `diagnostic_msgs/DiagnosticArray` with one status: the period's figures.
+fn diagnostics(stamp_ns: u64, s: &Status, warn: bool) -> Value<'static> {
+    let kv = |k: &'static str, v: String| {
+        Value::Struct(vec![
+            ("key", Value::String(Cow::Borrowed(k))),
+            ("value", Value::String(Cow::Owned(v))),
+        ])
+    };
+    let status = Value::Struct(vec![
+        ("level", Value::UInt(warn as u64)),
+        ("name", Value::String(Cow::Borrowed("soccerdata drive"))),
+        ("message", Value::String(Cow::Owned(s.to_string()))),
+        ("hardware_id", Value::String(Cow::Borrowed(""))),
+        (
+            "values",
+            Value::Array(vec![
+                kv("rate_hz", format!("{:.2}", s.rate_hz)),
+                kv("latency_ms_p50", format!("{:.3}", s.latency_ms_p50)),
+                kv("latency_ms_p99", format!("{:.3}", s.latency_ms_p99)),
+                kv("dropped_points", s.dropped_points.to_string()),
+                kv("stale_ticks", s.stale_ticks.to_string()),
+                kv("stale_input_ticks", s.stale_input_ticks.to_string()),
+            ]),
+        ),
+    ]);
+    Value::Struct(vec![
+        ("header", values::header(stamp_ns, "")),
+        ("status", Value::Array(vec![status])),
+    ])
+}
+
+/// Runs the node for the model in `model_dir` until `stop` is set or the duration is up.
+pub fn drive(
+    model_dir: &Path,
+    profile: &ImportProfile,
+    opts: &DriveOptions,
+    stop: &AtomicBool,
+    on_event: &mut dyn FnMut(DriveEvent),
+) -> Result<DriveReport, Ros2Error> {
+    if !(opts.rate_hz > 0.0 && opts.rate_hz.is_finite()) {
+        return Err(Ros2Error::Usage(format!(
+            "--rate {} is not a positive rate",
+            opts.rate_hz
+        )));
+    }
+    let trained = Trained::load(model_dir, &crate::model::cpu())?;
+    let m = trained.config.model.clone();
+    // The engine is made (its weights packed) while discovery runs.
+    let (job_tx, job_rx) = mpsc::channel::<Job>();
+    let (done_tx, done_rx) = mpsc::channel::<Done>();
+    let (steps, seed) = (opts.steps, opts.seed);
+    let worker = std::thread::Builder::new()
+        .name("soccerdata-engine".into())
+        .spawn(move || engine_thread(trained, steps, seed, job_rx, done_tx))
+        .map_err(|e| Ros2Error::Engine(e.to_string()))?;
+
+    let joined = Instant::now();
+    let domain = Domain::join(opts.domain_id, "soccerdata_drive")?;
+    let lib = MsgLibrary::with_paths(&opts.msg_paths);
+    // Live messages are timed by their arrival on this node's clock: header stamps of a
+    // played bag are the recording's, not now.
+    let mut live_profile = profile.clone();
+    live_profile.time_source = TimeSource::LogTime;
+    let options = ImportOptions {
+        images: m.use_images,
+        msg_paths: opts.msg_paths.clone(),
+        ..ImportOptions::default()
+    };
+    let alone_type = opts
+        .command_type
+        .clone()
+        .unwrap_or_else(|| "bitbots_msgs/msg/JointCommand".into());
+    let (topics, alone) = discover(
+        &domain,
+        &lib,
+        &live_profile,
+        &options,
+        &alone_type,
+        stop,
+        on_event,
+    )?;
+    let label = domain.label();
+    let mut live = LiveInputs::new(&label, &topics, &live_profile, &options)?;
+    let chosen = live.topics().clone();
+
+    let history_topic = chosen["joint_commands"].clone();
+    let history = topics
+        .iter()
+        .position(|t| t.name == history_topic)
+        .expect("chosen among these");
+    let command_topic = opts.command_topic.clone().unwrap_or(history_topic.clone());
+    // The type the robot's commands have: what is published on the command topic, else on
+    // the history topic.
+    let command_type = match &opts.command_type {
+        Some(t) => t.clone(),
+        None => [&command_topic, &history_topic]
+            .iter()
+            .find_map(|n| topics.iter().find(|t| &t.name == *n))
+            .map_or(alone_type.clone(), |t| t.type_name.clone()),
+    };
+    // Our own commands are the history when we are the only source, or publish where the
+    // robot's commands are read from (DDS may or may not hand them back: taken directly,
+    // and those read back skipped).
+    let own_history = alone || command_topic == history_topic;
+    let commands = Out::new(&domain, &lib, &command_topic, &command_type)?;
+    let diag = Out::new(
+        &domain,
+        &lib,
+        "/diagnostics",
+        "diagnostic_msgs/msg/DiagnosticArray",
+    )?;
+    let names = recorded_names(profile);
+
+    // A reader per chosen topic, by index into `topics`.
+    let mut readers: Vec<(usize, Reader)> = Vec::new();
+    for name in chosen.values() {
+        if readers.iter().any(|(i, _)| topics[*i].name == *name)
+            || (alone && *name == history_topic)
+        {
+            continue;
+        }
+        let i = topics
+            .iter()
+            .position(|t| t.name == *name)
+            .expect("chosen among these");
+        let depth = if chosen.get("images") == Some(name) {
+            2
+        } else {
+            256
+        };
+        readers.push((
+            i,
+            domain.reader(name, &topics[i].type_name, Delivery::Sensor { depth })?,
+        ));
+    }
+    let clock = NodeClock::new(opts.use_sim_time);
+    let clock_reader = match opts.use_sim_time {
+        true => Some((
+            DecodePlan::compile(&lib.registry, CLOCK_TYPE)?,
+            domain.reader("/clock", CLOCK_TYPE, Delivery::Sensor { depth: 8 })?,
+        )),
+        false => None,
+    };
+
+    let dt = (1e9 / TICK_HZ) as i64;
+    let publish_dt = (1e9 / opts.rate_hz) as i64;
+    let stale_ns = (opts.stale_ms * 1e6) as i64;
+    let mut player = Player::new(clock.clone());
+    let mut r = DriveReport {
+        topics: chosen.clone(),
+        command_topic: command_topic.clone(),
+        command_type: command_type.clone(),
+        waited_s: 0.0,
+        ticks: 0,
+        published: 0,
+        inferences: 0,
+        steps: 0,
+        latency_ms_p50: 0.0,
+        latency_ms_p99: 0.0,
+        frame_encode_ms_p50: None,
+        frames_encoded: 0,
+        score: ExecutionScore::default(),
+        stale_input_ticks: 0,
+        late_ticks: 0,
+        bad_messages: 0,
+    };
+    let mut score = ExecutionScore::new(m.target);
+    let mut latencies: Vec<f64> = Vec::new();
+    let mut period = Period::default();
+    let mut frames: Vec<(i64, Rgb)> = Vec::new();
+    let mut received = 0u64;
+    let mut frames_seen = 0usize;
+    let mut busy = false;
+    let mut started_at: Option<i64> = None;
+    let mut next_tick: Option<i64> = None;
+    let mut next_publish = i64::MIN;
+    let mut next_status = Instant::now() + Duration::from_secs(1);
+    let mut last_waiting: Option<Vec<String>> = None;
+    let mut current_hold: Option<[f64; JOINT_COUNT]> = None;
+    let mut commanded: Option<[f64; JOINT_COUNT]> = None;
+    let mut last_published: Option<[f64; JOINT_COUNT]> = None;
+    let mut warned: std::collections::BTreeSet<String> = Default::default();
+    let (mut out_times, mut out_commands) = (Vec::new(), Vec::new());
+
+    let outcome = (|| -> Result<(), Ros2Error> {
+        while !stop.load(Ordering::Relaxed) {
+            // Time first (simulated time moves only with /clock).
+            if let Some((plan, reader)) = &clock_reader {
+                while let Some(c) = reader.take()? {
+                    if let (Ok(v), Some(sim)) = (plan.decode(&c.cdr.0), &clock.sim) {
+                        let t = v.get("clock").map(time_ns).unwrap_or(0);
+                        sim.set(Some(t));
+                    }
+                }
+            }
+            let Some(now) = clock.now() else {
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            };
+            for (i, reader) in &readers {
+                while let Some(c) = reader.take()? {
+                    if c.ours {
+                        continue;
+                    }
+                    let c = c.cdr;
+                    received += 1;
+                    let msg = Message {
+                        topic: &topics[*i],
+                        log_time: now.max(0) as u64,
+                        publish_time: now.max(0) as u64,
+                        sequence: 0,
+                        data: &c.0,
+                        file: &label,
+                        offset: received,
+                    };
+                    match live.visit(&msg) {
+                        Ok(Some((t, rgb))) => {
+                            frames_seen += 1;
+                            frames.push((t, resize(&rgb, m.image_size, m.image_size)));
+                        }
+                        Ok(None) => {}
+                        Err(e) => {
+                            r.bad_messages += 1;
+                            if warned.insert(topics[*i].name.clone()) {
+                                tracing::warn!(
+                                    "{e} (further bad messages of this topic counted, not shown)"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+            while let Ok(d) = done_rx.try_recv() {
+                busy = false;
+                latencies.push(d.ms);
+                period.latencies.push(d.ms);
+                if player.submit(d.trajectory) {
+                    current_hold = Some(d.hold);
+                }
+            }
+            // The tick: inputs held at its time, to the engine; a prediction if it is idle.
+            let tick_at = *next_tick.get_or_insert(now);
+            if now >= tick_at {
+                next_tick = Some(next_grid(tick_at, dt, now));
+                r.late_ticks += ((now - tick_at) / dt) as usize;
+                if alone && started_at.is_none() {
+                    live.command_posture();
+                }
+                let tick = live.tick(tick_at).and_then(|row| {
+                    match (m.use_images && frames_seen == 0, chosen.get("images")) {
+                        (true, Some(t)) => Err(Waiting(vec![format!("a camera frame ({t})")])),
+                        _ => Ok(row),
+                    }
+                });
+                match tick {
+                    Err(w) => {
+                        if last_waiting.as_ref() != Some(&w.0) {
+                            on_event(DriveEvent::Waiting(w.0.clone()));
+                            last_waiting = Some(w.0);
+                        }
+                    }
+                    Ok(row) => {
+                        if started_at.is_none() {
+                            started_at = Some(tick_at);
+                            r.waited_s = joined.elapsed().as_secs_f64();
+                            next_publish = tick_at;
+                            period.began = Some(Instant::now());
+                            on_event(DriveEvent::Started {
+                                topics: chosen.clone(),
+                            });
+                        }
+                        r.ticks += 1;
+                        commanded = Some(row.joint_command[0]);
+                        let send = |j: Job| {
+                            job_tx
+                                .send(j)
+                                .map_err(|_| Ros2Error::Engine("stopped".into()))
+                        };
+                        let seen = frames.partition_point(|(t, _)| *t <= tick_at);
+                        for (t, f) in frames.drain(..seen) {
+                            send(Job::Frame(f, t))?;
+                        }
+                        send(Job::Tick(Box::new(TickInput::from_ticks(&row, 0))))?;
+                        if !busy {
+                            busy = true;
+                            send(Job::Infer {
+                                start_ns: tick_at + dt,
+                                hold: row.joint_command[0],
+                            })?;
+                        }
+                    }
+                }
+            }
+            // The command for now, on the publishing grid.
+            if started_at.is_some() && now >= next_publish {
+                next_publish = next_grid(next_publish, publish_dt, now);
+                let stale_input = live
+                    .last_joint_state_ns()
+                    .is_none_or(|t| now - t > stale_ns);
+                let command = if stale_input {
+                    r.stale_input_ticks += 1;
+                    period.stale_input_ticks += 1;
+                    last_published
+                } else {
+                    player.step().map(|e| {
+                        period.stale_ticks += e.stale as usize;
+                        if let Some(robot) = &commanded {
+                            score.add(&e, robot, current_hold.as_ref().unwrap_or(robot));
+                        }
+                        e.command.map(|v| v as f64)
+                    })
+                };
+                if let Some(c) = command {
+                    // Stamped with the instant on the grid it is for.
+                    let at = next_publish - publish_dt;
+                    let data = commands.encode(&values::joint_command(
+                        at.max(0) as u64,
+                        names.clone(),
+                        &c,
+                    ))?;
+                    if own_history {
+                        let msg = Message {
+                            topic: &topics[history],
+                            log_time: now.max(0) as u64,
+                            publish_time: now.max(0) as u64,
+                            sequence: 0,
+                            data: &data,
+                            file: &label,
+                            offset: 0,
+                        };
+                        live.visit(&msg)?;
+                    }
+                    commands.writer.write(Cdr(data))?;
+                    out_times.push(at);
+                    out_commands.push(c);
+                    r.published += 1;
+                    period.published += 1;
+                    last_published = Some(c);
+                }
+            }
+            if Instant::now() >= next_status {
+                next_status += Duration::from_secs(1);
+                if started_at.is_some() {
+                    let s = period.finish(player.dropped);
+                    let warn = s.stale_ticks + s.stale_input_ticks > 0;
+                    diag.send(&diagnostics(now.max(0) as u64, &s, warn))?;
+                    on_event(DriveEvent::Status(s));
+                }
+            }
+            if let (Some(s), Some(t0)) = (opts.duration, started_at) {
+                if (now - t0) as f64 / 1e9 >= s {
+                    break;
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        Ok(())
+    })();
+    drop(job_tx);
+    let (steps, frames_encoded, mut encodes) = worker
+        .join()
+        .map_err(|_| Ros2Error::Engine("the engine panicked".into()))?;
+    outcome?;
+    if let Some(out) = &opts.output {
+        write_commands(out, "/drive/command", &out_times, &out_commands)?;
+    }
+    r.inferences = latencies.len();
+    r.steps = steps;
+    r.latency_ms_p50 = quantile(&mut latencies, 0.5);
+    r.latency_ms_p99 = quantile(&mut latencies, 0.99);
+    r.frame_encode_ms_p50 = (!encodes.is_empty()).then(|| quantile(&mut encodes, 0.5));
+    r.frames_encoded = frames_encoded;
+    r.score = score.finish(player.dropped);
+    Ok(r)
+}
+
+/// The next grid instant after `now` (skipping those already past, not bunching them).
+fn next_grid(at: i64, step: i64, now: i64) -> i64 {
+    if at == i64::MIN {
+        return now + step;
+    }
+    let behind = (now - at).max(0) / step;
+    at + (behind + 1) * step
+}
+
+/// `builtin_interfaces/Time` as nanoseconds.
+fn time_ns(v: &Value<'_>) -> i64 {
+    let int = |k: &str| match v.get(k) {
+        Some(Value::Int(x)) => *x,
+        Some(Value::UInt(x)) => *x as i64,
+        _ => 0,
+    };
+    int("sec") * 1_000_000_000 + int("nanosec")
+}
+
+/// Counts of one status period.
+#[derive(Default)]
+struct Period {
+    began: Option<Instant>,
+    published: usize,
+    latencies: Vec<f64>,
+    stale_ticks: usize,
+    stale_input_ticks: usize,
+    dropped_before: usize,
+}
+
+impl Period {
+    fn finish(&mut self, dropped: usize) -> Status {
+        let secs = self
+            .began
+            .map_or(1.0, |b| b.elapsed().as_secs_f64().max(1e-9));
+        let s = Status {
+            rate_hz: self.published as f64 / secs,
+            latency_ms_p50: quantile(&mut self.latencies, 0.5),
+            latency_ms_p99: quantile(&mut self.latencies, 0.99),
+            dropped_points: dropped - self.dropped_before,
+            stale_ticks: self.stale_ticks,
+            stale_input_ticks: self.stale_input_ticks,
+        };
+        *self = Period {
+            began: Some(Instant::now()),
+            dropped_before: dropped,
+            ..Period::default()
+        };
+        s
+    }
+}
