@@ -114,7 +114,7 @@ fn python_of(interpreter: &Path, script: &str, args: &[&std::ffi::OsStr]) {
 /// The Python of the interop scripts: a venv under `target/tmp` holding
 /// `tests/python/requirements.txt`, made on first use (from the package registry) and kept
 /// while that file is unchanged, so `cargo test` needs nothing installed by hand.
-fn interpreter() -> &'static Path {
+pub fn interpreter() -> &'static Path {
     static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     PYTHON.get_or_init(|| venv("python-venv", "tests/python/requirements.txt"))
 }
