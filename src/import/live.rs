@@ -104,9 +104,11 @@ impl<'a> LiveInputs<'a> {
     /// For a robot this node alone commands: until a command arrives, the command history
     /// holds the robot's posture (its joint states), as a robot holding still is commanded.
     pub fn command_posture(&mut self) {
-        if self.command.present == 0 {
-            self.command = self.state;
+        let missing = self.state.present & !self.command.present;
+        for j in (0..JOINT_COUNT).filter(|j| missing & (1 << j) != 0) {
+            self.command.values[j] = self.state.values[j];
         }
+        self.command.present |= missing;
     }
 
     /// The time of the newest joint state taken into a tick.

@@ -128,7 +128,8 @@ pub struct DriveReport {
     pub frames_encoded: usize,
     /// The executed commands against the robot's command held at the same instant, as
     /// `replay` scores them against the recording (point 0 is for the tick after the
-    /// newest one the prediction saw).
+    /// newest one the prediction saw). Empty when the node's own commands are the command
+    /// history (it alone commands the robot, or publishes where the history is read).
     #[serde(flatten)]
     pub score: ExecutionScore,
     /// Published instants with a joint state older than the stale limit: the last command
@@ -446,6 +447,13 @@ pub fn drive(
             opts.rate_hz
         )));
     }
+    if !(opts.stale_ms >= 1e3 / TICK_HZ && opts.stale_ms.is_finite()) {
+        return Err(Ros2Error::Usage(format!(
+            "--stale-ms {} is shorter than a tick ({} ms): every tick would be stale",
+            opts.stale_ms,
+            1e3 / TICK_HZ
+        )));
+    }
     let trained = Trained::load(model_dir, &crate::model::cpu())?;
     let m = trained.config.model.clone();
     // The engine is made (its weights packed) while discovery runs.
@@ -505,6 +513,13 @@ pub fn drive(
     // robot's commands are read from (DDS may or may not hand them back: taken directly,
     // and those read back skipped).
     let own_history = alone || command_topic == history_topic;
+    if own_history && topics[history].type_name != command_type {
+        return Err(Ros2Error::Usage(format!(
+            "commands go out as {command_type} on {command_topic}, but the command history \
+             {history_topic} is {}: they cannot be read back as the history",
+            topics[history].type_name
+        )));
+    }
     let commands = Out::new(&domain, &lib, &command_topic, &command_type)?;
     let diag = Out::new(
         &domain,
@@ -642,10 +657,16 @@ pub fn drive(
                 }
             }
             // The tick: inputs held at its time, to the engine; a prediction if it is idle.
-            let tick_at = *next_tick.get_or_insert(now);
-            if now >= tick_at {
-                next_tick = Some(next_grid(tick_at, dt, now));
-                r.late_ticks += ((now - tick_at) / dt) as usize;
+            let due = *next_tick.get_or_insert(now);
+            if now >= due {
+                // The newest grid instant that has come: a late loop skips ticks, it does
+                // not hand the engine old ones.
+                let behind = (now - due) / dt;
+                let tick_at = due + behind * dt;
+                next_tick = Some(tick_at + dt);
+                if started_at.is_some() {
+                    r.late_ticks += behind as usize;
+                }
                 if alone && started_at.is_none() {
                     live.command_posture();
                 }
@@ -657,6 +678,9 @@ pub fn drive(
                 });
                 match tick {
                     Err(w) => {
+                        // Only the frames a first window can hold are kept while waiting.
+                        let seen = frames.partition_point(|(t, _)| *t <= tick_at);
+                        frames.drain(..seen.saturating_sub(m.image_history));
                         if last_waiting.as_ref() != Some(&w.0) {
                             on_event(DriveEvent::Waiting(w.0.clone()));
                             last_waiting = Some(w.0);
@@ -707,7 +731,9 @@ pub fn drive(
                 } else {
                     player.step().map(|e| {
                         period.stale_ticks += e.stale as usize;
-                        if let Some(robot) = &commanded {
+                        // Our own commands as the history score nothing: they are not the
+                        // robot's but ours, a tick late.
+                        if let (false, Some(robot)) = (own_history, &commanded) {
                             score.add(&e, robot, current_hold.as_ref().unwrap_or(robot));
                         }
                         e.command.map(|v| v as f64)
@@ -734,8 +760,10 @@ pub fn drive(
                         live.visit(&msg)?;
                     }
                     commands.writer.write(Cdr(data))?;
-                    out_times.push(at);
-                    out_commands.push(c);
+                    if opts.output.is_some() {
+                        out_times.push(at);
+                        out_commands.push(c);
+                    }
                     r.published += 1;
                     period.published += 1;
                     last_published = Some(c);

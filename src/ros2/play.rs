@@ -84,6 +84,11 @@ pub fn play(
             opts.rate
         )));
     }
+    if let Some(hz) = opts.clock_hz.filter(|hz| !(*hz >= 1.0 && *hz <= 10_000.0)) {
+        return Err(Ros2Error::Usage(format!(
+            "--clock {hz}: a clock rate from 1 to 10000 Hz"
+        )));
+    }
     let bag = Bag::open_with(
         bag_path,
         &OpenOptions {
@@ -109,16 +114,6 @@ pub fn play(
         None => None,
     };
     for name in &opts.wait_for {
-        let published = bag
-            .topics()
-            .iter()
-            .position(|t| &t.name == name)
-            .is_some_and(|i| writers[i].is_some());
-        if !published {
-            return Err(Ros2Error::Usage(format!(
-                "--wait-for {name}: the bag publishes no such topic"
-            )));
-        };
         tracing::info!("waiting for a subscriber of {name}");
         while domain.subscribers(name) == 0 {
             if stop.load(Ordering::Relaxed) {
@@ -128,10 +123,11 @@ pub fn play(
         }
     }
 
-    let (first, _) = bag.time_range().unwrap_or((0, 0));
-    let end = opts.duration.map(|s| first + (s.max(0.0) * 1e9) as u64);
+    // The recording's start: its first message (the summary's statistics may be absent).
+    let mut first: Option<u64> = None;
+    let duration_ns = opts.duration.map(|s| (s.max(0.0) * 1e9) as u64);
     let began = Instant::now();
-    let at = |t: u64| {
+    let at = |first: u64, t: u64| {
         began + Duration::from_secs_f64((t.saturating_sub(first)) as f64 / 1e9 / opts.rate)
     };
     let mut report = PlayReport {
@@ -142,13 +138,9 @@ pub fn play(
         wall_seconds: 0.0,
         max_late_ms: 0.0,
     };
-    let clock_step = opts.clock_hz.map(|hz| (1e9 / hz.max(1e-3)) as u64);
-    let mut next_clock = first;
-    let filter = Filter {
-        end_ns: end,
-        ..Filter::default()
-    };
-    bag.read(&filter, |m| -> Result<Flow, Ros2Error> {
+    let clock_step = opts.clock_hz.map(|hz| (1e9 / hz) as u64);
+    let mut next_clock = None;
+    bag.read(&Filter::default(), |m| -> Result<Flow, Ros2Error> {
         let ti = bag
             .topics()
             .iter()
@@ -157,18 +149,25 @@ pub fn play(
         let Some(Some(w)) = writers.get(ti) else {
             return Ok(Flow::Continue);
         };
-        // /clock ticks up to this message's time, each at its own instant.
-        if let (Some(c), Some(step)) = (&clock, clock_step) {
-            while next_clock <= m.log_time {
-                sleep_until(at(next_clock), stop);
-                c.write(next_clock)?;
-                next_clock += step;
-            }
-        }
-        if sleep_until(at(m.log_time), stop) {
+        let t0 = *first.get_or_insert(m.log_time);
+        if duration_ns.is_some_and(|d| m.log_time.saturating_sub(t0) > d) {
             return Ok(Flow::Stop);
         }
-        let late = Instant::now().saturating_duration_since(at(m.log_time));
+        // /clock ticks up to this message's time, each at its own instant.
+        if let (Some(c), Some(step)) = (&clock, clock_step) {
+            let next = next_clock.get_or_insert(t0);
+            while *next <= m.log_time {
+                if sleep_until(at(t0, *next), stop) {
+                    return Ok(Flow::Stop);
+                }
+                c.write(*next)?;
+                *next += step;
+            }
+        }
+        if sleep_until(at(t0, m.log_time), stop) {
+            return Ok(Flow::Stop);
+        }
+        let late = Instant::now().saturating_duration_since(at(t0, m.log_time));
         report.max_late_ms = report.max_late_ms.max(late.as_secs_f64() * 1e3);
         if let Err(e) = w.write(Cdr(m.data.to_vec())) {
             tracing::warn!("{}: message at offset {}: {e}", m.file.display(), m.offset);
@@ -176,7 +175,9 @@ pub fn play(
         }
         report.messages += 1;
         *report.topics.entry(m.topic.name.clone()).or_insert(0) += 1;
-        report.seconds = (m.log_time - first) as f64 / 1e9;
+        report.seconds = report
+            .seconds
+            .max(m.log_time.saturating_sub(t0) as f64 / 1e9);
         Ok(Flow::Continue)
     })?;
     // Reliable readers get the tail before the writers go.
