@@ -198,9 +198,10 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
         "{exact} of {} steps are one tick",
         steps.len()
     );
-    // Nothing before every input had a sample: the first command after the first joint state.
-    let first_js = rec["joint_states"][0]["arrival_ns"].as_i64().unwrap();
-    assert!(commands[0]["arrival_ns"].as_i64().unwrap() > first_js);
+    // Nothing before every input had a sample: the first command is for an instant after
+    // play sent its first message.
+    let first_sent = play["first_sent_ns"].as_i64().unwrap();
+    assert!(commands[0]["stamp_ns"].as_i64().unwrap() > first_sent);
     // The executed commands score against the robot's as replay's do on the same bag.
     let (live, offline) = (
         drive["executed_mse"].as_f64().unwrap(),
@@ -285,6 +286,45 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
     assert!(
         diag.iter().any(|d| d["level"] == 1),
         "no warning on stale input"
+    );
+    // 3. use_sim_time: a bag played twice as fast with its /clock drives the node on the
+    // recording's time: commands stamped within the recording, 20 ms apart in its time.
+    let run3 = dir.join("sim-time");
+    std::fs::create_dir_all(&run3).unwrap();
+    in_netns(
+        &run3,
+        &session(
+            &model,
+            &held_out.output,
+            "/policy/command",
+            "--command-topic /policy/command --use-sim-time",
+            "BIN play BAG --clock 500 --rate 2 --wait-for /imu/data > play.json 2> play.err",
+        ),
+    );
+    let drive = read_json(&run3.join("drive.json"));
+    let rec = read_json(&run3.join("rec.json"));
+    eprintln!("sim time: {drive}");
+    let bag = soccerdata::bag::Bag::open(&held_out.output).unwrap();
+    let (start, end) = bag.time_range().unwrap();
+    let stamps: Vec<i64> = rec["command"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["stamp_ns"].as_i64().unwrap())
+        .collect();
+    assert!(stamps.len() > 400, "{} commands", stamps.len());
+    assert!(
+        stamps.iter().all(|&s| s >= start as i64 && s <= end as i64),
+        "stamps outside the recording's time {start}..{end}"
+    );
+    let exact = stamps
+        .windows(2)
+        .filter(|w| w[1] - w[0] == 20_000_000)
+        .count();
+    assert!(
+        exact * 100 >= (stamps.len() - 1) * 90,
+        "{exact} of {} steps",
+        stamps.len() - 1
     );
 }
 

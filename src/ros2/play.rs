@@ -55,6 +55,8 @@ pub struct PlayReport {
     pub wall_seconds: f64,
     /// The most any message was published after its time (ms): how well the pace held.
     pub max_late_ms: f64,
+    /// When the first message went out: the system clock, nanoseconds since the epoch.
+    pub first_sent_ns: Option<i64>,
 }
 
 impl std::fmt::Display for PlayReport {
@@ -137,6 +139,7 @@ pub fn play(
         seconds: 0.0,
         wall_seconds: 0.0,
         max_late_ms: 0.0,
+        first_sent_ns: None,
     };
     let clock_step = opts.clock_hz.map(|hz| (1e9 / hz) as u64);
     let mut next_clock = None;
@@ -172,6 +175,12 @@ pub fn play(
         if let Err(e) = w.write(Cdr(m.data.to_vec())) {
             tracing::warn!("{}: message at offset {}: {e}", m.file.display(), m.offset);
             return Ok(Flow::Continue);
+        }
+        if report.first_sent_ns.is_none() {
+            report.first_sent_ns = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()
+                .map(|d| d.as_nanos() as i64);
         }
         report.messages += 1;
         *report.topics.entry(m.topic.name.clone()).or_insert(0) += 1;

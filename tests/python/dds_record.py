@@ -98,9 +98,10 @@ def main():
     dp = DomainParticipant(0)
     qos = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.History.KeepLast(1000))
     sensor = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1000))
+    # Joint states first: of samples taken in one pass, theirs are stamped first.
     readers = {
-        "command": DataReader(dp, Topic(dp, "rt" + command_topic, JointCommand), qos=qos),
         "joint_states": DataReader(dp, Topic(dp, "rt/joint_states", JointState), qos=sensor),
+        "command": DataReader(dp, Topic(dp, "rt" + command_topic, JointCommand), qos=qos),
         "diagnostics": DataReader(dp, Topic(dp, "rt/diagnostics", DiagnosticArray), qos=qos),
     }
     ws = WaitSet(dp)
