@@ -4,21 +4,17 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use soccerdata::import::ImportProfile;
 use soccerdata::ros2::{drive, DriveEvent, DriveOptions};
+
+use super::policy::PolicyArgs;
 
 #[derive(clap::Args)]
 pub struct Args {
-    model: PathBuf,
-    #[arg(long)]
-    profile: String,
+    #[command(flatten)]
+    policy: PolicyArgs,
+    /// The ROS 2 domain (as ROS_DOMAIN_ID).
     #[arg(long, default_value_t = 0)]
     domain_id: u16,
-    /// DDIM steps for a teacher (a distilled model always uses one).
-    #[arg(long)]
-    steps: Option<usize>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
     /// Commands published per second.
     #[arg(long, default_value_t = 50.0)]
     rate: f64,
@@ -40,18 +36,16 @@ pub struct Args {
     /// Write every published command to this MCAP (topic /drive/command).
     #[arg(short, long)]
     output: Option<PathBuf>,
-    #[arg(long = "msg-path")]
-    msg_path: Vec<PathBuf>,
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
-    let profile = ImportProfile::load(&args.profile)?;
+    let profile = args.policy.profile()?;
     let opts = DriveOptions {
         domain_id: args.domain_id,
-        steps: args.steps,
-        seed: args.seed,
+        steps: args.policy.steps,
+        seed: args.policy.seed,
         rate_hz: args.rate,
         stale_ms: args.stale_ms,
         command_topic: args.command_topic,
@@ -59,20 +53,26 @@ pub fn run(args: Args) -> Result<ExitCode> {
         duration: args.duration,
         use_sim_time: args.use_sim_time,
         output: args.output,
-        msg_paths: args.msg_path,
+        msg_paths: args.policy.msg_path,
     };
     let stop = super::stop_on_ctrl_c();
-    let r = drive(&args.model, &profile, &opts, stop, &mut |e| match e {
-        DriveEvent::Waiting(w) => eprintln!("drive: waiting for {}", w.join(", ")),
-        DriveEvent::Started { topics } => {
-            let t: Vec<String> = topics.iter().map(|(k, v)| format!("{k} {v}")).collect();
-            eprintln!(
-                "drive: every input has a sample, running ({})",
-                t.join(", ")
-            );
-        }
-        DriveEvent::Status(s) => eprintln!("drive: {s}"),
-    })
-    .with_context(|| format!("driving with {}", args.model.display()))?;
+    let r = drive(
+        &args.policy.model,
+        &profile,
+        &opts,
+        stop,
+        &mut |e| match e {
+            DriveEvent::Waiting(w) => eprintln!("drive: waiting for {}", w.join(", ")),
+            DriveEvent::Started { topics } => {
+                let t: Vec<String> = topics.iter().map(|(k, v)| format!("{k} {v}")).collect();
+                eprintln!(
+                    "drive: every input has a sample, running ({})",
+                    t.join(", ")
+                );
+            }
+            DriveEvent::Status(s) => eprintln!("drive: {s}"),
+        },
+    )
+    .with_context(|| format!("driving with {}", args.policy.model.display()))?;
     super::report(args.json, &r)
 }

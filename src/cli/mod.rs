@@ -15,6 +15,7 @@ mod import;
 mod info;
 mod merge;
 mod play;
+mod policy;
 mod replay;
 mod sample;
 mod stats;

@@ -4,20 +4,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use soccerdata::import::ImportProfile;
 use soccerdata::model::{replay, ReplayOptions};
+
+use super::policy::PolicyArgs;
 
 #[derive(clap::Args)]
 pub struct Args {
-    model: PathBuf,
+    #[command(flatten)]
+    policy: PolicyArgs,
     bag: PathBuf,
-    #[arg(long)]
-    profile: String,
-    /// DDIM steps for a teacher (a distilled model always uses one).
-    #[arg(long)]
-    steps: Option<usize>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
     /// Write the executed commands to this MCAP (topic /replay/command).
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -28,24 +23,22 @@ pub struct Args {
     /// slower robot CPU would see).
     #[arg(long)]
     latency_ms: Option<f64>,
-    #[arg(long = "msg-path")]
-    msg_path: Vec<PathBuf>,
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
-    let profile = ImportProfile::load(&args.profile)?;
+    let profile = args.policy.profile()?;
     let opts = ReplayOptions {
-        msg_paths: args.msg_path,
-        steps: args.steps,
-        seed: args.seed,
+        steps: args.policy.steps,
+        seed: args.policy.seed,
         output: args.output,
         max_seconds: args.max_seconds,
         latency_ms: args.latency_ms,
         progress: true,
+        msg_paths: args.policy.msg_path,
     };
-    let r = replay(&args.model, &args.bag, &profile, &opts)
+    let r = replay(&args.policy.model, &args.bag, &profile, &opts)
         .with_context(|| format!("replaying {}", args.bag.display()))?;
     super::report(args.json, &r)
 }

@@ -15,7 +15,8 @@ use super::checkpoint::Trained;
 use super::execution::ExecutionScore;
 use super::infer::{Engine, TickInput};
 use super::player::{FakeClock, Player, Trajectory};
-use super::{quantile, ModelError};
+use super::timing::EngineTiming;
+use super::ModelError;
 use crate::bag::values::{floats, header, joint_names};
 use crate::bag::{BagWriter, MsgLibrary, Value, WriteError, WriterOptions};
 use crate::frame::{resize, FrameEncoding, Rgb, STORED_SIZE};
@@ -42,13 +43,8 @@ pub struct ReplayOptions {
 pub struct ReplayReport {
     pub recording: String,
     pub ticks: usize,
-    pub inferences: usize,
-    pub steps: usize,
-    pub latency_ms_p50: f64,
-    pub latency_ms_p99: f64,
-    /// Wall time to encode one new frame through ResNet-18 (median), if the model sees images.
-    pub frame_encode_ms_p50: Option<f64>,
-    pub frames_encoded: usize,
+    #[serde(flatten)]
+    pub timing: EngineTiming,
     /// The executed ticks against the recorded commands (point 0 is for the tick the
     /// prediction started at).
     #[serde(flatten)]
@@ -62,10 +58,10 @@ impl std::fmt::Display for ReplayReport {
             "{}: {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms; executed commands MSE {:.5} rad^2 (hold {:.5}), {} stale ticks, {} points dropped",
             self.recording,
             self.ticks,
-            self.inferences,
-            self.steps,
-            self.latency_ms_p50,
-            self.latency_ms_p99,
+            self.timing.inferences,
+            self.timing.steps,
+            self.timing.latency_ms_p50,
+            self.timing.latency_ms_p99,
             self.score.executed_mse,
             self.score.hold_mse,
             self.score.stale_ticks,
@@ -181,16 +177,15 @@ pub fn replay(
     if let Some(out) = &opts.output {
         write_commands(out, "/replay/command", &out_times, &out_commands)?;
     }
-    let inferences = latencies.len();
     Ok(ReplayReport {
         recording: rec.meta.name.clone(),
         ticks: n,
-        inferences,
-        steps: engine.steps(),
-        latency_ms_p50: quantile(&mut latencies, 0.5),
-        latency_ms_p99: quantile(&mut latencies, 0.99),
-        frame_encode_ms_p50: (!encodes.is_empty()).then(|| quantile(&mut encodes, 0.5)),
-        frames_encoded: engine.frames_encoded,
+        timing: EngineTiming::new(
+            engine.steps(),
+            &mut latencies,
+            &mut encodes,
+            engine.frames_encoded,
+        ),
         score: score.finish(player.dropped),
     })
 }

@@ -27,7 +27,8 @@ use crate::frame::{resize, Rgb};
 use crate::import::{ImportError, ImportOptions, ImportProfile, LiveInputs, TimeSource, Waiting};
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::model::{
-    quantile, write_commands, Clock, Engine, ExecutionScore, Player, TickInput, Trained, Trajectory,
+    quantile, write_commands, Clock, Engine, EngineTiming, ExecutionScore, ModelConfig, Player,
+    TickInput, Trained, Trajectory,
 };
 use crate::recording::TICK_HZ;
 
@@ -120,12 +121,8 @@ pub struct DriveReport {
     pub waited_s: f64,
     pub ticks: usize,
     pub published: usize,
-    pub inferences: usize,
-    pub steps: usize,
-    pub latency_ms_p50: f64,
-    pub latency_ms_p99: f64,
-    pub frame_encode_ms_p50: Option<f64>,
-    pub frames_encoded: usize,
+    #[serde(flatten)]
+    pub timing: EngineTiming,
     /// The executed commands against the robot's command held at the same instant, as
     /// `replay` scores them against the recording (point 0 is for the tick after the
     /// newest one the prediction saw). Empty when the node's own commands are the command
@@ -150,10 +147,10 @@ impl std::fmt::Display for DriveReport {
             self.command_topic,
             self.command_type,
             self.ticks,
-            self.inferences,
-            self.steps,
-            self.latency_ms_p50,
-            self.latency_ms_p99,
+            self.timing.inferences,
+            self.timing.steps,
+            self.timing.latency_ms_p50,
+            self.timing.latency_ms_p99,
             self.score.executed_mse,
             self.score.hold_mse,
             self.score.stale_ticks,
@@ -491,7 +488,7 @@ pub fn drive(
         on_event,
     )?;
     let label = domain.label();
-    let mut live = LiveInputs::new(&label, &topics, &live_profile, &options)?;
+    let live = LiveInputs::new(&label, &topics, &live_profile, &options)?;
     let chosen = live.topics().clone();
 
     let history_topic = chosen["joint_commands"].clone();
@@ -561,233 +558,74 @@ pub fn drive(
     };
 
     let dt = (1e9 / TICK_HZ) as i64;
-    let publish_dt = (1e9 / opts.rate_hz) as i64;
-    let stale_ns = (opts.stale_ms * 1e6) as i64;
-    let mut player = Player::new(clock.clone());
-    let mut r = DriveReport {
-        topics: chosen.clone(),
-        command_topic: command_topic.clone(),
-        command_type: command_type.clone(),
-        waited_s: 0.0,
-        ticks: 0,
-        published: 0,
-        inferences: 0,
-        steps: 0,
-        latency_ms_p50: 0.0,
-        latency_ms_p99: 0.0,
-        frame_encode_ms_p50: None,
-        frames_encoded: 0,
-        score: ExecutionScore::default(),
-        stale_input_ticks: 0,
-        late_ticks: 0,
-        bad_messages: 0,
+    let mut node = Node {
+        m: &m,
+        opts,
+        topics: &topics,
+        label: &label,
+        chosen: &chosen,
+        readers,
+        clock_reader,
+        commands,
+        diag,
+        names,
+        jobs: job_tx,
+        done: done_rx,
+        dt,
+        publish_dt: (1e9 / opts.rate_hz) as i64,
+        stale_ns: (opts.stale_ms * 1e6) as i64,
+        alone,
+        own_history,
+        history,
+        joined,
+        player: Player::new(clock.clone()),
+        clock,
+        live,
+        report: DriveReport {
+            topics: chosen.clone(),
+            command_topic: command_topic.clone(),
+            command_type: command_type.clone(),
+            waited_s: 0.0,
+            ticks: 0,
+            published: 0,
+            timing: EngineTiming::default(),
+            score: ExecutionScore::default(),
+            stale_input_ticks: 0,
+            late_ticks: 0,
+            bad_messages: 0,
+        },
+        score: ExecutionScore::new(m.target),
+        latencies: Vec::new(),
+        period: Period::default(),
+        frames: Vec::new(),
+        received: 0,
+        frames_seen: 0,
+        busy: false,
+        started_at: None,
+        next_tick: None,
+        next_publish: i64::MIN,
+        next_status: Instant::now() + Duration::from_secs(1),
+        last_waiting: None,
+        current_hold: None,
+        commanded: None,
+        last_published: None,
+        warned: Default::default(),
+        out_times: Vec::new(),
+        out_commands: Vec::new(),
     };
-    let mut score = ExecutionScore::new(m.target);
-    let mut latencies: Vec<f64> = Vec::new();
-    let mut period = Period::default();
-    let mut frames: Vec<(i64, Rgb)> = Vec::new();
-    let mut received = 0u64;
-    let mut frames_seen = 0usize;
-    let mut busy = false;
-    let mut started_at: Option<i64> = None;
-    let mut next_tick: Option<i64> = None;
-    let mut next_publish = i64::MIN;
-    let mut next_status = Instant::now() + Duration::from_secs(1);
-    let mut last_waiting: Option<Vec<String>> = None;
-    let mut current_hold: Option<[f64; JOINT_COUNT]> = None;
-    let mut commanded: Option<[f64; JOINT_COUNT]> = None;
-    let mut last_published: Option<[f64; JOINT_COUNT]> = None;
-    let mut warned: std::collections::BTreeSet<String> = Default::default();
-    let (mut out_times, mut out_commands) = (Vec::new(), Vec::new());
-
-    let outcome = (|| -> Result<(), Ros2Error> {
-        while !stop.load(Ordering::Relaxed) {
-            // Time first (simulated time moves only with /clock).
-            if let Some((plan, reader)) = &clock_reader {
-                while let Some(c) = reader.take()? {
-                    if let (Ok(v), Some(sim)) = (plan.decode(&c.cdr.0), &clock.sim) {
-                        let t = v.get("clock").map(time_ns).unwrap_or(0);
-                        sim.set(Some(t));
-                    }
-                }
-            }
-            let Some(now) = clock.now() else {
-                std::thread::sleep(Duration::from_millis(1));
-                continue;
-            };
-            for (i, reader) in &readers {
-                while let Some(c) = reader.take()? {
-                    if c.ours {
-                        continue;
-                    }
-                    let c = c.cdr;
-                    received += 1;
-                    let msg = Message {
-                        topic: &topics[*i],
-                        log_time: now.max(0) as u64,
-                        publish_time: now.max(0) as u64,
-                        sequence: 0,
-                        data: &c.0,
-                        file: &label,
-                        offset: received,
-                    };
-                    match live.visit(&msg) {
-                        Ok(Some((t, rgb))) => {
-                            frames_seen += 1;
-                            frames.push((t, resize(&rgb, m.image_size, m.image_size)));
-                        }
-                        Ok(None) => {}
-                        Err(e) => {
-                            r.bad_messages += 1;
-                            if warned.insert(topics[*i].name.clone()) {
-                                tracing::warn!(
-                                    "{e} (further bad messages of this topic counted, not shown)"
-                                );
-                            }
-                        }
-                    }
-                }
-            }
-            while let Ok(d) = done_rx.try_recv() {
-                busy = false;
-                latencies.push(d.ms);
-                period.latencies.push(d.ms);
-                if player.submit(d.trajectory) {
-                    current_hold = Some(d.hold);
-                }
-            }
-            // The tick: inputs held at its time, to the engine; a prediction if it is idle.
-            let due = *next_tick.get_or_insert(now);
-            if now >= due {
-                // The newest grid instant that has come: a late loop skips ticks, it does
-                // not hand the engine old ones.
-                let behind = (now - due) / dt;
-                let tick_at = due + behind * dt;
-                next_tick = Some(tick_at + dt);
-                if started_at.is_some() {
-                    r.late_ticks += behind as usize;
-                }
-                if alone && started_at.is_none() {
-                    live.command_posture();
-                }
-                let tick = live.tick(tick_at).and_then(|row| {
-                    match (m.use_images && frames_seen == 0, chosen.get("images")) {
-                        (true, Some(t)) => Err(Waiting(vec![format!("a camera frame ({t})")])),
-                        _ => Ok(row),
-                    }
-                });
-                match tick {
-                    Err(w) => {
-                        // Only the frames a first window can hold are kept while waiting.
-                        let seen = frames.partition_point(|(t, _)| *t <= tick_at);
-                        frames.drain(..seen.saturating_sub(m.image_history));
-                        if last_waiting.as_ref() != Some(&w.0) {
-                            on_event(DriveEvent::Waiting(w.0.clone()));
-                            last_waiting = Some(w.0);
-                        }
-                    }
-                    Ok(row) => {
-                        if started_at.is_none() {
-                            started_at = Some(tick_at);
-                            r.waited_s = joined.elapsed().as_secs_f64();
-                            next_publish = tick_at;
-                            period.began = Some(Instant::now());
-                            on_event(DriveEvent::Started {
-                                topics: chosen.clone(),
-                            });
-                        }
-                        r.ticks += 1;
-                        commanded = Some(row.joint_command[0]);
-                        let send = |j: Job| {
-                            job_tx
-                                .send(j)
-                                .map_err(|_| Ros2Error::Engine("stopped".into()))
-                        };
-                        let seen = frames.partition_point(|(t, _)| *t <= tick_at);
-                        for (t, f) in frames.drain(..seen) {
-                            send(Job::Frame(f, t))?;
-                        }
-                        send(Job::Tick(Box::new(TickInput::from_ticks(&row, 0))))?;
-                        if !busy {
-                            busy = true;
-                            send(Job::Infer {
-                                start_ns: tick_at + dt,
-                                hold: row.joint_command[0],
-                            })?;
-                        }
-                    }
-                }
-            }
-            // The command for now, on the publishing grid.
-            if started_at.is_some() && now >= next_publish {
-                next_publish = next_grid(next_publish, publish_dt, now);
-                let stale_input = live
-                    .last_joint_state_ns()
-                    .is_none_or(|t| now - t > stale_ns);
-                let command = if stale_input {
-                    r.stale_input_ticks += 1;
-                    period.stale_input_ticks += 1;
-                    last_published
-                } else {
-                    player.step().map(|e| {
-                        period.stale_ticks += e.stale as usize;
-                        // Our own commands as the history score nothing: they are not the
-                        // robot's but ours, a tick late.
-                        if let (false, Some(robot)) = (own_history, &commanded) {
-                            score.add(&e, robot, current_hold.as_ref().unwrap_or(robot));
-                        }
-                        e.command.map(|v| v as f64)
-                    })
-                };
-                if let Some(c) = command {
-                    // Stamped with the instant on the grid it is for.
-                    let at = next_publish - publish_dt;
-                    let data = commands.encode(&values::joint_command(
-                        at.max(0) as u64,
-                        names.clone(),
-                        &c,
-                    ))?;
-                    if own_history {
-                        let msg = Message {
-                            topic: &topics[history],
-                            log_time: now.max(0) as u64,
-                            publish_time: now.max(0) as u64,
-                            sequence: 0,
-                            data: &data,
-                            file: &label,
-                            offset: 0,
-                        };
-                        live.visit(&msg)?;
-                    }
-                    commands.writer.write(Cdr(data))?;
-                    if opts.output.is_some() {
-                        out_times.push(at);
-                        out_commands.push(c);
-                    }
-                    r.published += 1;
-                    period.published += 1;
-                    last_published = Some(c);
-                }
-            }
-            if Instant::now() >= next_status {
-                next_status += Duration::from_secs(1);
-                if started_at.is_some() {
-                    let s = period.finish(player.dropped);
-                    let warn = s.stale_ticks + s.stale_input_ticks > 0;
-                    diag.send(&diagnostics(now.max(0) as u64, &s, warn))?;
-                    on_event(DriveEvent::Status(s));
-                }
-            }
-            if let (Some(s), Some(t0)) = (opts.duration, started_at) {
-                if (now - t0) as f64 / 1e9 >= s {
-                    break;
-                }
-            }
-            std::thread::sleep(Duration::from_micros(500));
-        }
-        Ok(())
-    })();
-    drop(job_tx);
+    let outcome = node.run(stop, on_event);
+    let Node {
+        jobs,
+        report: mut r,
+        score,
+        mut latencies,
+        player,
+        out_times,
+        out_commands,
+        ..
+    } = node;
+    // The engine's thread ends with its queue.
+    drop(jobs);
     let (steps, frames_encoded, mut encodes) = worker
         .join()
         .map_err(|_| Ros2Error::Engine("the engine panicked".into()))?;
@@ -795,14 +633,305 @@ pub fn drive(
     if let Some(out) = &opts.output {
         write_commands(out, "/drive/command", &out_times, &out_commands)?;
     }
-    r.inferences = latencies.len();
-    r.steps = steps;
-    r.latency_ms_p50 = quantile(&mut latencies, 0.5);
-    r.latency_ms_p99 = quantile(&mut latencies, 0.99);
-    r.frame_encode_ms_p50 = (!encodes.is_empty()).then(|| quantile(&mut encodes, 0.5));
-    r.frames_encoded = frames_encoded;
+    r.timing = EngineTiming::new(steps, &mut latencies, &mut encodes, frames_encoded);
     r.score = score.finish(player.dropped);
     Ok(r)
+}
+
+/// The running node: what it reads and writes, and its state from one turn of the loop to
+/// the next.
+struct Node<'a> {
+    m: &'a ModelConfig,
+    opts: &'a DriveOptions,
+    /// The topics on offer (`readers` and `history` index them).
+    topics: &'a [Topic],
+    label: &'a Path,
+    /// The topic chosen for each role.
+    chosen: &'a BTreeMap<String, String>,
+    readers: Vec<(usize, Reader)>,
+    clock_reader: Option<(DecodePlan, Reader)>,
+    commands: Out,
+    diag: Out,
+    /// The profile's recorded joint names, for the published commands.
+    names: Value<'static>,
+    jobs: mpsc::Sender<Job>,
+    done: mpsc::Receiver<Done>,
+    /// The tick and the publishing periods, and the stale limit (ns).
+    dt: i64,
+    publish_dt: i64,
+    stale_ns: i64,
+    /// Nobody else commands the robot.
+    alone: bool,
+    /// Our own commands are the command history (taken directly, not read back).
+    own_history: bool,
+    /// The command history's topic.
+    history: usize,
+    joined: Instant,
+    clock: NodeClock,
+    player: Player<NodeClock>,
+    live: LiveInputs<'a>,
+    report: DriveReport,
+    score: ExecutionScore,
+    latencies: Vec<f64>,
+    period: Period,
+    /// Frames received, not yet handed to the engine.
+    frames: Vec<(i64, Rgb)>,
+    received: u64,
+    frames_seen: usize,
+    /// A prediction is being made.
+    busy: bool,
+    /// The first tick with every input.
+    started_at: Option<i64>,
+    next_tick: Option<i64>,
+    next_publish: i64,
+    next_status: Instant,
+    last_waiting: Option<Vec<String>>,
+    /// The hold baseline of the trajectory playing: the command when its prediction began.
+    current_hold: Option<[f64; JOINT_COUNT]>,
+    /// The robot's command at the last tick.
+    commanded: Option<[f64; JOINT_COUNT]>,
+    last_published: Option<[f64; JOINT_COUNT]>,
+    /// Topics with a bad message already warned of.
+    warned: std::collections::BTreeSet<String>,
+    out_times: Vec<i64>,
+    out_commands: Vec<[f64; JOINT_COUNT]>,
+}
+
+impl Node<'_> {
+    /// Turns until `stop` is set or the duration is up.
+    fn run(
+        &mut self,
+        stop: &AtomicBool,
+        on_event: &mut dyn FnMut(DriveEvent),
+    ) -> Result<(), Ros2Error> {
+        while !stop.load(Ordering::Relaxed) {
+            // Time first (simulated time moves only with /clock).
+            self.read_clock()?;
+            let Some(now) = self.clock.now() else {
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            };
+            self.read_inputs(now)?;
+            self.take_predictions();
+            self.tick(now, on_event)?;
+            self.publish(now)?;
+            self.status(now, on_event)?;
+            if let (Some(s), Some(t0)) = (self.opts.duration, self.started_at) {
+                if (now - t0) as f64 / 1e9 >= s {
+                    break;
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        Ok(())
+    }
+
+    /// The newest `/clock` as the simulated time.
+    fn read_clock(&mut self) -> Result<(), Ros2Error> {
+        if let Some((plan, reader)) = &self.clock_reader {
+            while let Some(c) = reader.take()? {
+                if let (Ok(v), Some(sim)) = (plan.decode(&c.cdr.0), &self.clock.sim) {
+                    let t = v.get("clock").map(time_ns).unwrap_or(0);
+                    sim.set(Some(t));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Every message that came, through import's per-message code, timed by its arrival.
+    fn read_inputs(&mut self, now: i64) -> Result<(), Ros2Error> {
+        for (i, reader) in &self.readers {
+            while let Some(c) = reader.take()? {
+                if c.ours {
+                    continue;
+                }
+                self.received += 1;
+                let msg = Message {
+                    topic: &self.topics[*i],
+                    log_time: now.max(0) as u64,
+                    publish_time: now.max(0) as u64,
+                    sequence: 0,
+                    data: &c.cdr.0,
+                    file: self.label,
+                    offset: self.received,
+                };
+                match self.live.visit(&msg) {
+                    Ok(Some((t, rgb))) => {
+                        self.frames_seen += 1;
+                        let side = self.m.image_size;
+                        self.frames.push((t, resize(&rgb, side, side)));
+                    }
+                    Ok(None) => {}
+                    Err(e) => {
+                        self.report.bad_messages += 1;
+                        if self.warned.insert(self.topics[*i].name.clone()) {
+                            tracing::warn!(
+                                "{e} (further bad messages of this topic counted, not shown)"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Finished predictions to the player (the newest wins).
+    fn take_predictions(&mut self) {
+        while let Ok(d) = self.done.try_recv() {
+            self.busy = false;
+            self.latencies.push(d.ms);
+            self.period.latencies.push(d.ms);
+            if self.player.submit(d.trajectory) {
+                self.current_hold = Some(d.hold);
+            }
+        }
+    }
+
+    /// The tick: inputs held at its time, to the engine; a prediction if it is idle.
+    fn tick(&mut self, now: i64, on_event: &mut dyn FnMut(DriveEvent)) -> Result<(), Ros2Error> {
+        let (dt, m) = (self.dt, self.m);
+        let due = *self.next_tick.get_or_insert(now);
+        if now < due {
+            return Ok(());
+        }
+        // The newest grid instant that has come: a late loop skips ticks, it does not hand
+        // the engine old ones.
+        let behind = (now - due) / dt;
+        let tick_at = due + behind * dt;
+        self.next_tick = Some(tick_at + dt);
+        if self.started_at.is_some() {
+            self.report.late_ticks += behind as usize;
+        }
+        if self.alone && self.started_at.is_none() {
+            self.live.command_posture();
+        }
+        let needs_frame = m.use_images && self.frames_seen == 0;
+        let tick = self.live.tick(tick_at).and_then(|row| {
+            match (needs_frame, self.chosen.get("images")) {
+                (true, Some(t)) => Err(Waiting(vec![format!("a camera frame ({t})")])),
+                _ => Ok(row),
+            }
+        });
+        let row = match tick {
+            Ok(row) => row,
+            Err(w) => {
+                // Only the frames a first window can hold are kept while waiting.
+                let seen = self.frames.partition_point(|(t, _)| *t <= tick_at);
+                self.frames.drain(..seen.saturating_sub(m.image_history));
+                if self.last_waiting.as_ref() != Some(&w.0) {
+                    on_event(DriveEvent::Waiting(w.0.clone()));
+                    self.last_waiting = Some(w.0);
+                }
+                return Ok(());
+            }
+        };
+        if self.started_at.is_none() {
+            self.started_at = Some(tick_at);
+            self.report.waited_s = self.joined.elapsed().as_secs_f64();
+            self.next_publish = tick_at;
+            self.period.began = Some(Instant::now());
+            on_event(DriveEvent::Started {
+                topics: self.chosen.clone(),
+            });
+        }
+        self.report.ticks += 1;
+        self.commanded = Some(row.joint_command[0]);
+        let seen = self.frames.partition_point(|(t, _)| *t <= tick_at);
+        let stopped = |_| Ros2Error::Engine("stopped".into());
+        for (t, f) in self.frames.drain(..seen) {
+            self.jobs.send(Job::Frame(f, t)).map_err(stopped)?;
+        }
+        let row_input = TickInput::from_ticks(&row, 0);
+        self.jobs
+            .send(Job::Tick(Box::new(row_input)))
+            .map_err(stopped)?;
+        if !self.busy {
+            self.busy = true;
+            let hold = row.joint_command[0];
+            let start_ns = tick_at + dt;
+            self.jobs
+                .send(Job::Infer { start_ns, hold })
+                .map_err(stopped)?;
+        }
+        Ok(())
+    }
+
+    /// The command for now, on the publishing grid: the player's, or the last one held
+    /// while the joint states are stale.
+    fn publish(&mut self, now: i64) -> Result<(), Ros2Error> {
+        if self.started_at.is_none() || now < self.next_publish {
+            return Ok(());
+        }
+        self.next_publish = next_grid(self.next_publish, self.publish_dt, now);
+        let stale_input = self
+            .live
+            .last_joint_state_ns()
+            .is_none_or(|t| now - t > self.stale_ns);
+        let command = if stale_input {
+            self.report.stale_input_ticks += 1;
+            self.period.stale_input_ticks += 1;
+            self.last_published
+        } else {
+            self.player.step().map(|e| {
+                self.period.stale_ticks += e.stale as usize;
+                // Our own commands as the history score nothing: they are not the robot's
+                // but ours, a tick late.
+                if let (false, Some(robot)) = (self.own_history, &self.commanded) {
+                    let hold = self.current_hold.as_ref().unwrap_or(robot);
+                    self.score.add(&e, robot, hold);
+                }
+                e.command.map(|v| v as f64)
+            })
+        };
+        let Some(c) = command else {
+            return Ok(());
+        };
+        // Stamped with the instant on the grid it is for.
+        let at = self.next_publish - self.publish_dt;
+        let data = self.commands.encode(&values::joint_command(
+            at.max(0) as u64,
+            self.names.clone(),
+            &c,
+        ))?;
+        if self.own_history {
+            let msg = Message {
+                topic: &self.topics[self.history],
+                log_time: now.max(0) as u64,
+                publish_time: now.max(0) as u64,
+                sequence: 0,
+                data: &data,
+                file: self.label,
+                offset: 0,
+            };
+            self.live.visit(&msg)?;
+        }
+        self.commands.writer.write(Cdr(data))?;
+        if self.opts.output.is_some() {
+            self.out_times.push(at);
+            self.out_commands.push(c);
+        }
+        self.report.published += 1;
+        self.period.published += 1;
+        self.last_published = Some(c);
+        Ok(())
+    }
+
+    /// Once a second: the status line and `/diagnostics`.
+    fn status(&mut self, now: i64, on_event: &mut dyn FnMut(DriveEvent)) -> Result<(), Ros2Error> {
+        if Instant::now() < self.next_status {
+            return Ok(());
+        }
+        self.next_status += Duration::from_secs(1);
+        if self.started_at.is_some() {
+            let s = self.period.finish(self.player.dropped);
+            let warn = s.stale_ticks + s.stale_input_ticks > 0;
+            self.diag.send(&diagnostics(now.max(0) as u64, &s, warn))?;
+            on_event(DriveEvent::Status(s));
+        }
+        Ok(())
+    }
 }
 
 /// The next grid instant after `now` (skipping those already past, not bunching them).
