@@ -10,7 +10,8 @@ use soccerdata::import::ImportProfile;
 pub struct PolicyArgs {
     /// The model directory (`train` or `distill` output).
     pub model: PathBuf,
-    /// The robot's import profile (`importers/`): its topics and joint names.
+    /// The robot's import profile: a shipped one (bit-bots, generic-ros2) or a profile
+    /// .toml file (its topics and joint names).
     #[arg(long)]
     pub profile: String,
     /// DDIM steps for a teacher (a distilled model always uses one).
