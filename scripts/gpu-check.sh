@@ -5,6 +5,10 @@
 # The data: a generated 60 s Bit-Bots-shaped bag with JPEG frames. A 2-step run first
 # compiles the GPU's kernels; the figure is the difference of the two runs' times.
 #   scripts/gpu-check.sh [STEPS]        (default 20)
+# The build needs the network once: cubecl-cuda's nvptx backend (cubecl-llvm) downloads an
+# LLVM bundle in its build script (tracel-llvm-bundler). On a GPU machine without a network,
+# build on one with it (the same target/) first. `DOCS_RS=1 cargo check --features cuda`
+# checks that the feature compiles without that download.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 steps=${1:-20}
