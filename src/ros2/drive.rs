@@ -589,12 +589,12 @@ pub fn drive(
             ticks: 0,
             published: 0,
             timing: EngineTiming::default(),
-            score: ExecutionScore::default(),
+            // Accumulated as the commands go out, finished at the end.
+            score: ExecutionScore::new(m.target),
             stale_input_ticks: 0,
             late_ticks: 0,
             bad_messages: 0,
         },
-        score: ExecutionScore::new(m.target),
         latencies: Vec::new(),
         period: Period::default(),
         frames: Vec::new(),
@@ -617,7 +617,6 @@ pub fn drive(
     let Node {
         jobs,
         report: mut r,
-        score,
         mut latencies,
         player,
         out_times,
@@ -634,7 +633,7 @@ pub fn drive(
         write_commands(out, "/drive/command", &out_times, &out_commands)?;
     }
     r.timing = EngineTiming::new(steps, &mut latencies, &mut encodes, frames_encoded);
-    r.score = score.finish(player.dropped);
+    r.score = r.score.finish(player.dropped);
     Ok(r)
 }
 
@@ -671,7 +670,6 @@ struct Node<'a> {
     player: Player<NodeClock>,
     live: LiveInputs<'a>,
     report: DriveReport,
-    score: ExecutionScore,
     latencies: Vec<f64>,
     period: Period,
     /// Frames received, not yet handed to the engine.
@@ -880,7 +878,7 @@ impl Node<'_> {
                 // but ours, a tick late.
                 if let (false, Some(robot)) = (self.own_history, &self.commanded) {
                     let hold = self.current_hold.as_ref().unwrap_or(robot);
-                    self.score.add(&e, robot, hold);
+                    self.report.score.add(&e, robot, hold);
                 }
                 e.command.map(|v| v as f64)
             })
