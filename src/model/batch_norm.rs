@@ -131,12 +131,10 @@ impl BatchNormBackend for burn::backend::Cube {}
 
 /// `bn`'s training forward pass followed by a ReLU when `relu`, updating its running
 /// statistics as burn's `BatchNorm::forward` does. Off the training path (no autodiff, or a
-/// frozen layer) it is `bn.forward` and the ReLU; so it is in debug builds (the tests'),
-/// where burn's kernels come from their crates at opt-level 2 and ours would not (the unit
-/// tests below hold the two equal).
+/// frozen layer) it is `bn.forward` and the ReLU (the unit tests below hold the two equal).
 pub fn batch_norm<const D: usize>(bn: &BatchNorm, x: Tensor<D>, relu: bool) -> Tensor<D> {
     let training = x.device().is_autodiff() && bn.training.is_enabled();
-    if !training || cfg!(debug_assertions) {
+    if !training {
         let y = bn.forward(x);
         return match relu {
             true => burn::tensor::activation::relu(y),

@@ -109,11 +109,9 @@ pub enum Wrt {
 impl ConvBackend for burn::backend::Cube {}
 
 /// `conv` applied to `x`: through this operation where it covers the convolution, else
-/// burn's. Debug builds (the tests') keep burn's: its kernels come from their crates at
-/// opt-level 2, ours would run at this crate's 1 with overflow checks (the unit tests below
-/// hold the two equal).
+/// burn's (the unit tests below hold the two equal).
 pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    match Square::of(conv).filter(|_| !cfg!(debug_assertions)) {
+    match Square::of(conv) {
         Some(square) => square_conv(conv, square, x),
         None => conv.forward(x),
     }
@@ -214,7 +212,9 @@ impl Geometry {
             return None;
         }
         let (h, w, k) = (x[2], x[3], weight[2]);
-        if stride == 0 || h + 2 * pad < k || w + 2 * pad < k {
+        // Empty maps or channels are left to burn (a frame of nothing cannot be split into).
+        if [x[1], h, w, weight[0]].contains(&0) || stride == 0 || h + 2 * pad < k || w + 2 * pad < k
+        {
             return None;
         }
         Some(Geometry {
@@ -231,10 +231,11 @@ impl Geometry {
         })
     }
 
-    /// A 3x3 convolution of stride and padding one: Winograd's (the output the input's
-    /// size).
+    /// A 3x3 convolution of stride and padding one (the output the input's size), on maps
+    /// large enough that Winograd's pays.
     fn winograd(&self) -> bool {
         (self.k, self.stride, self.pad) == (3, 1, 1)
+            && super::winograd::pays(self.cin, self.cout, self.n, (self.h, self.w))
     }
 
     /// Rows of the patch matrix: `Cin k k`.
@@ -266,23 +267,41 @@ impl Geometry {
         lo.min(hi)..hi
     }
 
-    /// `f(frame, dst, cols)` for every frame, over rayon's threads: `dst` the frame's `len`
-    /// elements of `out`, `cols` a patch matrix of the thread's own.
-    fn frames<F>(&self, out: &mut [f32], len: usize, f: F)
-    where
-        F: Fn(usize, &mut [f32], &mut [f32]) + Send + Sync,
-    {
-        let size = self.depth() * self.positions();
-        out.par_chunks_mut(len.max(1))
-            .enumerate()
-            .for_each_init(|| vec![0f32; size], |cols, (b, dst)| f(b, dst, cols));
+    /// Frames convolved as one product: enough that it is [`COLUMNS`] output positions
+    /// wide, and no more than leave every thread a group. ResNet's last stages on small
+    /// frames have one or a few positions a frame, where a product per frame multiplied a
+    /// matrix by a vector, reading all the weights for each frame.
+    fn group(&self) -> usize {
+        let share = self.n.div_ceil(rayon::current_num_threads());
+        COLUMNS.div_ceil(self.positions()).min(share).max(1)
     }
 
-    /// The patch matrix of one frame `x [Cin, H, W]`: `cols [Cin k k, OH OW]`, row
-    /// `(ci, ky, kx)`, zeros where the kernel reads the padding.
-    fn im2col(&self, x: &[f32], cols: &mut [f32]) {
+    /// `f(first frame, dst, scratch)` for every group of frames, over rayon's threads:
+    /// `dst` the group's `len` elements a frame of `out`, `scratch` the thread's own.
+    fn groups<F>(&self, out: &mut [f32], len: usize, f: F)
+    where
+        F: Fn(usize, &mut [f32], &mut Scratch) + Send + Sync,
+    {
+        let group = self.group();
+        out.par_chunks_mut((group * len).max(1))
+            .enumerate()
+            .for_each_init(Scratch::default, |s, (i, dst)| f(i * group, dst, s));
+    }
+
+    /// The patch matrix of frames `x [frames, Cin, H, W]` side by side: `cols [Cin k k,
+    /// frames OH OW]`, row `(ci, ky, kx)`, zeros where the kernel reads the padding.
+    fn im2col(&self, x: &[f32], cols: &mut Vec<f32>) {
         let (k, s, p, ow) = (self.k, self.stride, self.pad, self.ow);
-        for (r, row) in cols.chunks_exact_mut(self.positions()).enumerate() {
+        let frames = x.len() / self.frame_in();
+        cols.resize(self.depth() * frames * self.positions(), 0.0);
+        let rows = cols.chunks_exact_mut(frames * self.positions()).enumerate();
+        let segments = rows.flat_map(|(r, row)| {
+            let frames = row.chunks_exact_mut(self.positions());
+            frames
+                .zip(x.chunks_exact(self.frame_in()))
+                .map(move |f| (r, f))
+        });
+        for (r, (row, x)) in segments {
             let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
             let plane = &x[ci * self.h * self.w..][..self.h * self.w];
             let valid = self.valid(kx);
@@ -313,24 +332,67 @@ impl Geometry {
     fn col2im(&self, cols: &[f32], x: &mut [f32]) {
         let (k, s, p, ow) = (self.k, self.stride, self.pad, self.ow);
         x.fill(0.0);
-        for (r, row) in cols.chunks_exact(self.positions()).enumerate() {
-            let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
-            let plane = &mut x[ci * self.h * self.w..][..self.h * self.w];
-            let valid = self.valid(kx);
-            if valid.is_empty() {
-                continue;
-            }
-            for (oy, out) in row.chunks_exact(ow).enumerate() {
-                let iy = (oy * s + ky) as isize - p as isize;
-                if iy < 0 || iy >= self.h as isize {
+        let width = x.len() / self.frame_in() * self.positions();
+        for (r, segments) in cols.chunks_exact(width).enumerate() {
+            for (row, x) in segments
+                .chunks_exact(self.positions())
+                .zip(x.chunks_exact_mut(self.frame_in()))
+            {
+                let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
+                let plane = &mut x[ci * self.h * self.w..][..self.h * self.w];
+                let valid = self.valid(kx);
+                if valid.is_empty() {
                     continue;
                 }
-                let line = &mut plane[iy as usize * self.w..][..self.w];
-                let first = valid.start * s + kx - p;
-                for (&o, i) in out[valid.clone()].iter().zip((first..).step_by(s)) {
-                    line[i] += o;
+                for (oy, out) in row.chunks_exact(ow).enumerate() {
+                    let iy = (oy * s + ky) as isize - p as isize;
+                    if iy < 0 || iy >= self.h as isize {
+                        continue;
+                    }
+                    let line = &mut plane[iy as usize * self.w..][..self.w];
+                    let first = valid.start * s + kx - p;
+                    for (&o, i) in out[valid.clone()].iter().zip((first..).step_by(s)) {
+                        line[i] += o;
+                    }
                 }
             }
+        }
+    }
+}
+
+/// Output positions a product of [`Geometry::group`] spans at least.
+const COLUMNS: usize = 256;
+
+/// What one thread reuses from group to group.
+#[derive(Default)]
+struct Scratch {
+    /// The group's patch matrix.
+    cols: Vec<f32>,
+    /// An output or gradient `[C, frames OH OW]`, the group's frames side by side.
+    side: Vec<f32>,
+}
+
+/// `[frames, c, p]` as `[c, frames p]` in `out`; `src` itself for one frame.
+fn side_by_side<'a>(src: &'a [f32], (c, p): (usize, usize), out: &'a mut Vec<f32>) -> &'a [f32] {
+    let frames = src.len() / (c * p);
+    if frames <= 1 {
+        return src;
+    }
+    out.resize(src.len(), 0.0);
+    for (f, frame) in src.chunks_exact(c * p).enumerate() {
+        for (ch, plane) in frame.chunks_exact(p).enumerate() {
+            out[(ch * frames + f) * p..][..p].copy_from_slice(plane);
+        }
+    }
+    out
+}
+
+/// The inverse of [`side_by_side`]: `side [c, frames p]` into `dst [frames, c, p]`.
+fn frame_by_frame(side: &[f32], (c, p): (usize, usize), dst: &mut [f32]) {
+    let frames = dst.len() / (c * p);
+    for (f, frame) in dst.chunks_exact_mut(c * p).enumerate() {
+        for (ch, plane) in frame.chunks_exact_mut(p).enumerate() {
+            plane.copy_from_slice(&side[(ch * frames + f) * p..][..p]);
         }
     }
 }
@@ -415,10 +477,29 @@ impl ConvBackend for Flex {
         }
         let (depth, positions) = (g.depth(), g.positions());
         let mut y = vec![0f32; g.n * g.frame_out()];
-        g.frames(&mut y, g.frame_out(), |b, y, cols| {
-            g.im2col(&xs[b * g.frame_in()..][..g.frame_in()], cols);
-            let dims = (g.cout, positions, depth);
-            product(dims, y, false, ws, (depth, 1), cols, (positions, 1));
+        g.groups(&mut y, g.frame_out(), |b, y, s| {
+            let frames = y.len() / g.frame_out();
+            let width = frames * positions;
+            g.im2col(
+                &xs[b * g.frame_in()..][..frames * g.frame_in()],
+                &mut s.cols,
+            );
+            let dims = (g.cout, width, depth);
+            if frames == 1 {
+                product(dims, y, false, ws, (depth, 1), &s.cols, (width, 1));
+            } else {
+                s.side.resize(g.cout * width, 0.0);
+                product(
+                    dims,
+                    &mut s.side,
+                    false,
+                    ws,
+                    (depth, 1),
+                    &s.cols,
+                    (width, 1),
+                );
+                frame_by_frame(&s.side, (g.cout, positions), y);
+            }
         });
         tensor(y, Shape::new([g.n, g.cout, g.oh, g.ow]))
     }
@@ -465,12 +546,23 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
     }
     let (depth, positions) = (g.depth(), g.positions());
     let mut dx = vec![0f32; g.n * g.frame_in()];
-    g.frames(&mut dx, g.frame_in(), |b, dx, cols| {
-        let dy = &gs[b * g.frame_out()..][..g.frame_out()];
-        // dcols [Cin k k, OH OW] = Wᵀ [Cin k k, Cout] dY [Cout, OH OW]
-        let dims = (depth, positions, g.cout);
-        product(dims, cols, false, ws, (1, depth), dy, (positions, 1));
-        g.col2im(cols, dx);
+    g.groups(&mut dx, g.frame_in(), |b, dx, s| {
+        let frames = dx.len() / g.frame_in();
+        let width = frames * positions;
+        let dy = &gs[b * g.frame_out()..][..frames * g.frame_out()];
+        let dy = side_by_side(dy, (g.cout, positions), &mut s.side);
+        // dcols [Cin k k, frames OH OW] = Wᵀ [Cin k k, Cout] dY [Cout, frames OH OW]
+        s.cols.resize(depth * width, 0.0);
+        product(
+            (depth, width, g.cout),
+            &mut s.cols,
+            false,
+            ws,
+            (1, depth),
+            dy,
+            (width, 1),
+        );
+        g.col2im(&s.cols, dx);
     });
     tensor(dx, shape)
 }
@@ -522,21 +614,20 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
         .into_par_iter()
         .map(|part| {
             let mut dw = vec![0f32; size];
-            let mut cols = vec![0f32; depth * positions];
-            for b in (part * per_part..(part + 1) * per_part).take_while(|&b| b < g.n) {
-                g.im2col(&xs[b * g.frame_in()..][..g.frame_in()], &mut cols);
-                let dy = &gs[b * g.frame_out()..][..g.frame_out()];
-                // dW [Cout, Cin k k] += dY [Cout, OH OW] colsᵀ [OH OW, Cin k k]
-                let dims = (g.cout, depth, positions);
-                product(
-                    dims,
-                    &mut dw,
-                    true,
-                    dy,
-                    (positions, 1),
-                    &cols,
-                    (1, positions),
+            let mut s = Scratch::default();
+            let end = ((part + 1) * per_part).min(g.n);
+            for b in (part * per_part..end).step_by(g.group()) {
+                let frames = g.group().min(end - b);
+                let width = frames * positions;
+                g.im2col(
+                    &xs[b * g.frame_in()..][..frames * g.frame_in()],
+                    &mut s.cols,
                 );
+                let dy = &gs[b * g.frame_out()..][..frames * g.frame_out()];
+                let dy = side_by_side(dy, (g.cout, positions), &mut s.side);
+                // dW [Cout, Cin k k] += dY [Cout, frames OH OW] colsᵀ [frames OH OW, Cin k k]
+                let dims = (g.cout, depth, width);
+                product(dims, &mut dw, true, dy, (width, 1), &s.cols, (1, width));
             }
             dw
         })
@@ -567,7 +658,17 @@ pub(super) mod tests {
     fn equals_burns_convolution() {
         let device = Device::flex().autodiff();
         device.seed(11);
-        for (k, stride, pad, size) in [(7, 2, 3, 13), (3, 1, 1, 9), (3, 2, 1, 10), (1, 2, 0, 7)] {
+        // 3x3 of stride one: Winograd's on the 17 x 18 maps, the direct product on the
+        // 9 x 10 ones, where it does not pay (asserted below).
+        let cases = [
+            (7, 2, 3, 13),
+            (3, 1, 1, 9),
+            (3, 1, 1, 17),
+            (3, 2, 1, 10),
+            (1, 2, 0, 7),
+        ];
+        let mut winograd = Vec::new();
+        for (k, stride, pad, size) in cases {
             let conv = Conv2dConfig::new([3, 5], [k, k])
                 .with_stride([stride, stride])
                 .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
@@ -575,6 +676,8 @@ pub(super) mod tests {
                 .init(&device);
             let square = Square::of(&conv).expect("a square convolution");
             let input = Tensor::<4>::random([2, 3, size, size + 1], Distribution::Default, &device);
+            let geometry = Geometry::new(&input.shape(), &conv.weight.shape(), stride, pad);
+            winograd.push(geometry.expect("a geometry").winograd());
             let x = input.clone().require_grad();
             let xr = input.require_grad();
             let ours = square_conv(&conv, square, x.clone());
@@ -599,5 +702,6 @@ pub(super) mod tests {
                 "weight gradient, k {k}"
             );
         }
+        assert_eq!(winograd, [false, false, true, false, false]);
     }
 }

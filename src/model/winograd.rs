@@ -61,6 +61,19 @@ const AT4: [[f32; 6]; 4] = [
     [0., 1., -1., 8., -8., 1.],
 ];
 
+/// Whether Winograd's fewer multiplies pay for transforming the weights on the call (as
+/// training does) over `frames` maps of `h x w`, `cin` channels in and `cout` out. Maps of
+/// one or two tiles (ResNet's last stages on small frames) multiply more in the transformed
+/// block, `(m + 2)²` a tile, than the direct product's nine an output; the transform, in
+/// scalar f64 against the products' SIMD f32, is weighed eight to one.
+pub(super) fn pays(cin: usize, cout: usize, frames: usize, (h, w): (usize, usize)) -> bool {
+    let tile = Tile::for_channels(cin, cout);
+    let (side, block) = (tile.out(), tile.block());
+    let tiles = frames * h.div_ceil(side) * w.div_ceil(side);
+    let transform = 8 * (9 * block + 3 * block * block);
+    block * block * tiles + transform < 9 * frames * h * w
+}
+
 impl Tile {
     /// F(4x4, 3x3) where its 36 transformed filters stay small (up to 128 channels in and
     /// out: ResNet-18's first two stages); past that a map has few blocks, and weights of
@@ -141,19 +154,26 @@ impl Winograd {
         bias: Option<&[f32]>,
     ) -> Winograd {
         let n = tile.block();
+        let gm: Vec<[f64; 3]> = (0..n)
+            .map(|r| [0, 1, 2].map(|k| f64::from(tile.g(r, k))))
+            .collect();
         let mut u = vec![0f32; n * n * cin * cout];
+        let mut left = vec![[0f64; 3]; n];
         // Input channel outermost: the writes of consecutive filters land side by side.
         for i in 0..cin {
             for o in 0..cout {
                 let g = &weight[(o * cin + i) * 9..][..9];
-                for (xi, (r, c)) in (0..n).flat_map(|r| (0..n).map(move |c| (r, c))).enumerate() {
-                    // (G g Gᵀ)[r][c], summed in f64: done once, as exactly as it can be.
-                    let mut sum = 0f64;
-                    for (ky, kx) in (0..3).flat_map(|ky| (0..3).map(move |kx| (ky, kx))) {
-                        let (a, b) = (tile.g(r, ky), tile.g(c, kx));
-                        sum += f64::from(a) * f64::from(g[3 * ky + kx]) * f64::from(b);
+                // G g, then (G g) Gᵀ, in f64: as exactly as it can be, in 9n + 3n²
+                // multiplies (training transforms the weights on every call).
+                for (row, gr) in left.iter_mut().zip(&gm) {
+                    *row = [0, 1, 2]
+                        .map(|kx| (0..3).map(|ky| gr[ky] * f64::from(g[3 * ky + kx])).sum());
+                }
+                for (r, row) in left.iter().enumerate() {
+                    for (c, gc) in gm.iter().enumerate() {
+                        let sum: f64 = (0..3).map(|kx| row[kx] * gc[kx]).sum();
+                        u[((r * n + c) * cin + i) * cout + o] = sum as f32;
                     }
-                    u[(xi * cin + i) * cout + o] = sum as f32;
                 }
             }
         }
