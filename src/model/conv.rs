@@ -294,32 +294,34 @@ impl Geometry {
         let (k, s, p, ow) = (self.k, self.stride, self.pad, self.ow);
         let frames = x.len() / self.frame_in();
         cols.resize(self.depth() * frames * self.positions(), 0.0);
-        let rows = cols.chunks_exact_mut(frames * self.positions()).enumerate();
-        let segments = rows.flat_map(|(r, row)| {
-            let frames = row.chunks_exact_mut(self.positions());
-            frames
-                .zip(x.chunks_exact(self.frame_in()))
-                .map(move |f| (r, f))
-        });
-        for (r, (row, x)) in segments {
+        for (r, segments) in cols.chunks_exact_mut(frames * self.positions()).enumerate() {
             let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
-            let plane = &x[ci * self.h * self.w..][..self.h * self.w];
             let valid = self.valid(kx);
-            for (oy, out) in row.chunks_exact_mut(ow).enumerate() {
-                let iy = (oy * s + ky) as isize - p as isize;
-                if iy < 0 || iy >= self.h as isize || valid.is_empty() {
-                    out.fill(0.0);
-                    continue;
-                }
-                let line = &plane[iy as usize * self.w..][..self.w];
-                out[..valid.start].fill(0.0);
-                out[valid.end..].fill(0.0);
-                let first = valid.start * s + kx - p;
-                match s {
-                    1 => out[valid.clone()].copy_from_slice(&line[first..first + valid.len()]),
-                    _ => {
-                        for (o, i) in out[valid.clone()].iter_mut().zip((first..).step_by(s)) {
-                            *o = line[i];
+            if valid.is_empty() {
+                segments.fill(0.0);
+                continue;
+            }
+            let first = valid.start * s + kx - p;
+            for (row, x) in segments
+                .chunks_exact_mut(self.positions())
+                .zip(x.chunks_exact(self.frame_in()))
+            {
+                let plane = &x[ci * self.h * self.w..][..self.h * self.w];
+                for (oy, out) in row.chunks_exact_mut(ow).enumerate() {
+                    let iy = (oy * s + ky) as isize - p as isize;
+                    if iy < 0 || iy >= self.h as isize {
+                        out.fill(0.0);
+                        continue;
+                    }
+                    let line = &plane[iy as usize * self.w..][..self.w];
+                    out[..valid.start].fill(0.0);
+                    out[valid.end..].fill(0.0);
+                    match s {
+                        1 => out[valid.clone()].copy_from_slice(&line[first..first + valid.len()]),
+                        _ => {
+                            for (o, i) in out[valid.clone()].iter_mut().zip((first..).step_by(s)) {
+                                *o = line[i];
+                            }
                         }
                     }
                 }
@@ -334,23 +336,23 @@ impl Geometry {
         x.fill(0.0);
         let width = x.len() / self.frame_in() * self.positions();
         for (r, segments) in cols.chunks_exact(width).enumerate() {
+            let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
+            let valid = self.valid(kx);
+            if valid.is_empty() {
+                continue;
+            }
+            let first = valid.start * s + kx - p;
             for (row, x) in segments
                 .chunks_exact(self.positions())
                 .zip(x.chunks_exact_mut(self.frame_in()))
             {
-                let (ci, ky, kx) = (r / (k * k), r / k % k, r % k);
                 let plane = &mut x[ci * self.h * self.w..][..self.h * self.w];
-                let valid = self.valid(kx);
-                if valid.is_empty() {
-                    continue;
-                }
                 for (oy, out) in row.chunks_exact(ow).enumerate() {
                     let iy = (oy * s + ky) as isize - p as isize;
                     if iy < 0 || iy >= self.h as isize {
                         continue;
                     }
                     let line = &mut plane[iy as usize * self.w..][..self.w];
-                    let first = valid.start * s + kx - p;
                     for (&o, i) in out[valid.clone()].iter().zip((first..).step_by(s)) {
                         line[i] += o;
                     }
@@ -484,20 +486,16 @@ impl ConvBackend for Flex {
                 &xs[b * g.frame_in()..][..frames * g.frame_in()],
                 &mut s.cols,
             );
+            let dst = match frames {
+                1 => &mut *y,
+                _ => {
+                    s.side.resize(g.cout * width, 0.0);
+                    &mut s.side[..]
+                }
+            };
             let dims = (g.cout, width, depth);
-            if frames == 1 {
-                product(dims, y, false, ws, (depth, 1), &s.cols, (width, 1));
-            } else {
-                s.side.resize(g.cout * width, 0.0);
-                product(
-                    dims,
-                    &mut s.side,
-                    false,
-                    ws,
-                    (depth, 1),
-                    &s.cols,
-                    (width, 1),
-                );
+            product(dims, dst, false, ws, (depth, 1), &s.cols, (width, 1));
+            if frames > 1 {
                 frame_by_frame(&s.side, (g.cout, positions), y);
             }
         });
@@ -616,8 +614,9 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
             let mut dw = vec![0f32; size];
             let mut s = Scratch::default();
             let end = ((part + 1) * per_part).min(g.n);
-            for b in (part * per_part..end).step_by(g.group()) {
-                let frames = g.group().min(end - b);
+            let group = g.group();
+            for b in (part * per_part..end).step_by(group) {
+                let frames = group.min(end - b);
                 let width = frames * positions;
                 g.im2col(
                     &xs[b * g.frame_in()..][..frames * g.frame_in()],
