@@ -8,9 +8,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow::array::{Array, FixedSizeListArray, Float32Array, UInt32Array};
-use arrow::datatypes::{DataType, Field, Schema};
-use arrow::record_batch::RecordBatch;
+use arrow_array::RecordBatch;
+use arrow_array::{Array, FixedSizeListArray, Float32Array, UInt32Array};
+use arrow_schema::{DataType, Field, Schema};
 use rusqlite::OptionalExtension;
 
 use super::manifest::Manifest;

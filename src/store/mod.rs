@@ -36,7 +36,7 @@ pub enum StoreError {
     Arrow {
         path: PathBuf,
         #[source]
-        source: arrow::error::ArrowError,
+        source: arrow_schema::ArrowError,
     },
     #[error("{path}: sqlite: {source}")]
     Sqlite {

@@ -6,11 +6,11 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use arrow::array::{
+use arrow_array::RecordBatch;
+use arrow_array::{
     Array, ArrayRef, BinaryArray, Float64Array, Int32Array, Int64Array, StringArray,
 };
-use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
-use arrow::record_batch::RecordBatch;
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
@@ -72,7 +72,7 @@ fn perr(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> StoreError
     }
 }
 
-fn aerr(path: &Path) -> impl FnOnce(arrow::error::ArrowError) -> StoreError + '_ {
+fn aerr(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> StoreError + '_ {
     move |source| StoreError::Arrow {
         path: path.to_path_buf(),
         source,

@@ -5,9 +5,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow::array::{Array, BooleanArray};
-use arrow::datatypes::{DataType, Field, Schema};
-use arrow::record_batch::RecordBatch;
+use arrow_array::RecordBatch;
+use arrow_array::{Array, BooleanArray};
+use arrow_schema::{DataType, Field, Schema};
 
 use super::manifest::Manifest;
 use super::{Format, StoreError};
