@@ -8,8 +8,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow_array::RecordBatch;
-use arrow_array::{Array, FixedSizeListArray, Float32Array, UInt32Array};
+use arrow_array::{Array, FixedSizeListArray, Float32Array, RecordBatch, UInt32Array};
 use arrow_schema::{DataType, Field, Schema};
 use rusqlite::OptionalExtension;
 
