@@ -231,12 +231,6 @@ impl Engine {
     /// A trajectory from now: `[F * 20]` radians; point k is for tick `newest + 1 + k` (the
     /// window's target, which starts one tick after its history ends).
     pub fn infer(&mut self) -> Vec<f32> {
-        // The whole step on one of rayon's workers: one hand-over instead of one for each
-        // of its encoder, memory and decoder passes.
-        super::on_workers(|| self.infer_here())
-    }
-
-    fn infer_here(&mut self) -> Vec<f32> {
         let window = self.window();
         let latents = self.packed.encode(&window);
         let memory = self.packed.memory(latents.as_deref());

@@ -28,6 +28,7 @@ mod resnet;
 mod sample;
 mod schedule;
 mod synthetic;
+mod team;
 mod timing;
 mod train;
 mod winograd;

@@ -1,26 +1,36 @@
 //! A linear layer's weights packed once, for products of few rows (one window at a time).
 //!
-//! At batch one a layer multiplies 10-20 rows by a 512 x 512 weight: a general multiply
+//! At batch one a layer multiplies 10-72 rows by a 512 x 512 weight: a general multiply
 //! repacks the whole weight on every call, about as much work as the product itself. Here
 //! the weight is laid out once in panels of a few columns, each panel `k` lines deep and
-//! contiguous, and a kernel runs up to six rows against one panel with its accumulators in
-//! registers, enough independent multiply-adds to hide their latency. The panel's width is
-//! the CPU's: with AVX-512, 64 columns (4 registers of 16 lanes; 24 accumulators for six
-//! rows); with AVX2 and FMA but not AVX-512 (most robot PCs: Intel client cores, AMD
-//! before Zen 4: 16 registers of 8 lanes), 16 columns (2 registers; 12 accumulators), so
-//! that its panel still streams contiguously and stays in L1 for the next rows; a portable
-//! loop serves the rest. Panels are shared out over the cores when the product is large
-//! enough to pay for it.
+//! contiguous, and a kernel runs a block of rows against one panel with its accumulators
+//! in registers, enough independent multiply-adds to hide their latency. The panels' shape
+//! is the CPU's and the rows': with AVX-512, a layer for one window's tokens has panels of
+//! 16 columns (one register) that up to 24 rows pass over at once, so each line of weights
+//! is loaded once; a layer for many rows (a convolution's positions) has panels of 64
+//! columns (4 registers) taken 6 rows at a time. With AVX2 and FMA but not AVX-512 (most
+//! robot PCs: Intel client cores, AMD before Zen 4: 16 registers of 8 lanes), 16 columns
+//! (2 registers) and 6 rows; a portable loop serves the rest. One window's products are
+//! shared out over the inference step's [`Team`], a convolution's over rayon's pool.
 
 use burn::nn::Linear;
 use rayon::prelude::*;
 
-/// Columns per panel with AVX-512 (four registers) and in the portable loop.
+use super::team::Team;
+
+/// Columns per panel of a layer for few rows, and always with AVX2: one AVX-512 register,
+/// two AVX2 ones; a panel's line is one cache line.
+const WIDTH: usize = 16;
+/// Columns per panel of an AVX-512 layer for many rows (four registers).
 const WIDE: usize = 64;
-/// Columns per panel with AVX2 (two registers).
-const NARROW: usize = 16;
-/// Rows per kernel call, at most.
-const ROWS: usize = 6;
+/// Rows per kernel call in 16-column panels with AVX-512, at most.
+const ROWS: usize = 24;
+/// Rows per kernel call otherwise, at most.
+const FEW_ROWS: usize = 6;
+/// Floats in a kernel's tile (24 rows of 16, or 6 of 64).
+const TILE: usize = ROWS * WIDTH;
+/// Panels per part of a team call: a stretch of weights one core streams in order.
+const CHUNK: usize = 4;
 /// Panel lines per pass over the rows, at most.
 const DEPTH: usize = 768;
 /// How far ahead (in floats: 16 KiB) a call reading its panel from memory asks for it,
@@ -32,22 +42,75 @@ const AHEAD: usize = 4096;
 pub struct PackedLinear {
     k: usize,
     n: usize,
-    /// Which kernel runs, and so the panels' width.
+    /// Which kernel runs.
     isa: Isa,
+    /// Columns per panel, and rows per kernel call at most.
+    width: usize,
+    rows: usize,
     /// `panels[p][kk][c]` = `W[kk][p * width + c]`, zero past column `n`; in cache lines,
     /// so that no load straddles two of them.
     panels: Vec<CacheLine>,
     bias: Vec<f32>,
+    /// Applied to each output as it is stored.
+    activation: Activation,
+}
+
+/// What a layer applies to its outputs as they are stored (fused, so that the core that
+/// computed a panel's outputs also finishes them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Activation {
+    Identity,
+    /// GELU, exact (with `erf`) or tanh-approximated.
+    Gelu {
+        approximate: bool,
+    },
+}
+
+impl Activation {
+    #[inline]
+    fn apply(self, v: f32) -> f32 {
+        match self {
+            Activation::Identity => v,
+            Activation::Gelu { approximate: false } => {
+                0.5 * v * (1.0 + libm::erff(v * std::f32::consts::FRAC_1_SQRT_2))
+            }
+            Activation::Gelu { approximate: true } => {
+                let c = (2.0 / std::f32::consts::PI).sqrt();
+                0.5 * v * (1.0 + (c * (v + 0.044715 * v * v * v)).tanh())
+            }
+        }
+    }
 }
 
 impl PackedLinear {
-    /// From a row-major `[k, n]` weight and an optional bias `[n]`.
+    /// From a row-major `[k, n]` weight and an optional bias `[n]`, for products of many
+    /// rows (a convolution's positions).
     pub fn new(weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> PackedLinear {
-        PackedLinear::for_isa(Isa::best(), weight, k, n, bias)
+        PackedLinear::for_isa(Isa::best(), Rows::Many, weight, k, n, bias)
     }
 
-    fn for_isa(isa: Isa, weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> Self {
-        let width = isa.width();
+    /// As `new`, for products of at most a few dozen rows (one window's tokens).
+    pub fn for_few_rows(weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> Self {
+        PackedLinear::for_isa(Isa::best(), Rows::Few, weight, k, n, bias)
+    }
+
+    fn for_isa(
+        isa: Isa,
+        rows: Rows,
+        weight: &[f32],
+        k: usize,
+        n: usize,
+        bias: Option<&[f32]>,
+    ) -> Self {
+        // With AVX-512, up to 24 rows take one pass over a 16-column panel (each line of
+        // it loaded once for all of them); many rows go 6 at a time through 64 columns,
+        // a quarter of the calls (the convolutions' products: 4 more panels of a few KB
+        // each cost a frame 25 -> 33 ms).
+        let (width, rows) = match (isa, rows) {
+            (Isa::Avx512, Rows::Few) => (WIDTH, ROWS),
+            (Isa::Avx512, Rows::Many) => (WIDE, FEW_ROWS),
+            _ => (WIDTH, FEW_ROWS),
+        };
         let count = n.div_ceil(width);
         let mut panels = vec![CacheLine([0.0; LINE]); count * k * width / LINE];
         for (p, panel) in floats_mut(&mut panels)
@@ -63,32 +126,85 @@ impl PackedLinear {
             k,
             n,
             isa,
+            width,
+            rows,
             panels,
             bias: bias.map_or_else(|| vec![0.0; n], <[f32]>::to_vec),
+            activation: Activation::Identity,
         }
+    }
+
+    /// The same layer with `activation` applied to its outputs.
+    pub fn then(self, activation: Activation) -> PackedLinear {
+        PackedLinear { activation, ..self }
     }
 
     /// burn's `Linear` (weights `[d_in, d_out]`).
     pub fn from_linear(l: &Linear) -> PackedLinear {
-        let [k, n] = l.weight.dims();
-        let w = super::inputs::host(l.weight.val());
-        let b = l.bias.as_ref().map(|b| super::inputs::host(b.val()));
-        PackedLinear::new(&w, k, n, b.as_deref())
+        PackedLinear::side_by_side(&[l])
+    }
+
+    /// burn `Linear`s of the same input, their outputs side by side in one layer (one
+    /// product instead of several: attention's queries, keys and values).
+    pub fn side_by_side(layers: &[&Linear]) -> PackedLinear {
+        let k = layers.first().map_or(0, |l| l.weight.dims()[0]);
+        let n: usize = layers.iter().map(|l| l.weight.dims()[1]).sum();
+        let (mut w, mut b) = (vec![0.0; k * n], vec![0.0; n]);
+        let mut first = 0;
+        for l in layers {
+            let cols = l.weight.dims()[1];
+            let lw = super::inputs::host(l.weight.val());
+            for (row, src) in w.chunks_exact_mut(n).zip(lw.chunks_exact(cols)) {
+                row[first..first + cols].copy_from_slice(src);
+            }
+            if let Some(lb) = &l.bias {
+                b[first..first + cols].copy_from_slice(&super::inputs::host(lb.val()));
+            }
+            first += cols;
+        }
+        PackedLinear::for_few_rows(&w, k, n, Some(&b))
     }
 
     pub fn outputs(&self) -> usize {
         self.n
     }
 
-    /// `x` `[m, k]` row-major to `[m, n]`.
+    /// `x` `[m, k]` row-major to `[m, n]`, the panels shared out over the [`Team`].
     pub fn forward(&self, x: &[f32]) -> Vec<f32> {
-        let mut y = vec![0.0; x.len() / self.k * self.n];
-        self.forward_into(x, &mut y);
-        y
+        PackedLinear::forward_many(&[(self, x)])
+            .pop()
+            .unwrap_or_default()
     }
 
-    /// `forward` into `y` (`[m, n]`, overwritten), the columns shared out over the cores
-    /// when the product is large enough to gain from it.
+    /// Several layers' products at once, each of its own rows (`[m, k]`, row-major): every
+    /// panel of every product is one part of a single [`Team`] call, so the cores stream
+    /// weights from one product into the next without waiting for each other at the end
+    /// of each (the encoders of one step, side by side).
+    pub fn forward_many(jobs: &[(&PackedLinear, &[f32])]) -> Vec<Vec<f32>> {
+        let mut outs: Vec<Vec<f32>> = jobs
+            .iter()
+            .map(|(l, x)| vec![0.0; x.len() / l.k.max(1) * l.n])
+            .collect();
+        let mut firsts = Vec::with_capacity(jobs.len());
+        let mut parts = 0;
+        for (l, _) in jobs {
+            firsts.push(parts);
+            parts += l.panel_count().div_ceil(CHUNK);
+        }
+        let shared: Vec<SharedOut> = outs.iter_mut().map(|y| SharedOut::new(y)).collect();
+        Team::get().for_each(parts, &|part| {
+            let j = firsts.partition_point(|&f| f <= part) - 1;
+            let (l, x) = jobs[j];
+            let first = (part - firsts[j]) * CHUNK;
+            for p in first..(first + CHUNK).min(l.panel_count()) {
+                l.panel(p, (x, l.k), x.len() / l.k.max(1), shared[j].slice());
+            }
+        });
+        outs
+    }
+
+    /// `forward` into `y` (`[m, n]`, overwritten), the columns shared out over rayon's
+    /// pool when the product is large enough to gain from it (for callers on the pool).
     pub fn forward_into(&self, x: &[f32], y: &mut [f32]) {
         let m = x.len() / self.k;
         // Below about a million multiply-adds the hand-off costs more than a core gains.
@@ -101,15 +217,35 @@ impl PackedLinear {
         self.product((x, ldx), y.len() / self.n, y, false);
     }
 
-    /// `m` rows of `x` (`ldx` apart) into `y`.
-    fn product(&self, (x, ldx): (&[f32], usize), m: usize, y: &mut [f32], parallel: bool) {
-        let width = self.isa.width();
+    fn panel_count(&self) -> usize {
+        self.n.div_ceil(self.width)
+    }
+
+    /// `m` rows of `x` (`ldx` apart) into `y`, panel by panel.
+    fn product(&self, x: (&[f32], usize), m: usize, y: &mut [f32], parallel: bool) {
+        let count = self.panel_count();
+        if !parallel || count < 2 {
+            (0..count).for_each(|p| self.panel(p, x, m, y));
+        } else {
+            let out = SharedOut::new(y);
+            (0..count)
+                .into_par_iter()
+                .for_each(|p| self.panel(p, x, m, out.slice()));
+        }
+    }
+
+    /// Panel `p`'s columns of `m` rows of `x` (`ldx` apart) into `out` (`[m, n]`).
+    fn panel(&self, p: usize, (x, ldx): (&[f32], usize), m: usize, out: &mut [f32]) {
+        let width = self.width;
         let panel_len = self.k * width;
         let all = floats(&self.panels);
-        let count = all.len() / panel_len.max(1);
-        // Blocks of sizes at most one apart (10 rows: 5 + 5, 49: 6 x 4 + 5 x 5, not 6 x 8
-        // + 1): a small block has too few accumulators to keep the multiply-add units busy.
-        let blocks = m.div_ceil(ROWS);
+        // Blocks of sizes at most one apart (72 rows: 3 x 24; AVX2's 49: 6 x 4 + 5 x 5,
+        // not 6 x 8 + 1): a small block has too few accumulators to keep the multiply-add
+        // units busy.
+        // Blocks of sizes at most one apart (72 rows: 3 x 24; 49 in blocks of 6: 6 x 4 +
+        // 5 x 5, not 6 x 8 + 1): a small block has too few accumulators to keep the
+        // multiply-add units busy.
+        let blocks = m.div_ceil(self.rows);
         let start = |b: usize| b * m / blocks.max(1);
         // Deep products (ResNet's 3x3 convolutions: 576-4608) go in equal slices of at
         // most DEPTH lines, so a slice of the panel and of the rows stay in L2 while every
@@ -140,50 +276,42 @@ impl PackedLinear {
             ahead: ahead(b, at, slice),
             accumulate: first > 0,
         };
-        let run = |p: usize, out: &mut [f32]| {
-            let panel = &all[p * panel_len..][..panel_len];
-            let cols = (self.n - p * width).min(width);
-            let bias = &self.bias[p * width..][..cols];
-            let store = |b: usize, tile: &[f32], out: &mut [f32]| {
-                for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(width)) {
-                    let dst = &mut out[i * self.n + p * width..][..cols];
-                    for ((d, t), b) in dst.iter_mut().zip(line).zip(bias) {
-                        *d = t + b;
-                    }
+        let panel = &all[p * panel_len..][..panel_len];
+        let cols = (self.n - p * width).min(width);
+        let bias = &self.bias[p * width..][..cols];
+        let store = |b: usize, tile: &[f32], out: &mut [f32]| {
+            for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(width)) {
+                let dst = &mut out[i * self.n + p * width..][..cols];
+                for ((d, t), b) in dst.iter_mut().zip(line).zip(bias) {
+                    *d = t + b;
                 }
-            };
-            if slices == 1 {
-                // One pass over the depth: each block's tile is stored as soon as it is
-                // done, from the stack (small products, the Winograd ones of 14 rows,
-                // spent a fifth of their time allocating a heap tile per panel).
-                let mut tile = [0f32; ROWS * WIDE];
-                for b in 0..blocks {
-                    self.isa
-                        .kernel(&call(b, 0, p * panel_len, panel), &mut tile);
-                    store(b, &tile, out);
+                if self.activation != Activation::Identity {
+                    dst.iter_mut().for_each(|d| *d = self.activation.apply(*d));
                 }
-                return;
-            }
-            let mut tiles = vec![0.0f32; blocks * ROWS * width];
-            for first in (0..self.k).step_by(depth) {
-                let lines = depth.min(self.k - first);
-                let slice = &panel[first * width..(first + lines) * width];
-                for (b, tile) in tiles.chunks_exact_mut(ROWS * width).enumerate() {
-                    let at = p * panel_len + first * width;
-                    self.isa.kernel(&call(b, first, at, slice), tile);
-                }
-            }
-            for (b, tile) in tiles.chunks_exact(ROWS * width).enumerate() {
-                store(b, tile, out);
             }
         };
-        if !parallel || count < 2 {
-            (0..count).for_each(|p| run(p, y));
-        } else {
-            let (len, out) = (y.len(), SharedOut(y.as_mut_ptr()));
-            (0..count)
-                .into_par_iter()
-                .for_each(|p| run(p, out.slice(len)));
+        if slices == 1 {
+            // One pass over the depth: each block's tile is stored as soon as it is
+            // done, from the stack (small products, the Winograd ones of 14 rows,
+            // spent a fifth of their time allocating a heap tile per panel).
+            let mut tile = [0f32; TILE];
+            for b in 0..blocks {
+                self.kernel(&call(b, 0, p * panel_len, panel), &mut tile);
+                store(b, &tile, out);
+            }
+            return;
+        }
+        let mut tiles = vec![0.0f32; blocks * TILE];
+        for first in (0..self.k).step_by(depth) {
+            let lines = depth.min(self.k - first);
+            let slice = &panel[first * width..(first + lines) * width];
+            for (b, tile) in tiles.chunks_exact_mut(TILE).enumerate() {
+                let at = p * panel_len + first * width;
+                self.kernel(&call(b, first, at, slice), tile);
+            }
+        }
+        for (b, tile) in tiles.chunks_exact(TILE).enumerate() {
+            store(b, tile, out);
         }
     }
 }
@@ -206,18 +334,22 @@ fn floats_mut(lines: &mut [CacheLine]) -> &mut [f32] {
     unsafe { std::slice::from_raw_parts_mut(lines.as_mut_ptr().cast(), lines.len() * LINE) }
 }
 
-/// The output shared by the panels' tasks: each writes only its own columns.
+/// An output shared by parallel tasks, each of which writes only its own elements of it.
 #[derive(Clone, Copy)]
-struct SharedOut(*mut f32);
+pub(super) struct SharedOut(*mut f32, usize);
 // SAFETY: tasks write disjoint columns of the buffer, which outlives them.
 unsafe impl Send for SharedOut {}
 unsafe impl Sync for SharedOut {}
 
 impl SharedOut {
+    pub(super) fn new(y: &mut [f32]) -> SharedOut {
+        SharedOut(y.as_mut_ptr(), y.len())
+    }
+
     #[allow(clippy::mut_from_ref)]
-    fn slice(&self, len: usize) -> &mut [f32] {
+    pub(super) fn slice(&self) -> &mut [f32] {
         // SAFETY: see the type; no two tasks touch the same element.
-        unsafe { std::slice::from_raw_parts_mut(self.0, len) }
+        unsafe { std::slice::from_raw_parts_mut(self.0, self.1) }
     }
 }
 
@@ -233,7 +365,38 @@ struct Call<'a> {
     accumulate: bool,
 }
 
-/// The kernels: which one a CPU runs decides the panels' width.
+/// The rows a layer's products will have, which decides its panels' shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Rows {
+    Few,
+    Many,
+}
+
+impl PackedLinear {
+    /// `tile[i][c] (+)= sum_kk a[i][kk] * panel[kk][c]` for the call's rows (at most
+    /// `self.rows`), the panel `self.width` wide.
+    fn kernel(&self, call: &Call, tile: &mut [f32]) {
+        let width = self.width;
+        let lines = call.panel.len() / width;
+        assert!(call.rows <= self.rows && tile.len() >= call.rows * width);
+        assert!(call.rows == 0 || call.a.len() >= (call.rows - 1) * call.lda + lines);
+        match (self.isa, width) {
+            // SAFETY: `best` found AVX-512F on this CPU (a panel is only packed for the
+            // kernel it chose); the slices' lengths are asserted above.
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx512, WIDE) => unsafe { avx512::wide(call, tile) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx512, _) => unsafe { avx512::kernel(call, tile) },
+            // SAFETY: as above, AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx2, _) => unsafe { avx2::kernel(call, tile) },
+            _ => portable(call, tile, width),
+        }
+    }
+}
+
+/// The kernels: which one a CPU runs decides the panels' shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Isa {
     Avx512,
@@ -257,32 +420,6 @@ impl Isa {
         }
         Isa::Portable
     }
-
-    fn width(self) -> usize {
-        match self {
-            Isa::Avx512 | Isa::Portable => WIDE,
-            Isa::Avx2 => NARROW,
-        }
-    }
-
-    /// `tile[i][c] (+)= sum_kk a[i][kk] * panel[kk][c]` for the call's rows (at most
-    /// `ROWS`), the panel this kernel's width.
-    fn kernel(self, call: &Call, tile: &mut [f32]) {
-        let width = self.width();
-        let lines = call.panel.len() / width;
-        assert!(call.rows <= ROWS && tile.len() >= ROWS * width);
-        assert!(call.rows == 0 || call.a.len() >= (call.rows - 1) * call.lda + lines);
-        match self {
-            // SAFETY: `best` found AVX-512F on this CPU (a panel is only packed for the
-            // kernel it chose); the slices' lengths are asserted above.
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { avx512::kernel(call, tile) },
-            // SAFETY: as above, AVX2 and FMA.
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { avx2::kernel(call, tile) },
-            _ => portable(call, tile, width),
-        }
-    }
 }
 
 fn portable(call: &Call, tile: &mut [f32], width: usize) {
@@ -300,52 +437,103 @@ fn portable(call: &Call, tile: &mut [f32], width: usize) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{Call, ROWS, WIDE as PANEL};
+    use super::{Call, ROWS, WIDE, WIDTH as PANEL};
     use std::arch::x86_64::*;
 
     /// The caller checked the lengths (see `super::kernel`).
     #[target_feature(enable = "avx512f")]
     pub unsafe fn kernel(call: &Call, tile: &mut [f32]) {
+        macro_rules! rows {
+            ($($r:literal)*) => {
+                match call.rows {
+                    $($r => block::<$r>(call, tile),)*
+                    _ => {}
+                }
+            };
+        }
+        rows!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
+    }
+
+    /// Up to 24 rows against a 16-column panel in one pass over it: each line of the
+    /// panel (one register, one cache line) is loaded once for all of them.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn block<const R: usize>(call: &Call, tile: &mut [f32]) {
+        let lines = call.panel.len() / PANEL;
+        assert!(R <= ROWS && tile.len() >= R * PANEL);
+        assert!(call.a.len() >= (R - 1) * call.lda + lines);
+        let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
+        let mut acc = [_mm512_setzero_ps(); R];
+        if call.accumulate {
+            for (i, acc) in acc.iter_mut().enumerate() {
+                // SAFETY: i < R: inside the tile (asserted above).
+                *acc = unsafe { _mm512_loadu_ps(t.add(i * PANEL)) };
+            }
+        }
+        let (ahead, asks) = (call.ahead.as_ptr(), call.ahead.len() / PANEL);
+        for kk in 0..lines {
+            if kk < asks {
+                // SAFETY: kk < asks: inside `ahead`.
+                let line = unsafe { ahead.add(kk * PANEL) } as *const i8;
+                _mm_prefetch::<_MM_HINT_T0>(line);
+            }
+            // SAFETY: kk < lines, so the load stays inside the panel.
+            let w = unsafe { _mm512_loadu_ps(b.add(kk * PANEL)) };
+            for (i, acc) in acc.iter_mut().enumerate() {
+                // SAFETY: i < R and kk < lines: inside `a` (asserted above).
+                let x = _mm512_set1_ps(unsafe { *a.add(i * call.lda + kk) });
+                *acc = _mm512_fmadd_ps(x, w, *acc);
+            }
+        }
+        for (i, acc) in acc.iter().enumerate() {
+            // SAFETY: i < R, so the store stays inside the tile.
+            unsafe { _mm512_storeu_ps(t.add(i * PANEL), *acc) };
+        }
+    }
+
+    /// Up to 6 rows against a 64-column panel (24 accumulators), for products of many rows.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn wide(call: &Call, tile: &mut [f32]) {
         match call.rows {
-            6 => block::<6>(call, tile),
-            5 => block::<5>(call, tile),
-            4 => block::<4>(call, tile),
-            3 => block::<3>(call, tile),
-            2 => block::<2>(call, tile),
-            1 => block::<1>(call, tile),
+            6 => wide_block::<6>(call, tile),
+            5 => wide_block::<5>(call, tile),
+            4 => wide_block::<4>(call, tile),
+            3 => wide_block::<3>(call, tile),
+            2 => wide_block::<2>(call, tile),
+            1 => wide_block::<1>(call, tile),
             _ => {}
         }
     }
 
     #[target_feature(enable = "avx512f")]
     #[inline]
-    fn block<const R: usize>(call: &Call, tile: &mut [f32]) {
-        let lines = call.panel.len() / PANEL;
-        assert!(R <= ROWS && tile.len() >= ROWS * PANEL);
+    fn wide_block<const R: usize>(call: &Call, tile: &mut [f32]) {
+        let lines = call.panel.len() / WIDE;
+        assert!(tile.len() >= R * WIDE);
         assert!(call.a.len() >= (R - 1) * call.lda + lines);
         let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
         let mut acc = [[_mm512_setzero_ps(); 4]; R];
         if call.accumulate {
             for (i, acc) in acc.iter_mut().enumerate() {
                 for (v, acc) in acc.iter_mut().enumerate() {
-                    // SAFETY: i < R <= ROWS and v < 4: inside the tile (asserted above).
-                    *acc = unsafe { _mm512_loadu_ps(t.add(i * PANEL + 16 * v)) };
+                    // SAFETY: i < R and v < 4: inside the tile (asserted above).
+                    *acc = unsafe { _mm512_loadu_ps(t.add(i * WIDE + 16 * v)) };
                 }
             }
         }
-        let (ahead, asks) = (call.ahead.as_ptr(), call.ahead.len() / PANEL);
+        let (ahead, asks) = (call.ahead.as_ptr(), call.ahead.len() / WIDE);
         for kk in 0..lines {
             if kk < asks {
                 // A line of this panel is four cache lines.
                 // SAFETY: kk < asks: inside `ahead`.
-                let line = unsafe { ahead.add(kk * PANEL) } as *const i8;
+                let line = unsafe { ahead.add(kk * WIDE) } as *const i8;
                 for c in 0..4 {
                     _mm_prefetch::<_MM_HINT_T0>(line.wrapping_add(64 * c));
                 }
             }
             // SAFETY: kk < lines, so the loads stay inside the panel.
             let w: [__m512; 4] =
-                std::array::from_fn(|v| unsafe { _mm512_loadu_ps(b.add(kk * PANEL + 16 * v)) });
+                std::array::from_fn(|v| unsafe { _mm512_loadu_ps(b.add(kk * WIDE + 16 * v)) });
             for (i, acc) in acc.iter_mut().enumerate() {
                 // SAFETY: i < R and kk < lines: inside `a` (asserted above).
                 let x = _mm512_set1_ps(unsafe { *a.add(i * call.lda + kk) });
@@ -356,8 +544,8 @@ mod avx512 {
         }
         for (i, acc) in acc.iter().enumerate() {
             for (v, acc) in acc.iter().enumerate() {
-                // SAFETY: i < R <= ROWS and v < 4, so the store stays inside the tile.
-                unsafe { _mm512_storeu_ps(t.add(i * PANEL + 16 * v), *acc) };
+                // SAFETY: i < R and v < 4, so the store stays inside the tile.
+                unsafe { _mm512_storeu_ps(t.add(i * WIDE + 16 * v), *acc) };
             }
         }
     }
@@ -365,7 +553,7 @@ mod avx512 {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Call, NARROW as PANEL, ROWS};
+    use super::{Call, WIDTH as PANEL};
     use std::arch::x86_64::*;
 
     /// The caller checked the CPU and the lengths (see `super::Isa::kernel`).
@@ -389,14 +577,14 @@ mod avx2 {
     #[inline]
     fn block<const R: usize, const S: usize>(call: &Call, tile: &mut [f32]) {
         let lines = call.panel.len() / PANEL;
-        assert!(R <= ROWS && tile.len() >= ROWS * PANEL);
+        assert!(tile.len() >= R * PANEL);
         assert!(call.a.len() >= (R - 1) * call.lda + lines);
         let (a, b, t) = (call.a.as_ptr(), call.panel.as_ptr(), tile.as_mut_ptr());
         let mut acc = [[[_mm256_setzero_ps(); 2]; R]; S];
         if call.accumulate {
             for (i, acc) in acc[0].iter_mut().enumerate() {
                 for (v, acc) in acc.iter_mut().enumerate() {
-                    // SAFETY: i < R <= ROWS and v < 2: inside the tile (asserted above).
+                    // SAFETY: i < R and v < 2: inside the tile (asserted above).
                     *acc = unsafe { _mm256_loadu_ps(t.add(i * PANEL + 8 * v)) };
                 }
             }
@@ -422,7 +610,7 @@ mod avx2 {
         for (i, row) in first[0].iter().enumerate() {
             for (v, &sum) in row.iter().enumerate() {
                 let sum = rest.iter().fold(sum, |s, set| _mm256_add_ps(s, set[i][v]));
-                // SAFETY: i < R <= ROWS and v < 2, so the store stays inside the tile.
+                // SAFETY: i < R and v < 2, so the store stays inside the tile.
                 unsafe { _mm256_storeu_ps(t.add(i * PANEL + 8 * v), sum) };
             }
         }
@@ -438,8 +626,8 @@ mod tests {
         (0..n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect()
     }
 
-    /// Against the plain triple loop, over row counts that cover every kernel size, column
-    /// counts that leave a partial panel, and a depth cut into slices.
+    /// Against the plain triple loop, in both panel shapes, over row counts that cover every
+    /// kernel size, column counts that leave a partial panel, and a depth cut into slices.
     #[test]
     fn packed_product_is_the_plain_one() {
         let mut rng = SplitMix(9);
@@ -457,24 +645,26 @@ mod tests {
                 random(k * n, &mut rng),
                 random(n, &mut rng),
             );
-            let y = PackedLinear::new(&w, k, n, Some(&b)).forward(&x);
-            for i in 0..m {
-                for j in 0..n {
-                    let want: f32 =
-                        b[j] + (0..k).map(|kk| x[i * k + kk] * w[kk * n + j]).sum::<f32>();
-                    let got = y[i * n + j];
-                    assert!(
-                        (got - want).abs() < 1e-4,
-                        "{m}x{k}x{n} [{i},{j}]: {got} vs {want}"
-                    );
+            for make in [PackedLinear::new, PackedLinear::for_few_rows] {
+                let y = make(&w, k, n, Some(&b)).forward(&x);
+                for i in 0..m {
+                    for j in 0..n {
+                        let want: f32 =
+                            b[j] + (0..k).map(|kk| x[i * k + kk] * w[kk * n + j]).sum::<f32>();
+                        let got = y[i * n + j];
+                        assert!(
+                            (got - want).abs() < 1e-4,
+                            "{m}x{k}x{n} [{i},{j}]: {got} vs {want}"
+                        );
+                    }
                 }
             }
         }
     }
 
-    /// Every kernel this CPU can run gives the portable loop's tile, from zero and added
-    /// onto a tile, with rows further apart than the panel is deep; and the whole product
-    /// through each of them is the plain one.
+    /// Every kernel this CPU can run, in each panel shape, gives the portable loop's tile,
+    /// from zero and added onto a tile, with rows further apart than the panel is deep;
+    /// and the whole product through each of them is the plain one.
     #[test]
     fn every_kernel_this_cpu_has_is_the_portable_one() {
         let best = Isa::best();
@@ -485,36 +675,42 @@ mod tests {
         let mut rng = SplitMix(4);
         let (lines, lda) = (40, 57);
         for isa in isas {
-            let width = isa.width();
-            let (a, panel) = (
-                random(ROWS * lda, &mut rng),
-                random(lines * width, &mut rng),
-            );
-            let start = random(ROWS * width, &mut rng);
-            for rows in 1..=ROWS {
-                for accumulate in [false, true] {
-                    let call = Call {
-                        a: &a,
-                        lda,
-                        rows,
-                        panel: &panel,
-                        ahead: &[],
-                        accumulate,
-                    };
-                    let (mut fast, mut plain) = (start.clone(), start.clone());
-                    isa.kernel(&call, &mut fast);
-                    portable(&call, &mut plain, width);
-                    for (x, y) in fast[..rows * width].iter().zip(&plain[..rows * width]) {
-                        assert!((x - y).abs() < 1e-4, "{isa:?}, {rows} rows: {x} vs {y}");
+            for shape in [Rows::Few, Rows::Many] {
+                let layer = PackedLinear::for_isa(isa, shape, &[0.0; 4], 1, 4, None);
+                let (width, most) = (layer.width, layer.rows);
+                let (a, panel) = (
+                    random(most * lda, &mut rng),
+                    random(lines * width, &mut rng),
+                );
+                let start = random(TILE, &mut rng);
+                for rows in 1..=most {
+                    for accumulate in [false, true] {
+                        let call = Call {
+                            a: &a,
+                            lda,
+                            rows,
+                            panel: &panel,
+                            ahead: &[],
+                            accumulate,
+                        };
+                        let (mut fast, mut plain) = (start.clone(), start.clone());
+                        layer.kernel(&call, &mut fast);
+                        portable(&call, &mut plain, width);
+                        for (x, y) in fast[..rows * width].iter().zip(&plain[..rows * width]) {
+                            assert!(
+                                (x - y).abs() < 1e-4,
+                                "{isa:?} {shape:?}, {rows} rows: {x} vs {y}"
+                            );
+                        }
                     }
                 }
-            }
-            let (m, k, n) = (11, 900, 40);
-            let (x, w) = (random(m * k, &mut rng), random(k * n, &mut rng));
-            let y = PackedLinear::for_isa(isa, &w, k, n, None).forward(&x);
-            let plain = PackedLinear::for_isa(Isa::Portable, &w, k, n, None).forward(&x);
-            for (p, q) in y.iter().zip(&plain) {
-                assert!((p - q).abs() < 1e-3, "{isa:?}: {p} vs {q}");
+                let (m, k, n) = (29, 900, 40);
+                let (x, w) = (random(m * k, &mut rng), random(k * n, &mut rng));
+                let y = PackedLinear::for_isa(isa, shape, &w, k, n, None).forward(&x);
+                let plain = PackedLinear::for_isa(Isa::Portable, shape, &w, k, n, None).forward(&x);
+                for (p, q) in y.iter().zip(&plain) {
+                    assert!((p - q).abs() < 1e-3, "{isa:?} {shape:?}: {p} vs {q}");
+                }
             }
         }
     }

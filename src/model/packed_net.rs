@@ -14,14 +14,13 @@ use burn::nn::transformer::{
     PositionWiseFeedForward, TransformerDecoderLayer, TransformerEncoder, TransformerEncoderLayer,
 };
 use burn::nn::LayerNorm;
-use rayon::prelude::*;
 use std::sync::OnceLock;
 
 use super::inputs::host;
 use super::layers::{sinusoidal_table, PatchEncoder};
 use super::net::SoccerDiffusion;
-use super::on_workers;
-use super::packed::PackedLinear;
+use super::packed::{Activation::Gelu, PackedLinear, SharedOut};
+use super::team::Team;
 
 /// One window's conditioning on the host, normalised as the network takes it.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,127 +71,176 @@ impl Norm {
     }
 }
 
-struct Attention {
-    query: PackedLinear,
-    key: PackedLinear,
-    value: PackedLinear,
+/// Rows of `d`-wide blocks inside a wider matrix: row `i` starts at `data[i * ld]` (the
+/// keys and values inside a layer's side-by-side outputs).
+#[derive(Clone, Copy)]
+struct Rows<'a> {
+    data: &'a [f32],
+    ld: usize,
+    rows: usize,
+}
+
+impl<'a> Rows<'a> {
+    /// Columns `from..` of `x`'s rows of `ld`.
+    fn of(x: &'a [f32], ld: usize, from: usize) -> Rows<'a> {
+        Rows {
+            data: &x[from.min(x.len())..],
+            ld,
+            rows: x.len() / ld,
+        }
+    }
+
+    fn row(&self, i: usize, cols: std::ops::Range<usize>) -> &'a [f32] {
+        &self.data[i * self.ld..][cols]
+    }
+}
+
+/// Keys and values of some tokens side by side, `[tokens, 2d]` (one product makes both).
+type KeysValues = Vec<f32>;
+
+/// One attention to compute: `q`'s rows (`d` wide) against the keys and values of
+/// `memory`'s parts in turn (the cached part, then the new one, without copying them
+/// together).
+struct Attend<'a> {
+    q: Rows<'a>,
+    memory: Vec<(Rows<'a>, Rows<'a>)>,
+    d: usize,
+    heads: usize,
+}
+
+/// Keys and values rows of a `[tokens, 2d]` block.
+fn keys_values(kv: &[f32], d: usize) -> (Rows<'_>, Rows<'_>) {
+    (Rows::of(kv, 2 * d, 0), Rows::of(kv, 2 * d, d))
+}
+
+/// Self-attention, its queries, keys and values made by one product.
+struct SelfAttention {
+    qkv: PackedLinear,
     output: PackedLinear,
     heads: usize,
 }
 
-/// One attention's keys and values `[tokens, d]`.
-type KeysValues = (Vec<f32>, Vec<f32>);
-
-impl Attention {
-    fn new(m: &MultiHeadAttention) -> Attention {
-        Attention {
-            query: PackedLinear::from_linear(&m.query),
-            key: PackedLinear::from_linear(&m.key),
-            value: PackedLinear::from_linear(&m.value),
+impl SelfAttention {
+    fn new(m: &MultiHeadAttention) -> SelfAttention {
+        SelfAttention {
+            qkv: PackedLinear::side_by_side(&[&m.query, &m.key, &m.value]),
             output: PackedLinear::from_linear(&m.output),
             heads: m.n_heads,
         }
     }
 
-    fn keys_values(&self, memory: &[f32]) -> KeysValues {
-        (self.key.forward(memory), self.value.forward(memory))
-    }
-
-    /// Attention of `query` rows to the keys and values of `memory`'s parts, in turn.
-    fn forward(&self, query: &[f32], memory: &[&KeysValues]) -> Vec<f32> {
-        let d = self.query.outputs();
-        let q = self.query.forward(query);
-        let memory: Vec<(&[f32], &[f32])> = memory.iter().map(|(k, v)| (&k[..], &v[..])).collect();
-        let context = heads_attention(&q, &memory, d, self.heads);
-        self.output.forward(&context)
-    }
-
-    /// Self-attention of `x`'s rows.
-    fn itself(&self, x: &[f32]) -> Vec<f32> {
-        self.forward(x, &[&self.keys_values(x)])
+    /// The attention of `qkv`'s rows (this layer's `[n, 3d]` products) to themselves.
+    fn attend<'a>(&self, qkv: &'a [f32]) -> Attend<'a> {
+        let d = self.output.outputs();
+        Attend {
+            q: Rows::of(qkv, 3 * d, 0),
+            memory: vec![(Rows::of(qkv, 3 * d, d), Rows::of(qkv, 3 * d, 2 * d))],
+            d,
+            heads: self.heads,
+        }
     }
 }
 
-/// Scaled dot-product attention of every head: `q` `[n, d]` against the keys and values of
-/// `memory`'s parts in turn (each `[keys, d]`: the cached part, then the new one, without
-/// copying them together); head `h` in columns `h * d / heads..`; the context `[n, d]`.
-fn heads_attention(q: &[f32], memory: &[(&[f32], &[f32])], d: usize, heads: usize) -> Vec<f32> {
+/// Cross-attention: queries from the layer's rows, keys and values from the memory's.
+struct CrossAttention {
+    query: PackedLinear,
+    kv: PackedLinear,
+    output: PackedLinear,
+    heads: usize,
+}
+
+impl CrossAttention {
+    fn new(m: &MultiHeadAttention) -> CrossAttention {
+        CrossAttention {
+            query: PackedLinear::from_linear(&m.query),
+            kv: PackedLinear::side_by_side(&[&m.key, &m.value]),
+            output: PackedLinear::from_linear(&m.output),
+            heads: m.n_heads,
+        }
+    }
+}
+
+/// Scaled dot-product attention of every job, each (job, head) one part of a single team
+/// call: each job's context `[n, d]`, head `h` in columns `h * d / heads..`.
+fn attend_all(jobs: &[Attend]) -> Vec<Vec<f32>> {
+    let mut outs: Vec<Vec<f32>> = jobs.iter().map(|j| vec![0.0; j.q.rows * j.d]).collect();
+    let shared: Vec<SharedOut> = outs.iter_mut().map(|o| SharedOut::new(o)).collect();
+    let mut firsts = Vec::with_capacity(jobs.len());
+    let mut parts = 0;
+    for j in jobs {
+        firsts.push(parts);
+        parts += j.heads;
+    }
+    Team::get().for_each(parts, &|part| {
+        let i = firsts.partition_point(|&f| f <= part) - 1;
+        head_attention(&jobs[i], part - firsts[i], shared[i].slice());
+    });
+    outs
+}
+
+/// Head `h` of `job` into its columns of `context` (`[n, d]`).
+fn head_attention(job: &Attend, h: usize, context: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU has AVX-512F (checked above).
-            return unsafe { heads_attention_avx512(q, memory, d, heads) };
+            return unsafe { head_attention_avx512(job, h, context) };
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU has AVX2 and FMA (checked above).
-            return unsafe { heads_attention_avx2(q, memory, d, heads) };
+            return unsafe { head_attention_avx2(job, h, context) };
         }
     }
-    heads_attention_body(q, memory, d, heads)
+    head_attention_body(job, h, context)
 }
 
 /// The same loops compiled for AVX2 and FMA (8 lanes a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn heads_attention_avx2(
-    q: &[f32],
-    memory: &[(&[f32], &[f32])],
-    d: usize,
-    heads: usize,
-) -> Vec<f32> {
-    heads_attention_body(q, memory, d, heads)
+fn head_attention_avx2(job: &Attend, h: usize, context: &mut [f32]) {
+    head_attention_body(job, h, context)
 }
 
 /// The same loops compiled for AVX-512 (16 lanes a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn heads_attention_avx512(
-    q: &[f32],
-    memory: &[(&[f32], &[f32])],
-    d: usize,
-    heads: usize,
-) -> Vec<f32> {
-    heads_attention_body(q, memory, d, heads)
+fn head_attention_avx512(job: &Attend, h: usize, context: &mut [f32]) {
+    head_attention_body(job, h, context)
 }
 
 #[inline(always)]
-fn heads_attention_body(
-    q: &[f32],
-    memory: &[(&[f32], &[f32])],
-    d: usize,
-    heads: usize,
-) -> Vec<f32> {
-    let (n, dk) = (q.len() / d, d / heads);
-    let keys: usize = memory.iter().map(|(k, _)| k.len() / d).sum();
+fn head_attention_body(job: &Attend, h: usize, context: &mut [f32]) {
+    let (d, dk) = (job.d, job.d / job.heads);
+    let keys: usize = job.memory.iter().map(|(k, _)| k.rows).sum();
     let scale = 1.0 / (dk as f32).sqrt();
-    let mut context = vec![0.0; n * d];
+    let cols = h * dk..(h + 1) * dk;
     let mut scores = vec![0.0; keys];
-    for h in 0..heads {
-        let cols = h * dk..(h + 1) * dk;
-        for i in 0..n {
-            let qi = &q[i * d..][cols.clone()];
-            let rows = memory.iter().flat_map(|(k, _)| k.chunks_exact(d));
-            for (s, kj) in scores.iter_mut().zip(rows) {
-                *s = dot(qi, &kj[cols.clone()]) * scale;
-            }
-            let max = scores.iter().fold(f32::NEG_INFINITY, |m, s| m.max(*s));
-            let mut sum = 0.0;
-            scores.iter_mut().for_each(|s| {
-                *s = (*s - max).exp();
-                sum += *s;
-            });
-            let out = &mut context[i * d..][cols.clone()];
-            let rows = memory.iter().flat_map(|(_, v)| v.chunks_exact(d));
-            for (s, vj) in scores.iter().zip(rows) {
-                let w = s / sum;
-                out.iter_mut()
-                    .zip(&vj[cols.clone()])
-                    .for_each(|(o, x)| *o += w * x);
-            }
+    for i in 0..job.q.rows {
+        let qi = job.q.row(i, cols.clone());
+        let rows = job
+            .memory
+            .iter()
+            .flat_map(|(k, _)| (0..k.rows).map(|j| k.row(j, cols.clone())));
+        for (s, kj) in scores.iter_mut().zip(rows) {
+            *s = dot(qi, kj) * scale;
+        }
+        let max = scores.iter().fold(f32::NEG_INFINITY, |m, s| m.max(*s));
+        let mut sum = 0.0;
+        scores.iter_mut().for_each(|s| {
+            *s = (*s - max).exp();
+            sum += *s;
+        });
+        let out = &mut context[i * d..][cols.clone()];
+        let rows = job
+            .memory
+            .iter()
+            .flat_map(|(_, v)| (0..v.rows).map(|j| v.row(j, cols.clone())));
+        for (s, vj) in scores.iter().zip(rows) {
+            let w = s / sum;
+            out.iter_mut().zip(vj).for_each(|(o, x)| *o += w * x);
         }
     }
-    context
 }
 
 /// A dot product in 16 independent lanes (a sum in one would be one long dependency chain,
@@ -212,36 +260,32 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
             lanes[l] += x[l] * y[l];
         }
     }
-    lanes.iter().sum::<f32>() + tail
+    // Halves added pairwise (a few vector adds), not the 16 lanes one after another: a
+    // chain of 15 dependent adds cost more than the products (attention's scores are
+    // 64-long dots).
+    let mut width = 16;
+    while width > 1 {
+        width /= 2;
+        for l in 0..width {
+            lanes[l] += lanes[l + width];
+        }
+    }
+    lanes[0] + tail
 }
 
+/// The position-wise feed-forward: GELU applied as the inner product stores its outputs.
 struct FeedForward {
     inner: PackedLinear,
     outer: PackedLinear,
-    /// Tanh-approximated GELU instead of the exact one.
-    approximate: bool,
 }
 
 impl FeedForward {
     fn new(ff: &PositionWiseFeedForward) -> FeedForward {
+        let approximate = matches!(&ff.activation, Activation::Gelu(g) if g.approximate);
         FeedForward {
-            inner: PackedLinear::from_linear(&ff.linear_inner),
+            inner: PackedLinear::from_linear(&ff.linear_inner).then(Gelu { approximate }),
             outer: PackedLinear::from_linear(&ff.linear_outer),
-            approximate: matches!(&ff.activation, Activation::Gelu(g) if g.approximate),
         }
-    }
-
-    fn forward(&self, x: &[f32]) -> Vec<f32> {
-        let mut h = self.inner.forward(x);
-        for v in &mut h {
-            *v = if self.approximate {
-                let c = (2.0 / std::f32::consts::PI).sqrt();
-                0.5 * *v * (1.0 + (c * (*v + 0.044715 * *v * *v * *v)).tanh())
-            } else {
-                0.5 * *v * (1.0 + libm::erff(*v * std::f32::consts::FRAC_1_SQRT_2))
-            };
-        }
-        self.outer.forward(&h)
     }
 }
 
@@ -249,10 +293,27 @@ fn add(x: &mut [f32], y: &[f32]) {
     x.iter_mut().zip(y).for_each(|(a, b)| *a += b);
 }
 
+/// `layer(norm(x))` for each `(layer, x)` (the layers side by side in one team call), each
+/// added onto its `x`: a pre-norm residual branch.
+fn residual_many(
+    xs: &mut [&mut Vec<f32>],
+    norms: &[&Norm],
+    layers: &[&PackedLinear],
+    inner: impl Fn(&[Vec<f32>]) -> Vec<Vec<f32>>,
+) {
+    let h: Vec<Vec<f32>> = xs.iter().zip(norms).map(|(x, n)| n.forward(x)).collect();
+    let mid = inner(&h);
+    let jobs: Vec<(&PackedLinear, &[f32])> =
+        layers.iter().zip(&mid).map(|(l, m)| (*l, &m[..])).collect();
+    for (x, y) in xs.iter_mut().zip(PackedLinear::forward_many(&jobs)) {
+        add(x, &y);
+    }
+}
+
 /// A pre-norm encoder layer (see `layers::encode`).
 struct EncoderLayer {
     norm_attention: Norm,
-    attention: Attention,
+    attention: SelfAttention,
     norm_ff: Norm,
     ff: FeedForward,
 }
@@ -261,16 +322,41 @@ impl EncoderLayer {
     fn new(l: &TransformerEncoderLayer) -> EncoderLayer {
         EncoderLayer {
             norm_attention: Norm::new(&l.norm_2),
-            attention: Attention::new(&l.mha),
+            attention: SelfAttention::new(&l.mha),
             norm_ff: Norm::new(&l.norm_1),
             ff: FeedForward::new(&l.pwff),
         }
     }
 
-    fn forward(&self, x: &mut [f32]) {
-        let h = self.norm_attention.forward(x);
-        add(x, &self.attention.itself(&h));
-        add(x, &self.ff.forward(&self.norm_ff.forward(x)));
+    /// Each layer on its own rows, side by side: each of a layer's steps (the products,
+    /// the attention) one team call for all of them.
+    fn forward_together(layers: &[&EncoderLayer], xs: &mut [&mut Vec<f32>]) {
+        let norms: Vec<&Norm> = layers.iter().map(|l| &l.norm_attention).collect();
+        let outputs: Vec<&PackedLinear> = layers.iter().map(|l| &l.attention.output).collect();
+        residual_many(xs, &norms, &outputs, |h| {
+            let jobs: Vec<(&PackedLinear, &[f32])> = layers
+                .iter()
+                .zip(h)
+                .map(|(l, h)| (&l.attention.qkv, &h[..]))
+                .collect();
+            let qkv = PackedLinear::forward_many(&jobs);
+            let attend: Vec<Attend> = layers
+                .iter()
+                .zip(&qkv)
+                .map(|(l, t)| l.attention.attend(t))
+                .collect();
+            attend_all(&attend)
+        });
+        let norms: Vec<&Norm> = layers.iter().map(|l| &l.norm_ff).collect();
+        let outers: Vec<&PackedLinear> = layers.iter().map(|l| &l.ff.outer).collect();
+        residual_many(xs, &norms, &outers, |h| {
+            let jobs: Vec<(&PackedLinear, &[f32])> = layers
+                .iter()
+                .zip(h)
+                .map(|(l, h)| (&l.ff.inner, &h[..]))
+                .collect();
+            PackedLinear::forward_many(&jobs)
+        });
     }
 }
 
@@ -281,9 +367,9 @@ fn encoder_layers(e: &TransformerEncoder) -> Vec<EncoderLayer> {
 /// A pre-norm decoder layer (see `layers::decoder_layer`).
 struct DecoderLayer {
     norm_self: Norm,
-    self_attention: Attention,
+    self_attention: SelfAttention,
     norm_cross: Norm,
-    cross_attention: Attention,
+    cross_attention: CrossAttention,
     norm_ff: Norm,
     ff: FeedForward,
 }
@@ -292,22 +378,37 @@ impl DecoderLayer {
     fn new(l: &TransformerDecoderLayer) -> DecoderLayer {
         DecoderLayer {
             norm_self: Norm::new(&l.norm_3),
-            self_attention: Attention::new(&l.self_attn),
+            self_attention: SelfAttention::new(&l.self_attn),
             norm_cross: Norm::new(&l.norm_1),
-            cross_attention: Attention::new(&l.cross_attn),
+            cross_attention: CrossAttention::new(&l.cross_attn),
             norm_ff: Norm::new(&l.norm_2),
             ff: FeedForward::new(&l.pwff),
         }
     }
 
     /// Attending to the memory's `cached` keys and values (if any) and then `tail`'s.
-    fn forward(&self, x: &mut [f32], cached: Option<&KeysValues>, tail: &KeysValues) {
-        let h = self.norm_self.forward(x);
-        add(x, &self.self_attention.itself(&h));
-        let h = self.norm_cross.forward(x);
-        let memory: Vec<&KeysValues> = cached.into_iter().chain([tail]).collect();
-        add(x, &self.cross_attention.forward(&h, &memory));
-        add(x, &self.ff.forward(&self.norm_ff.forward(x)));
+    fn forward(&self, x: &mut Vec<f32>, cached: Option<&KeysValues>, tail: &KeysValues) {
+        let mut xs = [x];
+        let a = &self.self_attention;
+        residual_many(&mut xs, &[&self.norm_self], &[&a.output], |h| {
+            let qkv = a.qkv.forward(&h[0]);
+            attend_all(&[a.attend(&qkv)])
+        });
+        let c = &self.cross_attention;
+        residual_many(&mut xs, &[&self.norm_cross], &[&c.output], |h| {
+            let q = c.query.forward(&h[0]);
+            let d = c.output.outputs();
+            let memory = cached.into_iter().chain([tail]);
+            attend_all(&[Attend {
+                q: Rows::of(&q, d, 0),
+                memory: memory.map(|kv| keys_values(kv, d)).collect(),
+                d,
+                heads: c.heads,
+            }])
+        });
+        residual_many(&mut xs, &[&self.norm_ff], &[&self.ff.outer], |h| {
+            vec![self.ff.inner.forward(&h[0])]
+        });
     }
 }
 
@@ -349,15 +450,6 @@ impl History {
             positions: Positions::default(),
             layers: encoder_layers(&p.encoder),
         }
-    }
-
-    /// `[T, dims]` rows, read as `[T / patch, patch * dims]` (the same memory).
-    fn forward(&self, x: &[f32]) -> Vec<f32> {
-        let mut y = self
-            .positions
-            .add(self.embed.forward(x), self.embed.outputs());
-        self.layers.iter().for_each(|l| l.forward(&mut y));
-        y
     }
 }
 
@@ -413,30 +505,39 @@ impl PackedNet {
 
     /// The latent sequence `[L, hidden]`; `None` when every modality is switched off.
     pub fn encode(&self, x: &OneWindow) -> Option<Vec<f32>> {
-        on_workers(|| self.encode_here(x))
-    }
-
-    fn encode_here(&self, x: &OneWindow) -> Option<Vec<f32>> {
-        let history = |e: &Option<History>, input: &[f32]| e.as_ref().map(|e| e.forward(input));
-        let images = || match (&self.images, &x.frames) {
-            (Some(e), Some(f)) => {
-                let mut y = e.positions.add(e.proj.forward(f), self.hidden);
-                e.layers.iter().for_each(|l| l.forward(&mut y));
-                Some(y)
-            }
-            _ => None,
-        };
-        // Side by side, as `SoccerDiffusion::encode`.
-        let ((j, c), (r, i)) = rayon::join(
-            || {
-                rayon::join(
-                    || history(&self.joints, &x.joint_state),
-                    || history(&self.commands, &x.commands),
-                )
-            },
-            || rayon::join(|| history(&self.rotation, &x.rotation), images),
-        );
-        let mut latents: Vec<f32> = [j, c, r, i].into_iter().flatten().flatten().collect();
+        // Each history's rows, read as `[T / patch, patch * dims]` (the same memory), and
+        // the frames' features: embedded, then through their encoders side by side, layer
+        // by layer (as `SoccerDiffusion::encode` runs them side by side).
+        let mut streams: Vec<(&PackedLinear, &[f32], &Positions, &[EncoderLayer])> = [
+            (&self.joints, &x.joint_state),
+            (&self.commands, &x.commands),
+            (&self.rotation, &x.rotation),
+        ]
+        .into_iter()
+        .filter_map(|(e, input)| {
+            e.as_ref()
+                .map(|e| (&e.embed, &input[..], &e.positions, &e.layers[..]))
+        })
+        .collect();
+        if let (Some(e), Some(f)) = (&self.images, &x.frames) {
+            streams.push((&e.proj, f, &e.positions, &e.layers));
+        }
+        let jobs: Vec<(&PackedLinear, &[f32])> = streams.iter().map(|s| (s.0, s.1)).collect();
+        let mut ys: Vec<Vec<f32>> = PackedLinear::forward_many(&jobs)
+            .into_iter()
+            .zip(&streams)
+            .map(|(y, s)| s.2.add(y, s.0.outputs()))
+            .collect();
+        let depth = streams.iter().map(|s| s.3.len()).max().unwrap_or(0);
+        for i in 0..depth {
+            let (layers, mut xs): (Vec<&EncoderLayer>, Vec<&mut Vec<f32>>) = streams
+                .iter()
+                .zip(ys.iter_mut())
+                .filter_map(|(s, y)| s.3.get(i).map(|l| (l, y)))
+                .unzip();
+            EncoderLayer::forward_together(&layers, &mut xs);
+        }
+        let mut latents = ys.concat();
         if let Some(table) = &self.game_state {
             let h = self.hidden;
             latents.extend_from_slice(&table[x.game_state * h..(x.game_state + 1) * h]);
@@ -444,38 +545,38 @@ impl PackedNet {
         (!latents.is_empty()).then_some(latents)
     }
 
-    /// What every decoder pass over the same latents shares (see `SoccerDiffusion::memory`).
+    /// What every decoder pass over the same latents shares (see `SoccerDiffusion::memory`):
+    /// every layer's cross-attention keys and values, in one team call.
     pub fn memory(&self, latents: Option<&[f32]>) -> PackedMemory {
-        let layers = on_workers(|| {
-            latents.map_or_else(Vec::new, |l| {
-                self.decoder
-                    .par_iter()
-                    .map(|layer| layer.cross_attention.keys_values(l))
-                    .collect()
-            })
+        let layers = latents.map_or_else(Vec::new, |l| {
+            let jobs: Vec<(&PackedLinear, &[f32])> = self
+                .decoder
+                .iter()
+                .map(|layer| (&layer.cross_attention.kv, l))
+                .collect();
+            PackedLinear::forward_many(&jobs)
         });
         PackedMemory { layers }
     }
 
     /// The decoder's output `[F, 20]` for the noisy trajectory `x_t` `[F, 20]` at step `t`.
     pub fn decode_with(&self, memory: &PackedMemory, x_t: &[f32], t: usize) -> Vec<f32> {
-        on_workers(|| {
-            let h = self.hidden;
-            let step = self.step.forward(&sinusoidal_table(&[t as f64], h));
-            let mut y = self.trajectory_positions.add(self.traj_in.forward(x_t), h);
-            y.chunks_exact_mut(h).for_each(|row| add(row, &step));
-            // The step token's keys and values in every layer, all at once: they do not
-            // depend on the layers before, and one row is too little work to share out.
-            let tails: Vec<KeysValues> = self
-                .decoder
-                .par_iter()
-                .map(|l| l.cross_attention.keys_values(&step))
-                .collect();
-            for (i, (layer, tail)) in self.decoder.iter().zip(&tails).enumerate() {
-                layer.forward(&mut y, memory.layers.get(i), tail);
-            }
-            self.traj_out.forward(&y)
-        })
+        let h = self.hidden;
+        let step = self.step.forward(&sinusoidal_table(&[t as f64], h));
+        let mut y = self.trajectory_positions.add(self.traj_in.forward(x_t), h);
+        y.chunks_exact_mut(h).for_each(|row| add(row, &step));
+        // The step token's keys and values in every layer, all at once: they do not
+        // depend on the layers before.
+        let jobs: Vec<(&PackedLinear, &[f32])> = self
+            .decoder
+            .iter()
+            .map(|l| (&l.cross_attention.kv, &step[..]))
+            .collect();
+        let tails = PackedLinear::forward_many(&jobs);
+        for (i, (layer, tail)) in self.decoder.iter().zip(&tails).enumerate() {
+            layer.forward(&mut y, memory.layers.get(i), tail);
+        }
+        self.traj_out.forward(&y)
     }
 }
 
