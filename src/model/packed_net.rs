@@ -293,8 +293,9 @@ fn add(x: &mut [f32], y: &[f32]) {
     x.iter_mut().zip(y).for_each(|(a, b)| *a += b);
 }
 
-/// `layer(norm(x))` for each `(layer, x)` (the layers side by side in one team call), each
-/// added onto its `x`: a pre-norm residual branch.
+/// A pre-norm residual branch for several rows at once: each `xs[i]` plus
+/// `layers[i](inner(norms[i](xs[i])))`, where `inner` takes every normed input together
+/// (attention, or a feed-forward's first product) and the `layers` run in one team call.
 fn residual_many(
     xs: &mut [&mut Vec<f32>],
     norms: &[&Norm],
