@@ -86,17 +86,17 @@ impl PackedLinear {
     /// From a row-major `[k, n]` weight and an optional bias `[n]`, for products of many
     /// rows (a convolution's positions).
     pub fn new(weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> PackedLinear {
-        PackedLinear::for_isa(Isa::best(), Rows::Many, weight, k, n, bias)
+        PackedLinear::for_isa(Isa::best(), Shape::Many, weight, k, n, bias)
     }
 
     /// As `new`, for products of at most a few dozen rows (one window's tokens).
     pub fn for_few_rows(weight: &[f32], k: usize, n: usize, bias: Option<&[f32]>) -> Self {
-        PackedLinear::for_isa(Isa::best(), Rows::Few, weight, k, n, bias)
+        PackedLinear::for_isa(Isa::best(), Shape::Few, weight, k, n, bias)
     }
 
     fn for_isa(
         isa: Isa,
-        rows: Rows,
+        shape: Shape,
         weight: &[f32],
         k: usize,
         n: usize,
@@ -106,9 +106,9 @@ impl PackedLinear {
         // it loaded once for all of them); many rows go 6 at a time through 64 columns,
         // a quarter of the calls (the convolutions' products: 4 more panels of a few KB
         // each cost a frame 25 -> 33 ms).
-        let (width, rows) = match (isa, rows) {
-            (Isa::Avx512, Rows::Few) => (WIDTH, ROWS),
-            (Isa::Avx512, Rows::Many) => (WIDE, FEW_ROWS),
+        let (width, rows) = match (isa, shape) {
+            (Isa::Avx512, Shape::Few) => (WIDTH, ROWS),
+            (Isa::Avx512, Shape::Many) => (WIDE, FEW_ROWS),
             _ => (WIDTH, FEW_ROWS),
         };
         let count = n.div_ceil(width);
@@ -367,7 +367,7 @@ struct Call<'a> {
 
 /// The rows a layer's products will have, which decides its panels' shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Rows {
+enum Shape {
     Few,
     Many,
 }
@@ -675,7 +675,7 @@ mod tests {
         let mut rng = SplitMix(4);
         let (lines, lda) = (40, 57);
         for isa in isas {
-            for shape in [Rows::Few, Rows::Many] {
+            for shape in [Shape::Few, Shape::Many] {
                 let layer = PackedLinear::for_isa(isa, shape, &[0.0; 4], 1, 4, None);
                 let (width, most) = (layer.width, layer.rows);
                 let (a, panel) = (

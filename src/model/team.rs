@@ -74,15 +74,18 @@ impl Team {
             parked: AtomicUsize::new(0),
             bell: (Mutex::new(()), Condvar::new()),
         }));
-        let helpers = (0..helpers)
-            .filter(|i| {
-                std::thread::Builder::new()
-                    .name(format!("soccerdata-team-{i}"))
-                    .spawn(move || help(shared))
-                    .is_ok()
-            })
-            .count();
-        Team { shared, helpers }
+        // A helper that cannot be spawned is one fewer: its parts go to the others.
+        let mut spawned = 0;
+        for i in 0..helpers {
+            let helper = std::thread::Builder::new().name(format!("soccerdata-team-{i}"));
+            if helper.spawn(move || help(shared)).is_ok() {
+                spawned += 1;
+            }
+        }
+        Team {
+            shared,
+            helpers: spawned,
+        }
     }
 
     /// Runs `f(i)` for every `i` in `0..parts`, shared out among the caller and the
