@@ -67,8 +67,10 @@ pub fn bag(data: &[u8]) {
         images: false,
         ..Default::default()
     };
-    if let Ok(c) = crate::import::extract::read_streams(&bag, &profile, &options, &mut |_| {}) {
-        let _ = crate::import::build::recordings(&c, "fuzz");
+    if let Ok((c, resampled)) =
+        crate::import::extract::read_streams(&bag, &profile, &options, &mut |_| {})
+    {
+        let _ = resampled.recordings(&c, "fuzz");
     }
 }
 

@@ -2,24 +2,10 @@
 //! never anything later. Pure functions over sorted sample times, so causality is testable
 //! against a brute-force reference.
 
-/// `t_k = t0 + round(k * 1e9 / rate)` for k = 0.. while `t_k <= t_last`: integer ticks that do
-/// not drift however long the recording.
-pub fn grid(t0: i64, t_last: i64, rate_hz: f64) -> Vec<i64> {
-    let mut ticks = Vec::new();
-    if t_last < t0 || rate_hz.is_nan() || rate_hz <= 0.0 {
-        return ticks;
-    }
-    let step = 1e9 / rate_hz;
-    let mut k: u64 = 0;
-    loop {
-        let t = t0 + (k as f64 * step).round() as i64;
-        if t > t_last {
-            break;
-        }
-        ticks.push(t);
-        k += 1;
-    }
-    ticks
+/// Tick `k` of a grid: `t_k = t0 + round(k * 1e9 / rate)`, integer ticks that do not drift
+/// however long the recording (saturating at the end of time).
+pub fn grid_tick(t0: i64, k: u64, rate_hz: f64) -> i64 {
+    t0.saturating_add((k as f64 * (1e9 / rate_hz)).round() as i64)
 }
 
 /// For each tick, the index of the last sample whose time is `<= tick` (`None` before the
@@ -107,6 +93,15 @@ impl Timeline {
         }
     }
 
+    /// The current segment, and the time every later message of it is at or after (the
+    /// newest less the reorder window): earlier samples are final.
+    pub fn sealed(&self) -> (usize, i64) {
+        let bound = self
+            .newest
+            .map_or(i64::MIN, |n| n.saturating_sub(self.window_ns));
+        (self.segment, bound)
+    }
+
     /// Segments seen so far.
     pub fn segments(&self) -> usize {
         self.segment + 1
@@ -119,12 +114,9 @@ mod tests {
 
     #[test]
     fn grid_does_not_drift() {
-        let g = grid(1_000, 1_000 + 3_600_000_000_000, 50.0);
-        assert_eq!(g.len(), 180_001);
-        assert_eq!(g[180_000], 1_000 + 3_600_000_000_000);
-        let g = grid(0, 1_000_000_000, 3.0);
+        assert_eq!(grid_tick(1_000, 180_000, 50.0), 1_000 + 3_600_000_000_000);
+        let g: Vec<i64> = (0..4).map(|k| grid_tick(0, k, 3.0)).collect();
         assert_eq!(g, vec![0, 333_333_333, 666_666_667, 1_000_000_000]);
-        assert!(grid(5, 4, 50.0).is_empty());
     }
 
     #[test]

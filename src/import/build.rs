@@ -1,118 +1,149 @@
-//! From collected samples to resampled recordings: one per segment of the bag.
+//! From samples to resampled recordings, one per segment of the bag, as the bag streams:
+//! pass one hands over samples no later message can precede ([`Sealed`]), and each 50 Hz
+//! tick is made as soon as every sample at or before it is in. So memory holds the reorder
+//! window and the ticks, not the recording's samples.
+//!
+//! A tick is the last sample at or before it of every stream (joints one by one), from the
+//! origin (every synchronized stream, and every commanded joint, has started) to the end of
+//! the first synchronized stream to end. The end is known only when the segment is: ticks
+//! past the ends seen so far wait, and those past the final end are dropped.
 
 use super::extract::{JointSet, Orientation, Sample, Streams};
 use super::ImportError;
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::recording::{Counts, FrameThinning, GameState, ImportReport, Recording, Ticks, TICK_HZ};
-use crate::resample::{grid, hold};
+use crate::resample::grid_tick;
 
-/// The samples of one segment, sorted by time (stable, so file order breaks ties).
-fn segment_of<T: Copy>(samples: &[Sample<T>], segment: usize) -> Vec<Sample<T>> {
-    let mut v: Vec<Sample<T>> = samples
-        .iter()
-        .filter(|s| s.segment == segment)
-        .copied()
-        .collect();
+/// Samples pass one has sealed, per stream in file order. Every later sample of segment
+/// `current` is at or after `bound`; earlier segments are closed.
+#[derive(Default)]
+pub(super) struct Sealed {
+    pub js: Vec<Sample<JointSet>>,
+    pub cmd: Vec<Sample<JointSet>>,
+    pub orient: Vec<Sample<Orientation>>,
+    pub images: Vec<Sample<u64>>,
+    pub game: Vec<Sample<GameState>>,
+    pub current: usize,
+    /// `None`: every segment is closed (the bag has ended).
+    pub bound: Option<i64>,
+}
+
+impl Sealed {
+    /// Moves out of `pending` (samples in file order) those sealed when the timeline stands
+    /// at segment `current` with `bound` ([`Timeline::sealed`](crate::resample::Timeline)):
+    /// those of earlier segments and those before the bound. `None`: all of them.
+    pub(super) fn take_from(pending: &mut Streams, current: usize, bound: Option<i64>) -> Sealed {
+        let b = bound.unwrap_or(i64::MAX);
+        let sealed = |t: i64, segment: usize| bound.is_none() || segment < current || t < b;
+        Sealed {
+            js: split_off(&mut pending.joint_states, &sealed),
+            cmd: split_off(&mut pending.joint_commands, &sealed),
+            orient: split_off(&mut pending.orientation, &sealed),
+            images: split_off(&mut pending.images, &sealed),
+            game: split_off(&mut pending.game_state, &sealed),
+            current,
+            bound,
+        }
+    }
+}
+
+/// Moves the samples `sealed(time, segment)` picks out of `from`, both keeping file order.
+fn split_off<T: Copy>(
+    from: &mut Vec<Sample<T>>,
+    sealed: &dyn Fn(i64, usize) -> bool,
+) -> Vec<Sample<T>> {
+    let mut taken = Vec::new();
+    from.retain(|s| {
+        let pick = sealed(s.t, s.segment);
+        if pick {
+            taken.push(*s);
+        }
+        !pick
+    });
+    taken
+}
+
+/// The recordings being built, one per segment seen.
+#[derive(Default)]
+pub struct Resampler {
+    segments: Vec<Segment>,
+    /// Segments before this one are closed and have all their ticks.
+    closed: usize,
+}
+
+impl Resampler {
+    /// Takes sealed samples: each segment's are sorted by time (stably, so file order breaks
+    /// ties) and every tick they complete is made.
+    pub(super) fn take(&mut self, mut sealed: Sealed) {
+        let last = sealed.current.max(
+            [
+                sealed.js.last().map(|s| s.segment),
+                sealed.cmd.last().map(|s| s.segment),
+                sealed.orient.last().map(|s| s.segment),
+                sealed.images.last().map(|s| s.segment),
+                sealed.game.last().map(|s| s.segment),
+            ]
+            .into_iter()
+            .flatten()
+            .max()
+            .unwrap_or(0),
+        );
+        if self.segments.len() <= last {
+            self.segments.resize_with(last + 1, Segment::default);
+        }
+        for segment in self.closed..=last {
+            let closed = segment < sealed.current || sealed.bound.is_none();
+            let bound = if closed { None } else { sealed.bound };
+            let chunk = Chunk {
+                js: take_segment(&mut sealed.js, segment),
+                cmd: take_segment(&mut sealed.cmd, segment),
+                orient: take_segment(&mut sealed.orient, segment),
+                images: take_segment(&mut sealed.images, segment),
+                game: take_segment(&mut sealed.game, segment),
+            };
+            self.segments[segment].take(chunk, bound);
+        }
+        self.closed = match sealed.bound {
+            Some(_) => sealed.current,
+            None => last + 1,
+        };
+    }
+
+    /// The recordings of every segment (after the bag's last samples were taken); a segment
+    /// lacking a synchronized modality is reported (as an error in the list) and the others
+    /// are kept. `c` holds what pass one noticed on the way.
+    pub fn recordings(self, c: &Streams, name: &str) -> Vec<Result<Recording, ImportError>> {
+        let segments = c.timeline.as_ref().map_or(1, |t| t.segments());
+        let mut built = self.segments;
+        built.resize_with(segments.max(built.len()), Segment::default);
+        let total = built.len();
+        built
+            .into_iter()
+            .enumerate()
+            .map(|(s, seg)| {
+                let name = if s == 0 {
+                    name.to_string()
+                } else {
+                    format!("{name}-seg{s}")
+                };
+                seg.finish(c, name, s, total)
+            })
+            .collect()
+    }
+}
+
+/// Moves the samples of `segment` out of `all` (sorted by segment, then file order), sorted
+/// by time.
+fn take_segment<T>(all: &mut Vec<Sample<T>>, segment: usize) -> Vec<Sample<T>> {
+    let end = all.partition_point(|s| s.segment <= segment);
+    let mut v: Vec<Sample<T>> = all.drain(..end).collect();
     v.sort_by_key(|s| s.t);
     v
 }
 
-fn duplicates<T>(sorted: &[Sample<T>]) -> u64 {
-    sorted.windows(2).filter(|w| w[0].t == w[1].t).count() as u64
-}
-
-/// Per joint: the times at which it was set and the values, from messages naming subsets.
-fn per_joint(sorted: &[Sample<JointSet>]) -> Vec<(Vec<i64>, Vec<f64>)> {
-    (0..JOINT_COUNT)
-        .map(|j| {
-            sorted
-                .iter()
-                .filter(|s| s.value.present & (1 << j) != 0)
-                .map(|s| (s.t, s.value.values[j]))
-                .unzip()
-        })
-        .collect()
-}
-
-/// Holds each joint's last value at or before every tick; `None` where a joint has none yet.
-fn hold_joints(streams: &[(Vec<i64>, Vec<f64>)], ticks: &[i64]) -> Vec<[f64; JOINT_COUNT]> {
-    let mut out = vec![[0.0; JOINT_COUNT]; ticks.len()];
-    for (j, (times, values)) in streams.iter().enumerate() {
-        for (row, idx) in out.iter_mut().zip(hold(times, ticks)) {
-            if let Some(i) = idx {
-                row[j] = values[i];
-            }
-        }
-    }
-    out
-}
-
-/// Builds the recordings of every segment; a segment lacking a synchronized modality is
-/// reported (as an error in the list) and the others are kept.
-pub fn recordings(c: &Streams, name: &str) -> Vec<Result<Recording, ImportError>> {
-    let timeline = c.timeline.as_ref().expect("collected");
-    let segments = timeline.segments();
-    (0..segments)
-        .map(|s| build_segment(c, name, s, segments))
-        .collect()
-}
-
-fn build_segment(
-    c: &Streams,
-    base: &str,
-    segment: usize,
-    segments: usize,
-) -> Result<Recording, ImportError> {
-    let name = if segment == 0 {
-        base.to_string()
-    } else {
-        format!("{base}-seg{segment}")
-    };
-    let fail = |reason: String| ImportError::NoSync {
-        recording: name.clone(),
-        reason,
-    };
-    let s = SegmentSamples::of(c, segment);
-    let js_joints = per_joint(&s.js);
-    let cmd_joints = per_joint(&s.cmd);
-    let (t0, t_last) = synchronized_span(&s, &cmd_joints).map_err(fail)?;
-    let tick_ns = grid(t0, t_last, TICK_HZ);
-    if tick_ns.is_empty() {
-        return Err(fail("the synchronized streams do not overlap".into()));
-    }
-    let mut warnings = c.warnings.clone();
-    warnings.extend(late_joint_warnings(&js_joints, t0));
-    let ticks = resample_ticks(&s, &js_joints, &cmd_joints, tick_ns);
-    let last_tick = *ticks.time_ns.last().expect("the grid is not empty");
-    let (frames, thinned) = kept_frames(&s.images, t0, last_tick);
-    let report = ImportReport {
-        warnings,
-        ..report(
-            c,
-            &s,
-            &ticks,
-            (frames.len(), thinned),
-            t0,
-            segment,
-            segments,
-        )
-    };
-    let mut rec = Recording {
-        ticks,
-        frame_times_ns: frames.iter().map(|&i| s.images[i].t).collect(),
-        frame_ordinals: frames.iter().map(|&i| s.images[i].value).collect(),
-        ..Recording::default()
-    };
-    rec.meta.name = name;
-    rec.meta.t0_ns = t0;
-    rec.meta.topics = c.topics.clone();
-    rec.meta.camera_size = c.camera_size;
-    rec.meta.report = report;
-    Ok(rec)
-}
-
-/// One segment's samples of every stream, each sorted by time.
-struct SegmentSamples {
+/// One segment's newly sealed samples, each stream sorted by time.
+#[derive(Default)]
+struct Chunk {
     js: Vec<Sample<JointSet>>,
     cmd: Vec<Sample<JointSet>>,
     orient: Vec<Sample<Orientation>>,
@@ -120,149 +151,500 @@ struct SegmentSamples {
     game: Vec<Sample<GameState>>,
 }
 
-impl SegmentSamples {
-    fn of(c: &Streams, segment: usize) -> Self {
-        SegmentSamples {
-            js: segment_of(&c.joint_states, segment),
-            cmd: segment_of(&c.joint_commands, segment),
-            orient: segment_of(&c.orientation, segment),
-            images: segment_of(&c.images, segment),
-            game: segment_of(&c.game_state, segment),
+/// A joint stream's running state: every joint's last value, first and last time.
+#[derive(Default)]
+struct Joints {
+    values: [f64; JOINT_COUNT],
+    first: [Option<i64>; JOINT_COUNT],
+    last: [Option<i64>; JOINT_COUNT],
+    /// The stream's first and last sample, any joint.
+    span: Option<(i64, i64)>,
+    count: u64,
+    duplicates: Duplicates,
+}
+
+impl Joints {
+    fn apply(&mut self, s: &Sample<JointSet>) {
+        for j in 0..JOINT_COUNT {
+            if s.value.present & (1 << j) != 0 {
+                self.values[j] = s.value.values[j];
+                self.first[j].get_or_insert(s.t);
+                self.last[j] = Some(s.t);
+            }
+        }
+        self.span = Some((self.span.map_or(s.t, |x| x.0), s.t));
+        self.count += 1;
+        self.duplicates.see(s.t);
+    }
+
+    /// When every joint has started (the latest first), or why not.
+    fn all_started(&self) -> Result<i64, usize> {
+        let mut t = i64::MIN;
+        for (j, first) in self.first.iter().enumerate() {
+            t = t.max(first.ok_or(j)?);
+        }
+        Ok(t)
+    }
+
+    /// The earliest of the joints' last times (`None` until every joint has one).
+    fn all_last(&self) -> Option<i64> {
+        self.last
+            .iter()
+            .try_fold(i64::MAX, |m, l| Some(m.min((*l)?)))
+    }
+}
+
+/// Samples sharing a time with the one before them, in time order.
+#[derive(Default)]
+struct Duplicates {
+    last: Option<i64>,
+    count: u64,
+}
+
+impl Duplicates {
+    fn see(&mut self, t: i64) {
+        if self.last == Some(t) {
+            self.count += 1;
+        }
+        self.last = Some(t);
+    }
+}
+
+/// The camera frames kept, each at its own time: thinned over the whole segment in time
+/// order (as the live engine thins from the camera's first frame), from the newest kept one
+/// at or before the origin (the picture the robot had at tick 0) up to the last tick.
+#[derive(Default)]
+struct Frames {
+    thin: FrameThinning,
+    /// The newest kept frame at or before the origin (time, ordinal), and how many frames
+    /// thinning left out after it.
+    at_origin: Option<(i64, u64)>,
+    thinned_before_origin: u64,
+    /// Frames after the origin: time, ordinal, kept.
+    after: Vec<(i64, u64, bool)>,
+    count: u64,
+    duplicates: Duplicates,
+}
+
+impl Frames {
+    /// Takes the next frame in time order; `origin` is the segment's origin if known (a
+    /// frame taken before it is known lies before it).
+    fn take(&mut self, s: &Sample<u64>, origin: Option<i64>) {
+        let keep = self.thin.keep(s.t);
+        self.count += 1;
+        self.duplicates.see(s.t);
+        if origin.is_some_and(|t0| s.t > t0) {
+            self.after.push((s.t, s.value, keep));
+        } else if keep {
+            self.at_origin = Some((s.t, s.value));
+            self.thinned_before_origin = 0;
+        } else if self.at_origin.is_some() {
+            self.thinned_before_origin += 1;
         }
     }
-}
 
-/// The origin (when every synchronized stream, and every commanded joint, has started) and
-/// the end of the tick grid; the reason when a synchronized modality is missing.
-fn synchronized_span(
-    s: &SegmentSamples,
-    cmd_joints: &[(Vec<i64>, Vec<f64>)],
-) -> Result<(i64, i64), String> {
-    let first_js = s.js.first().ok_or("no joint state")?.t;
-    let mut first_cmd = i64::MIN;
-    let mut last_cmd = i64::MAX;
-    for (j, (times, _)) in cmd_joints.iter().enumerate() {
-        let (Some(first), Some(last)) = (times.first(), times.last()) else {
-            return Err(format!("no command for joint {}", CANONICAL_JOINTS[j]));
-        };
-        first_cmd = first_cmd.max(*first);
-        last_cmd = last_cmd.min(*last);
+    /// The kept frames up to `last_tick` (time, ordinal), and how many thinning left out.
+    fn kept(&self, last_tick: i64) -> (Vec<(i64, u64)>, u64) {
+        let after = &self.after[..self.after.partition_point(|f| f.0 <= last_tick)];
+        let kept: Vec<(i64, u64)> = self
+            .at_origin
+            .into_iter()
+            .chain(after.iter().filter(|f| f.2).map(|f| (f.0, f.1)))
+            .collect();
+        let left_out = after.iter().filter(|f| !f.2).count() as u64;
+        (kept, self.thinned_before_origin + left_out)
     }
-    let first_or = s.orient.first().ok_or("no orientation")?.t;
-    let t0 = first_js.max(first_cmd).max(first_or);
-    // The grid ends where the first synchronized stream ends: nothing is held past its data.
-    let t_last =
-        s.js.last()
-            .map_or(t0, |x| x.t)
-            .min(last_cmd)
-            .min(s.orient.last().map_or(t0, |x| x.t));
-    Ok((t0, t_last))
 }
 
-/// A warning per joint with no state at the origin (held at 0 until its first).
-fn late_joint_warnings(js_joints: &[(Vec<i64>, Vec<f64>)], t0: i64) -> Vec<String> {
-    js_joints
-        .iter()
-        .enumerate()
-        .filter(|(_, (times, _))| times.first().is_none_or(|&t| t > t0))
-        .map(|(j, _)| {
-            format!(
-                "joint {} has no state at the origin (0 until its first)",
-                CANONICAL_JOINTS[j]
-            )
-        })
-        .collect()
+/// Each synchronized stream's first and last time once a chunk is taken too: where the
+/// origin and the end are.
+struct Spans {
+    js: Option<(i64, i64)>,
+    orient: Option<(i64, i64)>,
+    cmd: Joints,
 }
 
-/// The 50 Hz streams held onto the tick grid.
-fn resample_ticks(
-    s: &SegmentSamples,
-    js_joints: &[(Vec<i64>, Vec<f64>)],
-    cmd_joints: &[(Vec<i64>, Vec<f64>)],
-    tick_ns: Vec<i64>,
-) -> Ticks {
-    let or_times: Vec<i64> = s.orient.iter().map(|x| x.t).collect();
-    let or_idx = hold(&or_times, &tick_ns);
-    let game_times: Vec<i64> = s.game.iter().map(|x| x.t).collect();
-    let game_idx = hold(&game_times, &tick_ns);
-    let mut ticks = Ticks {
-        joint_state: hold_joints(js_joints, &tick_ns),
-        joint_command: hold_joints(cmd_joints, &tick_ns),
-        ..Ticks::default()
-    };
-    for (k, _) in tick_ns.iter().enumerate() {
-        let o = or_idx[k]
-            .map(|i| s.orient[i].value)
-            .expect("t0 is after the first orientation");
+impl Spans {
+    fn after(seg: &Segment, chunk: &Chunk) -> Spans {
+        let widen = |span: Option<(i64, i64)>, first: Option<i64>, last: Option<i64>| match (
+            span, first, last,
+        ) {
+            (Some((a, _)), _, Some(b)) => Some((a, b)),
+            (Some(s), _, None) => Some(s),
+            (None, Some(a), Some(b)) => Some((a, b)),
+            _ => None,
+        };
+        let mut cmd = Joints {
+            first: seg.cmd.first,
+            last: seg.cmd.last,
+            ..Joints::default()
+        };
+        for s in &chunk.cmd {
+            for j in 0..JOINT_COUNT {
+                if s.value.present & (1 << j) != 0 {
+                    cmd.first[j].get_or_insert(s.t);
+                    cmd.last[j] = Some(s.t);
+                }
+            }
+        }
+        Spans {
+            js: widen(
+                seg.js.span,
+                chunk.js.first().map(|s| s.t),
+                chunk.js.last().map(|s| s.t),
+            ),
+            orient: widen(
+                seg.orient_span,
+                chunk.orient.first().map(|s| s.t),
+                chunk.orient.last().map(|s| s.t),
+            ),
+            cmd,
+        }
+    }
+
+    /// When every synchronized stream, and every commanded joint, has started.
+    fn origin(&self) -> Option<i64> {
+        let cmd = self.cmd.all_started().ok()?;
+        Some(self.js?.0.max(cmd).max(self.orient?.0))
+    }
+
+    /// Where the first synchronized stream ends.
+    fn end(&self) -> Option<i64> {
+        Some(self.js?.1.min(self.cmd.all_last()?).min(self.orient?.1))
+    }
+}
+
+/// One segment's running state.
+#[derive(Default)]
+struct Segment {
+    js: Joints,
+    cmd: Joints,
+    orient: Option<Orientation>,
+    orient_span: Option<(i64, i64)>,
+    orient_count: u64,
+    orient_duplicates: Duplicates,
+    /// `None` until the first game state (a tick then says `Unknown`).
+    game: Option<GameState>,
+    game_count: u64,
+    frames: Frames,
+    /// The origin, once every synchronized stream has started.
+    t0: Option<i64>,
+    /// The ticks made: every one whose samples are all in, some maybe past the final end.
+    ticks: Ticks,
+}
+
+impl Segment {
+    /// Takes a chunk of sealed samples; `bound`: later samples are at or after it (`None`:
+    /// the segment is closed).
+    fn take(&mut self, chunk: Chunk, bound: Option<i64>) {
+        let span = Spans::after(self, &chunk);
+        if self.t0.is_none() {
+            self.t0 = span.origin();
+        }
+        let mut at = [0usize; 5];
+        if let Some(t0) = self.t0 {
+            // Open: the ticks every sample of which is in. Closed: up to the end.
+            let reach = match bound {
+                Some(b) => b.saturating_sub(1),
+                None => span.end().unwrap_or(i64::MIN),
+            };
+            loop {
+                let t = grid_tick(t0, self.ticks.len() as u64, TICK_HZ);
+                let later = self.ticks.time_ns.last().is_none_or(|&last| t > last);
+                if t > reach || !later {
+                    break;
+                }
+                self.apply_until(&chunk, &mut at, t);
+                self.push_tick(t);
+            }
+        }
+        self.apply_until(&chunk, &mut at, i64::MAX);
+    }
+
+    /// Applies the chunk's samples at or before `t`, from the positions `at` (one a stream).
+    fn apply_until(&mut self, chunk: &Chunk, at: &mut [usize; 5], t: i64) {
+        let t0 = self.t0;
+        while let Some(s) = chunk.js.get(at[0]).filter(|s| s.t <= t) {
+            self.js.apply(s);
+            at[0] += 1;
+        }
+        while let Some(s) = chunk.cmd.get(at[1]).filter(|s| s.t <= t) {
+            self.cmd.apply(s);
+            at[1] += 1;
+        }
+        while let Some(s) = chunk.orient.get(at[2]).filter(|s| s.t <= t) {
+            self.orient = Some(s.value);
+            self.orient_span = Some((self.orient_span.map_or(s.t, |x| x.0), s.t));
+            self.orient_count += 1;
+            self.orient_duplicates.see(s.t);
+            at[2] += 1;
+        }
+        while let Some(s) = chunk.images.get(at[3]).filter(|s| s.t <= t) {
+            self.frames.take(s, t0);
+            at[3] += 1;
+        }
+        while let Some(s) = chunk.game.get(at[4]).filter(|s| s.t <= t) {
+            self.game = Some(s.value);
+            self.game_count += 1;
+            at[4] += 1;
+        }
+    }
+
+    /// The tick at `t` from every stream's last value (all have started: `t` >= origin).
+    fn push_tick(&mut self, t: i64) {
+        let o = self
+            .orient
+            .expect("the origin is after the first orientation");
+        let ticks = &mut self.ticks;
+        ticks.time_ns.push(t);
+        ticks.joint_state.push(self.js.values);
+        ticks.joint_command.push(self.cmd.values);
         ticks.orientation.push(o.q);
         ticks.roll.push(o.roll);
         ticks.pitch.push(o.pitch);
         ticks
             .game_state
-            .push(game_idx[k].map_or(GameState::Unknown, |i| s.game[i].value));
+            .push(self.game.unwrap_or(GameState::Unknown));
     }
-    ticks.time_ns = tick_ns;
-    ticks
-}
 
-/// The camera frames kept, each at its own time: thinned over the whole segment in time
-/// order (as the live engine thins from the camera's first frame), then from the newest one
-/// at or before the origin (the picture the robot had at tick 0) up to the last tick.
-/// Returns their indexes into `images` and how many frames the thinning left out there.
-fn kept_frames(images: &[Sample<u64>], t0: i64, last_tick: i64) -> (Vec<usize>, u64) {
-    let mut thin = FrameThinning::default();
-    let keep: Vec<bool> = images.iter().map(|f| thin.keep(f.t)).collect();
-    let end = images.partition_point(|f| f.t <= last_tick);
-    let before = images.partition_point(|f| f.t <= t0);
-    let start = (0..before).rev().find(|&i| keep[i]).unwrap_or(before);
-    let kept: Vec<usize> = (start..end).filter(|&i| keep[i]).collect();
-    let thinned = (end - start - kept.len()) as u64;
-    (kept, thinned)
-}
+    /// Why the segment has no origin: the first synchronized modality missing.
+    fn missing(&self) -> String {
+        if self.js.span.is_none() {
+            return "no joint state".into();
+        }
+        if let Err(j) = self.cmd.all_started() {
+            return format!("no command for joint {}", CANONICAL_JOINTS[j]);
+        }
+        "no orientation".into()
+    }
 
-/// The segment's import report (its warnings left empty, for the caller to fill in).
-fn report(
-    c: &Streams,
-    s: &SegmentSamples,
-    ticks: &Ticks,
-    (frames, thinned): (usize, u64),
-    t0: i64,
-    segment: usize,
-    segments: usize,
-) -> ImportReport {
-    let mut anomalies = timeline_anomalies(c);
-    anomalies.duplicate_times =
-        duplicates(&s.js) + duplicates(&s.cmd) + duplicates(&s.orient) + duplicates(&s.images);
-    let n = ticks.len() as u64;
-    ImportReport {
-        input: Counts {
-            joint_states: s.js.len() as u64,
-            joint_commands: s.cmd.len() as u64,
-            orientation: s.orient.len() as u64,
-            images: s.images.len() as u64,
-            game_state: s.game.len() as u64,
-        },
-        stored: Counts {
-            joint_states: n,
-            joint_commands: n,
-            orientation: n,
-            images: frames as u64,
-            game_state: n,
-        },
-        frames_thinned: thinned,
-        dropped: c.dropped.clone(),
-        anomalies,
-        imu_source: c.imu_source.clone(),
-        duration_s: (ticks.time_ns[ticks.len() - 1] - t0) as f64 / 1e9,
-        segment,
-        segments,
-        warnings: Vec::new(),
+    /// The recording, its ticks cut at the segment's end.
+    fn finish(
+        mut self,
+        c: &Streams,
+        name: String,
+        segment: usize,
+        segments: usize,
+    ) -> Result<Recording, ImportError> {
+        let fail = |reason: String| ImportError::NoSync {
+            recording: name.clone(),
+            reason,
+        };
+        let Some(t0) = self.t0 else {
+            return Err(fail(self.missing()));
+        };
+        let end = Spans::after(&self, &Chunk::default())
+            .end()
+            .unwrap_or(i64::MIN);
+        let n = self.ticks.time_ns.partition_point(|&t| t <= end);
+        if n == 0 {
+            return Err(fail("the synchronized streams do not overlap".into()));
+        }
+        truncate(&mut self.ticks, n);
+        let last_tick = self.ticks.time_ns[n - 1];
+        let (frames, thinned) = self.frames.kept(last_tick);
+        let mut warnings = c.warnings.clone();
+        warnings.extend(self.late_joint_warnings(t0));
+        let mut anomalies = c
+            .timeline
+            .as_ref()
+            .map(|t| t.anomalies.clone())
+            .unwrap_or_default();
+        anomalies.duplicate_times = self.js.duplicates.count
+            + self.cmd.duplicates.count
+            + self.orient_duplicates.count
+            + self.frames.duplicates.count;
+        let stored = n as u64;
+        let report = ImportReport {
+            input: Counts {
+                joint_states: self.js.count,
+                joint_commands: self.cmd.count,
+                orientation: self.orient_count,
+                images: self.frames.count,
+                game_state: self.game_count,
+            },
+            stored: Counts {
+                joint_states: stored,
+                joint_commands: stored,
+                orientation: stored,
+                images: frames.len() as u64,
+                game_state: stored,
+            },
+            frames_thinned: thinned,
+            dropped: c.dropped.clone(),
+            anomalies,
+            imu_source: c.imu_source.clone(),
+            duration_s: (last_tick - t0) as f64 / 1e9,
+            segment,
+            segments,
+            warnings,
+        };
+        let mut rec = Recording {
+            ticks: self.ticks,
+            frame_times_ns: frames.iter().map(|f| f.0).collect(),
+            frame_ordinals: frames.iter().map(|f| f.1).collect(),
+            ..Recording::default()
+        };
+        rec.meta.name = name;
+        rec.meta.t0_ns = t0;
+        rec.meta.topics = c.topics.clone();
+        rec.meta.camera_size = c.camera_size;
+        rec.meta.report = report;
+        Ok(rec)
+    }
+
+    /// A warning per joint with no state at the origin (held at 0 until its first).
+    fn late_joint_warnings(&self, t0: i64) -> Vec<String> {
+        (0..JOINT_COUNT)
+            .filter(|&j| self.js.first[j].is_none_or(|t| t > t0))
+            .map(|j| {
+                format!(
+                    "joint {} has no state at the origin (0 until its first)",
+                    CANONICAL_JOINTS[j]
+                )
+            })
+            .collect()
     }
 }
 
-fn timeline_anomalies(c: &Streams) -> crate::resample::Anomalies {
-    c.timeline
-        .as_ref()
-        .map(|t| t.anomalies.clone())
-        .unwrap_or_default()
+/// Keeps the first `n` ticks.
+fn truncate(t: &mut Ticks, n: usize) {
+    t.time_ns.truncate(n);
+    t.joint_state.truncate(n);
+    t.joint_command.truncate(n);
+    t.orientation.truncate(n);
+    t.roll.truncate(n);
+    t.pitch.truncate(n);
+    t.game_state.truncate(n);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::resample::{Admit, Timeline};
+    use crate::rng::SplitMix;
+
+    /// Pushes one random message onto `to` as pass one would: timed with jitter (some of it
+    /// past the reorder window, dropped), joint states naming subsets, a camera fast
+    /// enough to be thinned.
+    fn message(
+        rng: &mut SplitMix,
+        tl: &mut Timeline,
+        t: i64,
+        ordinal: u64,
+        to: &mut [&mut Streams],
+    ) {
+        let at = if rng.next_u64().is_multiple_of(5) {
+            t - (rng.next_u64() % 80_000_000) as i64
+        } else {
+            t
+        };
+        let stream = rng.next_u64() % 9;
+        let Admit::Keep(segment) = tl.admit(at, stream < 6) else {
+            return;
+        };
+        let mut joints = |all: bool| {
+            let mask = (1u32 << JOINT_COUNT) - 1;
+            let present = if all {
+                mask
+            } else {
+                rng.next_u64() as u32 & mask
+            };
+            let mut values = [0.0; JOINT_COUNT];
+            values.iter_mut().for_each(|v| *v = rng.uniform(-1.0, 1.0));
+            JointSet { values, present }
+        };
+        fn s<T>(t: i64, segment: usize, value: T) -> Sample<T> {
+            Sample { t, segment, value }
+        }
+        match stream {
+            0 | 1 => {
+                let v = s(at, segment, joints(stream == 0));
+                to.iter_mut().for_each(|c| c.joint_states.push(v));
+            }
+            2 | 3 => {
+                let v = s(at, segment, joints(true));
+                to.iter_mut().for_each(|c| c.joint_commands.push(v));
+            }
+            4 | 5 => {
+                let o = Orientation {
+                    q: [rng.uniform(-1.0, 1.0), 0.0, 0.0, 1.0],
+                    roll: rng.uniform(-1.0, 1.0),
+                    pitch: rng.uniform(-1.0, 1.0),
+                };
+                to.iter_mut()
+                    .for_each(|c| c.orientation.push(s(at, segment, o)));
+            }
+            6 | 7 => to
+                .iter_mut()
+                .for_each(|c| c.images.push(s(at, segment, ordinal))),
+            _ => to
+                .iter_mut()
+                .for_each(|c| c.game_state.push(s(at, segment, GameState::Playing))),
+        }
+    }
+
+    /// The last joint value at or before `tick` by brute force (ties: the later in file
+    /// order), among one segment's samples.
+    fn last_at(samples: &[Sample<JointSet>], segment: usize, j: usize, tick: i64) -> Option<f64> {
+        let mut best: Option<(i64, f64)> = None;
+        for s in samples.iter().filter(|s| s.segment == segment) {
+            if s.value.present & (1 << j) != 0 && s.t <= tick && best.is_none_or(|b| s.t >= b.0) {
+                best = Some((s.t, s.value.values[j]));
+            }
+        }
+        best.map(|b| b.1)
+    }
+
+    /// Handed over at random points as the timeline seals them, or all at the end: the same
+    /// recordings; and each tick the last value at or before it, by brute force.
+    #[test]
+    fn streaming_equals_all_at_once_and_brute_force() {
+        for seed in 0..8 {
+            let mut rng = SplitMix(seed);
+            let mut tl = Timeline::new(50_000_000, 1_000_000_000);
+            let (mut pending, mut all) = (Streams::default(), Streams::default());
+            let mut streamed = Resampler::default();
+            let mut t = 1_000_000_000i64;
+            for i in 0..6_000u64 {
+                t += 1_000_000 + (rng.next_u64() % 2_000_000) as i64;
+                if i == 4_000 {
+                    t -= 30_000_000_000;
+                }
+                message(&mut rng, &mut tl, t, i, &mut [&mut pending, &mut all]);
+                if rng.next_u64().is_multiple_of(50) {
+                    let (current, bound) = tl.sealed();
+                    streamed.take(Sealed::take_from(&mut pending, current, Some(bound)));
+                }
+            }
+            let last = tl.segments() - 1;
+            streamed.take(Sealed::take_from(&mut pending, last, None));
+            let mut at_once = Resampler::default();
+            let samples = (all.joint_states.clone(), all.joint_commands.clone());
+            at_once.take(Sealed::take_from(&mut all, last, None));
+            let c = Streams {
+                timeline: Some(tl),
+                ..Streams::default()
+            };
+            let a: Vec<_> = streamed.recordings(&c, "r");
+            let b: Vec<_> = at_once.recordings(&c, "r");
+            assert_eq!(a.len(), 2, "seed {seed}: a clock jump, two segments");
+            for (segment, (a, b)) in a.into_iter().zip(b).enumerate() {
+                let (a, b) = (a.expect("streamed"), b.expect("at once"));
+                assert_eq!(a, b, "seed {seed} segment {segment}");
+                assert!(a.ticks.len() > 50 && !a.frame_times_ns.is_empty());
+                for (k, &tick) in a.ticks.time_ns.iter().enumerate() {
+                    for j in 0..JOINT_COUNT {
+                        let state = last_at(&samples.0, segment, j, tick).unwrap_or(0.0);
+                        assert_eq!(a.ticks.joint_state[k][j], state, "seed {seed} tick {k}");
+                        let command = last_at(&samples.1, segment, j, tick);
+                        assert_eq!(Some(a.ticks.joint_command[k][j]), command);
+                    }
+                }
+                let seg_js = samples.0.iter().filter(|s| s.segment == segment);
+                let end = seg_js.map(|s| s.t).max().expect("states");
+                assert!(*a.ticks.time_ns.last().expect("ticks") <= end);
+            }
+        }
+    }
 }

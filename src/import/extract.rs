@@ -14,6 +14,8 @@ use crate::orientation as imu;
 use crate::recording::GameState;
 use crate::resample::{Admit, Timeline};
 
+use super::build::{Resampler, Sealed};
+
 /// The fields pass one pulls from each synchronized message type.
 pub const JOINT_STATE_FIELDS: &[&str] = &["name", "position"];
 pub const JOINT_COMMAND_FIELDS: &[&str] = &["joint_names", "positions"];
@@ -56,7 +58,8 @@ pub struct Orientation {
     pub pitch: f64,
 }
 
-/// Every sample pass one read, per stream in file order, and what it noticed on the way.
+/// The samples pass one read and has not handed on yet, per stream in file order, and what
+/// it noticed on the way.
 #[derive(Debug, Default)]
 pub struct Streams {
     pub joint_states: Vec<Sample<JointSet>>,
@@ -211,19 +214,20 @@ fn joint_set(index: &[Option<usize>], values: &[f64]) -> JointSet {
     set
 }
 
-/// Pass one: reads every synchronized topic of `bag` as `profile` says, calling
-/// `progress(messages read so far)` every 1024 messages.
+/// Pass one: reads every synchronized topic of `bag` as `profile` says, resampling as it
+/// goes, and calling `progress(messages read so far)` every 1024 messages.
 pub fn read_streams(
     bag: &Bag,
     profile: &ImportProfile,
     options: &ImportOptions,
     progress: &mut dyn FnMut(u64),
-) -> Result<Streams, ImportError> {
+) -> Result<(Streams, Resampler), ImportError> {
     let topics = Topics::choose(bag.path(), bag.topics(), profile, options)?;
     let mut pass = PassOne::new(topics, profile, options)?;
     let mut names: Vec<String> = pass.c.topics.values().cloned().collect();
     names.dedup();
     let mut read = 0u64;
+    let mut resampler = Resampler::default();
     bag.read(
         &Filter {
             topics: Some(names),
@@ -233,12 +237,15 @@ pub fn read_streams(
             read += 1;
             if read.is_multiple_of(1024) {
                 progress(read);
+                resampler.take(pass.sealed());
             }
             pass.visit(&m)?;
             Ok(Flow::Continue)
         },
     )?;
-    Ok(pass.finish())
+    let (streams, rest) = pass.finish();
+    resampler.take(rest);
+    Ok((streams, resampler))
 }
 
 /// The topics pass one reads, by role.
@@ -652,11 +659,20 @@ impl<'b, 'p> PassOne<'b, 'p> {
             .append(&mut self.joint_commands.samples);
     }
 
-    /// What was collected, with a warning naming the joints the profile did not know.
-    pub(super) fn finish(self) -> Streams {
+    /// Moves out the samples no later message can precede: those of closed segments, and
+    /// those older than the reorder window allows a message to be.
+    pub(super) fn sealed(&mut self) -> Sealed {
+        self.collect_joints();
+        let (current, bound) = self.timeline.sealed();
+        Sealed::take_from(&mut self.c, current, Some(bound))
+    }
+
+    /// What pass one noticed, with a warning naming the joints the profile did not know,
+    /// and every sample not yet handed on (the bag has ended: every segment is closed).
+    pub(super) fn finish(mut self) -> (Streams, Sealed) {
+        self.collect_joints();
+        let rest = Sealed::take_from(&mut self.c, self.timeline.segments() - 1, None);
         let mut c = self.c;
-        c.joint_states = self.joint_states.samples;
-        c.joint_commands = self.joint_commands.samples;
         if !self.unknown.is_empty() {
             c.warnings.push(format!(
                 "joint names not in profile {}: {} (ignored; canonical: {})",
@@ -666,6 +682,6 @@ impl<'b, 'p> PassOne<'b, 'p> {
             ));
         }
         c.timeline = Some(self.timeline);
-        c
+        (c, rest)
     }
 }

@@ -1,8 +1,9 @@
 //! Import: bags to causally resampled recordings, written to a dataset.
 //!
-//! Pass one (`extract`) reads every synchronized sample through projections; `build`
-//! resamples each segment of the bag onto the 50 Hz grid and picks the camera frames kept
-//! (each at its own time, a fast camera thinned); pass two ([`frames`]) reads only those
+//! Pass one (`extract`) reads every synchronized sample through projections and hands each
+//! on to `build` once no later message can precede it; `build` resamples each segment of
+//! the bag onto the 50 Hz grid as the samples come and picks the camera frames kept (each
+//! at its own time, a fast camera thinned); pass two ([`frames`]) reads only those
 //! frames and converts them in parallel, streaming them to the store.
 
 mod batch;
@@ -163,7 +164,7 @@ impl BagImport {
         options: &ImportOptions,
         progress: &mut dyn FnMut(u64),
     ) -> Result<BagImport, ImportError> {
-        let collected = extract::read_streams(&bag, profile, options, progress)?;
+        let (collected, resampled) = extract::read_streams(&bag, profile, options, progress)?;
         let files: Vec<String> = bag
             .files()
             .iter()
@@ -171,7 +172,7 @@ impl BagImport {
             .collect();
         let mut recordings = Vec::new();
         let mut failed_segments = Vec::new();
-        for r in build::recordings(&collected, &recording_name(bag.path())) {
+        for r in resampled.recordings(&collected, &recording_name(bag.path())) {
             match r {
                 Ok(mut rec) => {
                     rec.meta.source_files = files.clone();

@@ -78,41 +78,47 @@ fn aerr(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> StoreError + '_
     }
 }
 
-fn write_file(
-    path: &Path,
-    schema: SchemaRef,
-    columns: Vec<ArrayRef>,
-    row_group: usize,
-) -> Result<(), StoreError> {
+/// Writes `ticks` to `path`, a row group at a time (so only one group's columns are built).
+fn write_ticks(path: &Path, ticks: &Ticks) -> Result<(), StoreError> {
     let file = File::create(path).map_err(StoreError::io(path))?;
-    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(aerr(path))?;
-    let mut w = ArrowWriter::try_new(file, schema, Some(props(row_group))).map_err(perr(path))?;
-    w.write(&batch).map_err(perr(path))?;
+    let schema = ticks_schema();
+    let mut w = ArrowWriter::try_new(file, schema.clone(), Some(props(TICK_ROW_GROUP)))
+        .map_err(perr(path))?;
+    for start in (0..ticks.len()).step_by(TICK_ROW_GROUP) {
+        let rows = start..(start + TICK_ROW_GROUP).min(ticks.len());
+        let batch =
+            RecordBatch::try_new(schema.clone(), ticks_columns(ticks, rows)).map_err(aerr(path))?;
+        w.write(&batch).map_err(perr(path))?;
+    }
     let file = w.into_inner().map_err(perr(path))?;
     file.sync_all().map_err(StoreError::io(path))
 }
 
-fn ticks_columns(t: &Ticks) -> Vec<ArrayRef> {
-    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from(t.time_ns.clone()))];
+fn ticks_columns(t: &Ticks, rows: std::ops::Range<usize>) -> Vec<ArrayRef> {
+    let time = &t.time_ns[rows.clone()];
+    let state = &t.joint_state[rows.clone()];
+    let command = &t.joint_command[rows.clone()];
+    let orientation = &t.orientation[rows.clone()];
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from(time.to_vec()))];
     for j in 0..JOINT_COUNT {
         cols.push(Arc::new(Float64Array::from_iter_values(
-            t.joint_state.iter().map(|r| r[j]),
+            state.iter().map(|r| r[j]),
         )));
     }
     for j in 0..JOINT_COUNT {
         cols.push(Arc::new(Float64Array::from_iter_values(
-            t.joint_command.iter().map(|r| r[j]),
+            command.iter().map(|r| r[j]),
         )));
     }
     for c in 0..4 {
         cols.push(Arc::new(Float64Array::from_iter_values(
-            t.orientation.iter().map(|q| q[c]),
+            orientation.iter().map(|q| q[c]),
         )));
     }
-    cols.push(Arc::new(Float64Array::from(t.roll.clone())));
-    cols.push(Arc::new(Float64Array::from(t.pitch.clone())));
+    cols.push(Arc::new(Float64Array::from(t.roll[rows.clone()].to_vec())));
+    cols.push(Arc::new(Float64Array::from(t.pitch[rows.clone()].to_vec())));
     cols.push(Arc::new(StringArray::from_iter_values(
-        t.game_state.iter().map(|g| g.as_str()),
+        t.game_state[rows].iter().map(|g| g.as_str()),
     )));
     cols
 }
@@ -284,12 +290,7 @@ impl RecordingWriter for ParquetRecording<'_> {
             let f = w.into_inner().map_err(perr(&frames_path))?;
             f.sync_all().map_err(StoreError::io(&frames_path))?;
         }
-        write_file(
-            &self.partial.join(TICKS),
-            ticks_schema(),
-            ticks_columns(&rec.ticks),
-            TICK_ROW_GROUP,
-        )?;
+        write_ticks(&self.partial.join(TICKS), &rec.ticks)?;
         sync_dir(&self.partial)?;
         crate::faults::point("files-written");
         let recordings = self.dataset.dir.join("recordings");
