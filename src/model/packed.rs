@@ -197,7 +197,7 @@ impl PackedLinear {
             let (l, x) = jobs[j];
             let first = (part - firsts[j]) * CHUNK;
             for p in first..(first + CHUNK).min(l.panel_count()) {
-                l.panel(p, (x, l.k), x.len() / l.k.max(1), shared[j].slice());
+                l.panel(p, (x, l.k), x.len() / l.k.max(1), &shared[j]);
             }
         });
         outs
@@ -224,18 +224,19 @@ impl PackedLinear {
     /// `m` rows of `x` (`ldx` apart) into `y`, panel by panel.
     fn product(&self, x: (&[f32], usize), m: usize, y: &mut [f32], parallel: bool) {
         let count = self.panel_count();
+        let out = SharedOut::new(y);
         if !parallel || count < 2 {
-            (0..count).for_each(|p| self.panel(p, x, m, y));
+            (0..count).for_each(|p| self.panel(p, x, m, &out));
         } else {
-            let out = SharedOut::new(y);
             (0..count)
                 .into_par_iter()
-                .for_each(|p| self.panel(p, x, m, out.slice()));
+                .for_each(|p| self.panel(p, x, m, &out));
         }
     }
 
-    /// Panel `p`'s columns of `m` rows of `x` (`ldx` apart) into `out` (`[m, n]`).
-    fn panel(&self, p: usize, (x, ldx): (&[f32], usize), m: usize, out: &mut [f32]) {
+    /// Panel `p`'s columns of `m` rows of `x` (`ldx` apart) into `out` (`[m, n]`): only
+    /// those columns are touched, so the panels of one output may run side by side.
+    fn panel(&self, p: usize, (x, ldx): (&[f32], usize), m: usize, out: &SharedOut) {
         let width = self.width;
         let panel_len = self.k * width;
         let all = floats(&self.panels);
@@ -279,9 +280,10 @@ impl PackedLinear {
         let panel = &all[p * panel_len..][..panel_len];
         let cols = (self.n - p * width).min(width);
         let bias = &self.bias[p * width..][..cols];
-        let store = |b: usize, tile: &[f32], out: &mut [f32]| {
+        let store = |b: usize, tile: &[f32]| {
             for (i, line) in (start(b)..start(b + 1)).zip(tile.chunks_exact(width)) {
-                let dst = &mut out[i * self.n + p * width..][..cols];
+                // SAFETY: panel p's columns of row i, which no other panel writes.
+                let dst = unsafe { out.range(i * self.n + p * width, cols) };
                 for ((d, t), b) in dst.iter_mut().zip(line).zip(bias) {
                     *d = t + b;
                 }
@@ -297,7 +299,7 @@ impl PackedLinear {
             let mut tile = [0f32; TILE];
             for b in 0..blocks {
                 self.kernel(&call(b, 0, p * panel_len, panel), &mut tile);
-                store(b, &tile, out);
+                store(b, &tile);
             }
             return;
         }
@@ -311,7 +313,7 @@ impl PackedLinear {
             }
         }
         for (b, tile) in tiles.chunks_exact(TILE).enumerate() {
-            store(b, tile, out);
+            store(b, tile);
         }
     }
 }
@@ -334,22 +336,41 @@ fn floats_mut(lines: &mut [CacheLine]) -> &mut [f32] {
     unsafe { std::slice::from_raw_parts_mut(lines.as_mut_ptr().cast(), lines.len() * LINE) }
 }
 
-/// An output shared by parallel tasks, each of which writes only its own elements of it.
+/// An output shared by parallel tasks, each of which writes only its own elements of it:
+/// a task borrows just the stretches it writes ([`range`](Self::range)), never the whole
+/// buffer, so no two live `&mut` overlap.
 #[derive(Clone, Copy)]
-pub(super) struct SharedOut(*mut f32, usize);
-// SAFETY: tasks write disjoint columns of the buffer, which outlives them.
-unsafe impl Send for SharedOut {}
-unsafe impl Sync for SharedOut {}
+pub(super) struct SharedOut<'a> {
+    at: *mut f32,
+    len: usize,
+    buffer: std::marker::PhantomData<&'a mut [f32]>,
+}
+// SAFETY: tasks borrow disjoint stretches of the buffer, which outlives them ('a).
+unsafe impl Send for SharedOut<'_> {}
+unsafe impl Sync for SharedOut<'_> {}
 
-impl SharedOut {
-    pub(super) fn new(y: &mut [f32]) -> SharedOut {
-        SharedOut(y.as_mut_ptr(), y.len())
+impl<'a> SharedOut<'a> {
+    pub(super) fn new(y: &'a mut [f32]) -> SharedOut<'a> {
+        SharedOut {
+            at: y.as_mut_ptr(),
+            len: y.len(),
+            buffer: std::marker::PhantomData,
+        }
     }
 
+    /// Elements `start..start + len` (panics past the end).
+    ///
+    /// # Safety
+    /// While the slice lives, no other task may touch those elements.
     #[allow(clippy::mut_from_ref)]
-    pub(super) fn slice(&self) -> &mut [f32] {
-        // SAFETY: see the type; no two tasks touch the same element.
-        unsafe { std::slice::from_raw_parts_mut(self.0, self.1) }
+    pub(super) unsafe fn range(&self, start: usize, len: usize) -> &mut [f32] {
+        assert!(
+            start.checked_add(len).is_some_and(|end| end <= self.len),
+            "{start}+{len} past an output of {}",
+            self.len
+        );
+        // SAFETY: in bounds (checked above); the caller keeps the stretch to itself.
+        unsafe { std::slice::from_raw_parts_mut(self.at.add(start), len) }
     }
 }
 

@@ -173,13 +173,14 @@ fn attend_all(jobs: &[Attend]) -> Vec<Vec<f32>> {
     }
     Team::get().for_each(parts, &|part| {
         let i = firsts.partition_point(|&f| f <= part) - 1;
-        head_attention(&jobs[i], part - firsts[i], shared[i].slice());
+        head_attention(&jobs[i], part - firsts[i], &shared[i]);
     });
     outs
 }
 
-/// Head `h` of `job` into its columns of `context` (`[n, d]`).
-fn head_attention(job: &Attend, h: usize, context: &mut [f32]) {
+/// Head `h` of `job` into its columns of `context` (`[n, d]`), touching no others: the
+/// heads of one context run side by side.
+fn head_attention(job: &Attend, h: usize, context: &SharedOut) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
@@ -198,19 +199,19 @@ fn head_attention(job: &Attend, h: usize, context: &mut [f32]) {
 /// The same loops compiled for AVX2 and FMA (8 lanes a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn head_attention_avx2(job: &Attend, h: usize, context: &mut [f32]) {
+fn head_attention_avx2(job: &Attend, h: usize, context: &SharedOut) {
     head_attention_body(job, h, context)
 }
 
 /// The same loops compiled for AVX-512 (16 lanes a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn head_attention_avx512(job: &Attend, h: usize, context: &mut [f32]) {
+fn head_attention_avx512(job: &Attend, h: usize, context: &SharedOut) {
     head_attention_body(job, h, context)
 }
 
 #[inline(always)]
-fn head_attention_body(job: &Attend, h: usize, context: &mut [f32]) {
+fn head_attention_body(job: &Attend, h: usize, context: &SharedOut) {
     let (d, dk) = (job.d, job.d / job.heads);
     let keys: usize = job.memory.iter().map(|(k, _)| k.rows).sum();
     let scale = 1.0 / (dk as f32).sqrt();
@@ -231,7 +232,8 @@ fn head_attention_body(job: &Attend, h: usize, context: &mut [f32]) {
             *s = (*s - max).exp();
             sum += *s;
         });
-        let out = &mut context[i * d..][cols.clone()];
+        // SAFETY: head h's columns of row i, which no other head writes.
+        let out = unsafe { context.range(i * d + cols.start, dk) };
         let rows = job
             .memory
             .iter()
