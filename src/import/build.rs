@@ -75,19 +75,8 @@ impl Resampler {
     /// Takes sealed samples: each segment's are sorted by time (stably, so file order breaks
     /// ties) and every tick they complete is made.
     pub(super) fn take(&mut self, mut sealed: Sealed) {
-        let last = sealed.current.max(
-            [
-                sealed.js.last().map(|s| s.segment),
-                sealed.cmd.last().map(|s| s.segment),
-                sealed.orient.last().map(|s| s.segment),
-                sealed.images.last().map(|s| s.segment),
-                sealed.game.last().map(|s| s.segment),
-            ]
-            .into_iter()
-            .flatten()
-            .max()
-            .unwrap_or(0),
-        );
+        // Pass one's samples lie in the current segment or earlier ones.
+        let last = sealed.current;
         if self.segments.len() <= last {
             self.segments.resize_with(last + 1, Segment::default);
         }
@@ -168,13 +157,22 @@ impl Joints {
         for j in 0..JOINT_COUNT {
             if s.value.present & (1 << j) != 0 {
                 self.values[j] = s.value.values[j];
+            }
+        }
+        self.times(s);
+        self.span = extend(self.span, s.t);
+        self.count += 1;
+        self.duplicates.see(s.t);
+    }
+
+    /// The first and last times of the joints `s` names.
+    fn times(&mut self, s: &Sample<JointSet>) {
+        for j in 0..JOINT_COUNT {
+            if s.value.present & (1 << j) != 0 {
                 self.first[j].get_or_insert(s.t);
                 self.last[j] = Some(s.t);
             }
         }
-        self.span = Some((self.span.map_or(s.t, |x| x.0), s.t));
-        self.count += 1;
-        self.duplicates.see(s.t);
     }
 
     /// When every joint has started (the latest first), or why not.
@@ -192,6 +190,16 @@ impl Joints {
             .iter()
             .try_fold(i64::MAX, |m, l| Some(m.min((*l)?)))
     }
+}
+
+/// The times of a sorted chunk's first and last samples: all a span needs of it.
+fn ends<T>(v: &[Sample<T>]) -> impl Iterator<Item = i64> + '_ {
+    v.first().into_iter().chain(v.last()).map(|s| s.t)
+}
+
+/// A (first, last) span of times with a later time `t` taken in.
+fn extend(span: Option<(i64, i64)>, t: i64) -> Option<(i64, i64)> {
+    Some((span.map_or(t, |x| x.0), t))
 }
 
 /// Samples sharing a time with the one before them, in time order.
@@ -266,38 +274,15 @@ struct Spans {
 
 impl Spans {
     fn after(seg: &Segment, chunk: &Chunk) -> Spans {
-        let widen = |span: Option<(i64, i64)>, first: Option<i64>, last: Option<i64>| match (
-            span, first, last,
-        ) {
-            (Some((a, _)), _, Some(b)) => Some((a, b)),
-            (Some(s), _, None) => Some(s),
-            (None, Some(a), Some(b)) => Some((a, b)),
-            _ => None,
-        };
         let mut cmd = Joints {
             first: seg.cmd.first,
             last: seg.cmd.last,
             ..Joints::default()
         };
-        for s in &chunk.cmd {
-            for j in 0..JOINT_COUNT {
-                if s.value.present & (1 << j) != 0 {
-                    cmd.first[j].get_or_insert(s.t);
-                    cmd.last[j] = Some(s.t);
-                }
-            }
-        }
+        chunk.cmd.iter().for_each(|s| cmd.times(s));
         Spans {
-            js: widen(
-                seg.js.span,
-                chunk.js.first().map(|s| s.t),
-                chunk.js.last().map(|s| s.t),
-            ),
-            orient: widen(
-                seg.orient_span,
-                chunk.orient.first().map(|s| s.t),
-                chunk.orient.last().map(|s| s.t),
-            ),
+            js: ends(&chunk.js).fold(seg.js.span, extend),
+            orient: ends(&chunk.orient).fold(seg.orient_span, extend),
             cmd,
         }
     }
@@ -337,16 +322,15 @@ impl Segment {
     /// Takes a chunk of sealed samples; `bound`: later samples are at or after it (`None`:
     /// the segment is closed).
     fn take(&mut self, chunk: Chunk, bound: Option<i64>) {
-        let span = Spans::after(self, &chunk);
         if self.t0.is_none() {
-            self.t0 = span.origin();
+            self.t0 = Spans::after(self, &chunk).origin();
         }
         let mut at = [0usize; 5];
         if let Some(t0) = self.t0 {
             // Open: the ticks every sample of which is in. Closed: up to the end.
             let reach = match bound {
                 Some(b) => b.saturating_sub(1),
-                None => span.end().unwrap_or(i64::MIN),
+                None => Spans::after(self, &chunk).end().unwrap_or(i64::MIN),
             };
             loop {
                 let t = grid_tick(t0, self.ticks.len() as u64, TICK_HZ);
@@ -374,7 +358,7 @@ impl Segment {
         }
         while let Some(s) = chunk.orient.get(at[2]).filter(|s| s.t <= t) {
             self.orient = Some(s.value);
-            self.orient_span = Some((self.orient_span.map_or(s.t, |x| x.0), s.t));
+            self.orient_span = extend(self.orient_span, s.t);
             self.orient_count += 1;
             self.orient_duplicates.see(s.t);
             at[2] += 1;
