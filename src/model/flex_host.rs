@@ -26,3 +26,36 @@ pub(super) fn tensor(values: Vec<f32>, shape: Shape) -> FlexTensor {
         DType::F32,
     )
 }
+
+/// The elements of a tensor, for tests.
+#[cfg(test)]
+pub(super) fn values(t: FlexTensor) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
+/// A tensor of `dims` drawn uniformly from `lo..hi`, for tests.
+#[cfg(test)]
+pub(super) fn uniform(
+    rng: &mut crate::rng::SplitMix,
+    dims: &[usize],
+    lo: f64,
+    hi: f64,
+) -> FlexTensor {
+    let n = dims.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.uniform(lo, hi) as f32).collect();
+    tensor(v, Shape::from(dims.to_vec()))
+}
+
+/// The largest difference between two tensors' elements, against the first one's scale,
+/// for tests.
+#[cfg(test)]
+pub(super) fn gap(a: FlexTensor, b: FlexTensor) -> f32 {
+    let (a, b) = (values(a), values(b));
+    assert_eq!(a.len(), b.len(), "the tensors' sizes");
+    let scale = a.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+    let worst = a
+        .iter()
+        .zip(&b)
+        .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+    worst / scale
+}

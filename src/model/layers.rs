@@ -9,10 +9,11 @@ use burn::nn::transformer::{
     PositionWiseFeedForward, TransformerDecoderLayer, TransformerEncoder, TransformerEncoderConfig,
 };
 use burn::nn::{Dropout, Linear, LinearConfig};
-use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
 use super::config::ModelConfig;
+use super::layer_norm::layer_norm;
+use super::softmax::softmax;
 use crate::rng::SplitMix;
 
 /// `[len, dim]` sinusoidal table of `positions` (Vaswani et al.): sin on the first half of
@@ -193,7 +194,7 @@ pub fn attention(
     // burn's fused `module::attention` measured slower at these sizes (10-312 keys):
     // DDIM-30 of sd-default 43 ms against 29 ms.
     let scores = q.matmul(k.transpose()).div_scalar((mha.d_k as f32).sqrt());
-    let context = dropout(&mha.dropout, softmax(scores, 3)).matmul(v);
+    let context = dropout(&mha.dropout, softmax(scores)).matmul(v);
     let context = context.swap_dims(1, 2).reshape([b, n, d]);
     mha.output.forward(context)
 }
@@ -208,9 +209,9 @@ fn feed_forward(ff: &PositionWiseFeedForward, x: Tensor<3>) -> Tensor<3> {
 /// before self-attention, norm_1 before the feed-forward).
 pub fn encode(encoder: &TransformerEncoder, mut x: Tensor<3>) -> Tensor<3> {
     for layer in &encoder.layers {
-        let h = layer.norm_2.forward(x.clone());
+        let h = layer_norm(&layer.norm_2, x.clone());
         x = x + dropout(&layer.dropout, attention(&layer.mha, h.clone(), None, h));
-        let r = feed_forward(&layer.pwff, layer.norm_1.forward(x.clone()));
+        let r = feed_forward(&layer.pwff, layer_norm(&layer.norm_1, x.clone()));
         x = x + dropout(&layer.dropout, r);
     }
     x
@@ -225,19 +226,19 @@ pub fn decoder_layer(
     cached: Option<&KeysValues>,
     tail: Tensor<3>,
 ) -> Tensor<3> {
-    let h = layer.norm_3.forward(x.clone());
+    let h = layer_norm(&layer.norm_3, x.clone());
     let x = x + dropout(
         &layer.dropout,
         attention(&layer.self_attn, h.clone(), None, h),
     );
     let r = attention(
         &layer.cross_attn,
-        layer.norm_1.forward(x.clone()),
+        layer_norm(&layer.norm_1, x.clone()),
         cached,
         tail,
     );
     let x = x + dropout(&layer.dropout, r);
-    let r = feed_forward(&layer.pwff, layer.norm_2.forward(x.clone()));
+    let r = feed_forward(&layer.pwff, layer_norm(&layer.norm_2, x.clone()));
     x + dropout(&layer.dropout, r)
 }
 

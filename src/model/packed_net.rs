@@ -17,6 +17,7 @@ use burn::nn::LayerNorm;
 use std::sync::OnceLock;
 
 use super::inputs::host;
+use super::layer_norm::NORM_EPSILON;
 use super::layers::{sinusoidal_table, PatchEncoder};
 use super::net::SoccerDiffusion;
 use super::packed::{Activation::Gelu, PackedLinear, SharedOut};
@@ -36,9 +37,6 @@ pub struct OneWindow {
     /// `[image history, frame features]`, when the model sees images.
     pub frames: Option<Vec<f32>>,
 }
-
-/// The epsilon of burn's `LayerNormConfig` default, which every transformer layer uses.
-const NORM_EPSILON: f32 = 1e-5;
 
 struct Norm {
     gamma: Vec<f32>,
