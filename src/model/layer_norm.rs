@@ -94,15 +94,15 @@ fn along_last<B: Backend>(t: FloatTensor<B>, rank: usize, width: usize) -> Float
     B::float_reshape(t, Shape::from(dims))
 }
 
-/// The operation out of burn's own (burn's layer norm, term for term).
+/// The operation out of burn's own: burn's layer norm, with the rows' statistics kept.
 fn composite<B: Backend>(
     x: FloatTensor<B>,
     gamma: FloatTensor<B>,
     beta: FloatTensor<B>,
     epsilon: f64,
 ) -> Normed<B> {
-    let rank = x.shape().num_dims();
-    let (width, _) = row_shape(&x.shape());
+    let shape = x.shape();
+    let (rank, width) = (shape.num_dims(), shape[shape.num_dims() - 1]);
     let last = rank - 1;
     let mean = B::float_mean_dim(x.clone(), last);
     let centered = B::float_sub(x, mean.clone());
@@ -127,8 +127,7 @@ fn composite_backward<B: Backend>(
     grad: FloatTensor<B>,
 ) -> NormedGradients<B> {
     let shape = x.shape();
-    let rank = shape.num_dims();
-    let (width, _) = row_shape(&shape);
+    let (rank, width) = (shape.num_dims(), shape[shape.num_dims() - 1]);
     let last = rank - 1;
     let x_hat = B::float_mul(B::float_sub(x, mean), rstd.clone());
     let h = B::float_mul(grad.clone(), along_last::<B>(gamma, rank, width));
@@ -138,10 +137,11 @@ fn composite_backward<B: Backend>(
         B::float_sub(h, h_mean),
         B::float_mul(x_hat.clone(), hx_mean),
     );
-    let rows = shape.num_elements() / width.max(1);
-    let flat = |t: FloatTensor<B>| B::float_reshape(t, Shape::new([rows, width]));
-    let column_sum =
-        |t: FloatTensor<B>| B::float_reshape(B::float_sum_dim(flat(t), 0), Shape::new([width]));
+    let rows = Shape::new([shape.num_elements() / width.max(1), width]);
+    let column_sum = |t: FloatTensor<B>| {
+        let sums = B::float_sum_dim(B::float_reshape(t, rows.clone()), 0);
+        B::float_reshape(sums, Shape::new([width]))
+    };
     NormedGradients {
         x: B::float_mul(dx, rstd),
         gamma: column_sum(B::float_mul(grad.clone(), x_hat)),

@@ -4,9 +4,9 @@
 //! burn's autodiff has no softmax of its own: it records burn's composite (a detached
 //! maximum, a subtraction, an exponential, a sum and a division), each an element-wise
 //! pass over the scores with an allocation, and the division's gradient alone takes
-//! several more. Here the forward pass is one sweep of each row and the backward pass
-//! another, `dx = y (g - Σ g y)` from the output it kept, rows shared out over rayon's
-//! threads.
+//! several more. Here the forward pass is burn-flex's own fused softmax (one sweep of each
+//! row) and the backward pass one more, `dx = y (g - Σ g y)` from the output it kept, rows
+//! shared out over rayon's threads.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -25,7 +25,7 @@ use super::flex_host::{contiguous, f32s, tensor};
 const ELEMENTS_PER_TASK: usize = 1 << 16;
 
 /// The operation on each backend. The default bodies compose burn's own operations (they
-/// serve backends without a kernel of their own); Flex has its kernels below.
+/// serve backends without a kernel of their own); Flex has its backward kernel below.
 #[backend_extension(Flex, Autodiff, Cube: cfg(feature = "cuda"))]
 pub trait SoftmaxBackend: Backend {
     /// `exp(x - max) / Σ exp(x - max)` over the last axis.
@@ -110,33 +110,9 @@ fn task_len(width: usize) -> usize {
     (ELEMENTS_PER_TASK / width).max(1) * width
 }
 
+/// The forward pass is the trait's default: burn-flex's own fused softmax (a sweep of each
+/// row, rows over rayon's threads).
 impl SoftmaxBackend for Flex {
-    fn softmax_last(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        let Some(width) = rows_of(&x) else {
-            let last = x.shape().num_dims().saturating_sub(1);
-            return <Flex as burn::backend::ops::ActivationOps<Flex>>::softmax(x, last);
-        };
-        let shape = x.shape();
-        let x = contiguous(x);
-        let xs = f32s(&x);
-        let mut y = vec![0f32; xs.len()];
-        y.par_chunks_mut(task_len(width))
-            .zip(xs.par_chunks(task_len(width)))
-            .for_each(|(y, x)| {
-                for (y, x) in y.chunks_exact_mut(width).zip(x.chunks_exact(width)) {
-                    let max = x.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-                    let mut sum = 0f32;
-                    for (y, &x) in y.iter_mut().zip(x) {
-                        *y = (x - max).exp();
-                        sum += *y;
-                    }
-                    let inv = 1.0 / sum;
-                    y.iter_mut().for_each(|y| *y *= inv);
-                }
-            });
-        tensor(y, shape)
-    }
-
     fn softmax_last_backward(y: FloatTensor<Self>, g: FloatTensor<Self>) -> FloatTensor<Self> {
         let Some(width) = rows_of(&y) else {
             return composite_backward::<Flex>(y, g);
@@ -145,11 +121,9 @@ impl SoftmaxBackend for Flex {
         let (y, g) = (contiguous(y), contiguous(g));
         let (ys, gs) = (f32s(&y), f32s(&g));
         let mut dx = vec![0f32; ys.len()];
-        dx.par_chunks_mut(task_len(width))
-            .zip(
-                ys.par_chunks(task_len(width))
-                    .zip(gs.par_chunks(task_len(width))),
-            )
+        let task = task_len(width);
+        dx.par_chunks_mut(task)
+            .zip(ys.par_chunks(task).zip(gs.par_chunks(task)))
             .for_each(|(dx, (y, g))| {
                 let rows = dx.chunks_exact_mut(width).zip(y.chunks_exact(width));
                 for ((dx, y), g) in rows.zip(g.chunks_exact(width)) {
