@@ -68,7 +68,7 @@ pub fn bag(data: &[u8]) {
         ..Default::default()
     };
     if let Ok((c, resampled)) =
-        crate::import::extract::read_streams(&bag, &profile, &options, &mut |_| {})
+        crate::import::extract::read_streams(&bag, &profile, &options, &mut |_| {}, None)
     {
         let _ = resampled.recordings(&c, "fuzz");
     }

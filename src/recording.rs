@@ -84,6 +84,18 @@ pub struct Ticks {
     pub game_state: Vec<GameState>,
 }
 
+/// One row of [`Ticks`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    pub time_ns: i64,
+    pub joint_state: [f64; JOINT_COUNT],
+    pub joint_command: [f64; JOINT_COUNT],
+    pub orientation: [f64; 4],
+    pub roll: f64,
+    pub pitch: f64,
+    pub game_state: GameState,
+}
+
 impl Ticks {
     pub fn len(&self) -> usize {
         self.time_ns.len()
@@ -91,6 +103,40 @@ impl Ticks {
 
     pub fn is_empty(&self) -> bool {
         self.time_ns.is_empty()
+    }
+
+    /// Tick `k`.
+    pub fn tick(&self, k: usize) -> Tick {
+        Tick {
+            time_ns: self.time_ns[k],
+            joint_state: self.joint_state[k],
+            joint_command: self.joint_command[k],
+            orientation: self.orientation[k],
+            roll: self.roll[k],
+            pitch: self.pitch[k],
+            game_state: self.game_state[k],
+        }
+    }
+
+    pub fn push(&mut self, t: &Tick) {
+        self.time_ns.push(t.time_ns);
+        self.joint_state.push(t.joint_state);
+        self.joint_command.push(t.joint_command);
+        self.orientation.push(t.orientation);
+        self.roll.push(t.roll);
+        self.pitch.push(t.pitch);
+        self.game_state.push(t.game_state);
+    }
+
+    /// Keeps the first `n` ticks.
+    pub fn truncate(&mut self, n: usize) {
+        self.time_ns.truncate(n);
+        self.joint_state.truncate(n);
+        self.joint_command.truncate(n);
+        self.orientation.truncate(n);
+        self.roll.truncate(n);
+        self.pitch.truncate(n);
+        self.game_state.truncate(n);
     }
 }
 

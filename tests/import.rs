@@ -606,3 +606,51 @@ fn stored_frames_are_the_recorded_ones_in_rgb_order() {
         }
     }
 }
+
+/// Frames converted beside pass one (`early::convert`, told the first frames' ordinals)
+/// are handed on first by pass two, which converts only those after them; frames told
+/// that are not the recording's first ones are left out, and pass two converts every frame.
+#[test]
+fn frames_converted_early_go_first_and_pass_two_does_the_rest() {
+    use soccerdata::frame::FrameEncoding;
+    use soccerdata::import::{early, frames};
+    let dir = scratch("import_early_frames");
+    let path = generate(&dir, "raw.mcap", |f| f.images = ImageKind::Raw);
+    let stored = |early_ordinals: &[u64]| {
+        let mut import = BagImport::open(&path, &bitbots(), &ImportOptions::default()).unwrap();
+        let (tell, kept) = std::sync::mpsc::channel();
+        early_ordinals.iter().for_each(|&o| tell.send(o).unwrap());
+        drop(tell);
+        // Converted early as raw RGB, the rest as JPEG: which is which shows who made it.
+        let raw = FrameEncoding::RawRgb;
+        let go_on = std::sync::atomic::AtomicBool::new(false);
+        let options = ImportOptions::default();
+        let early = early::convert(&path, &bitbots(), &options, raw, kept, &go_on);
+        assert_eq!(early.len(), early_ordinals.len());
+        import.converted_early(early);
+        let mut out = Vec::new();
+        frames(&mut import, 0, FrameEncoding::Jpeg(90), |f, bytes| {
+            out.push((f, bytes.to_vec()));
+            Ok(())
+        })
+        .unwrap();
+        (import.recordings[0].frame_ordinals.clone(), out)
+    };
+    let (ordinals, all_jpeg) = stored(&[]);
+    assert!(ordinals.len() >= 20, "{} frames", ordinals.len());
+    let raw_size = 480 * 480 * 3;
+    assert!(all_jpeg.iter().all(|(_, b)| b.len() < raw_size));
+    let (_, mixed) = stored(&ordinals[..7]);
+    assert_eq!(mixed.len(), ordinals.len());
+    for (k, ((f, bytes), (g, jpeg))) in mixed.iter().zip(&all_jpeg).enumerate() {
+        assert_eq!((*f, *g), (k as u32, k as u32));
+        if k < 7 {
+            assert_eq!(bytes.len(), raw_size, "frame {k} converted early");
+        } else {
+            assert_eq!(bytes, jpeg, "frame {k} converted by pass two");
+        }
+    }
+    // Told from the second frame on: not the recording's first frames, none used.
+    let (_, skipped) = stored(&ordinals[1..5]);
+    assert_eq!(skipped, all_jpeg);
+}

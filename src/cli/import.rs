@@ -67,6 +67,8 @@ pub fn run(args: Args) -> Result<ExitCode> {
         jpeg_quality: args.jpeg_quality,
         msg_paths: args.msg_path,
         location: args.location,
+        // `import_all` spools the ticks beside the dataset.
+        tick_spool: None,
     };
     let bags = match args.shard {
         Some((k, n)) => import::shard(&args.bags, k, n),

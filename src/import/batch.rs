@@ -70,6 +70,10 @@ pub fn import_all(
         "{prefix:>8} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec} {msg}",
     ));
     overall.set_prefix("import");
+    let options = &ImportOptions {
+        tick_spool: Some(store.spool_dir()),
+        ..options.clone()
+    };
     // Bags run on plain threads (not rayon's): a bag waiting for the SQLite writer's lock
     // must never sit on a rayon worker that another bag's frame conversion needs.
     let jobs = std::thread::available_parallelism()
@@ -125,10 +129,26 @@ fn import_one(
         Ok(b) => b,
         Err(e) => return fail(e.into()),
     };
-    // Pass one runs beside the content hash; a bag already imported has its pass one
-    // thrown away, which costs less than hashing first for every bag.
+    // Pass one runs beside the content hash and the first frames' conversion; a bag
+    // already imported has that work thrown away, which costs less than hashing first for
+    // every bag.
     let files: Vec<PathBuf> = bag.files().into_iter().map(Path::to_path_buf).collect();
-    let (hashed, read) = hash_while(&files, || read_bag(bag, profile, options, bar));
+    let (told, kept) = std::sync::mpsc::channel();
+    let encoding = store.frame_encoding();
+    let pass_one_done = std::sync::atomic::AtomicBool::new(false);
+    let ((hashed, read), early) = std::thread::scope(|s| {
+        let early = s.spawn(|| {
+            super::early::convert(path, profile, options, encoding, kept, &pass_one_done)
+        });
+        let started = std::time::Instant::now();
+        let read = hash_while(&files, || read_bag(bag, profile, options, told, bar));
+        tracing::debug!(seconds = started.elapsed().as_secs_f64(), "pass one");
+        pass_one_done.store(true, std::sync::atomic::Ordering::Relaxed);
+        let early = early
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (read, early)
+    });
     let (hash, bytes) = match hashed {
         Ok(h) => h,
         Err(e) => return fail(e.into()),
@@ -153,6 +173,7 @@ fn import_one(
         Ok(import) => import,
         Err(e) => return fail(e),
     };
+    import.converted_early(early);
     import.identify(&hash, bytes);
     match write_bag(import, store, force, bar) {
         Ok(recordings) => BagOutcome {
@@ -165,16 +186,24 @@ fn import_one(
     }
 }
 
-/// Pass one, counting messages on the bag's own bar.
+/// Pass one, counting messages on the bag's own bar, telling `first_frames` the first
+/// segment's kept frames.
 fn read_bag(
     bag: Bag,
     profile: &ImportProfile,
     options: &ImportOptions,
+    first_frames: std::sync::mpsc::Sender<u64>,
     bar: &ProgressBar,
 ) -> Result<BagImport, ImportError> {
     bar.set_style(style("{prefix:>8} {msg} [{bar:20}] {pos}/{len} messages"));
     bar.set_length(bag.topics().iter().map(|t| t.count).sum());
-    BagImport::read(bag, profile, options, &mut |n| bar.set_position(n))
+    BagImport::read(
+        bag,
+        profile,
+        options,
+        &mut |n| bar.set_position(n),
+        Some(first_frames),
+    )
 }
 
 /// Pass two, counting frames on the bag's bar, and each recording committed.
@@ -213,10 +242,10 @@ fn write_bag(
             writer.write_frame(f, bytes).map_err(ImportError::from)
         })?;
         let rec = &import.recordings[r];
-        writer.commit(rec)?;
+        writer.commit(rec, import.ticks(r))?;
         out.push(RecordingOutcome {
             name: rec.meta.name.clone(),
-            ticks: rec.ticks.len(),
+            ticks: import.ticks(r).len(),
             frames: rec.frame_times_ns.len(),
             report: rec.meta.report.clone(),
         });

@@ -8,11 +8,15 @@
 //! the first synchronized stream to end. The end is known only when the segment is: ticks
 //! past the ends seen so far wait, and those past the final end are dropped.
 
+use std::path::PathBuf;
+use std::sync::mpsc::Sender;
+
 use super::extract::{JointSet, Orientation, Sample, Streams};
 use super::ImportError;
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
-use crate::recording::{Counts, FrameThinning, GameState, ImportReport, Recording, Ticks, TICK_HZ};
+use crate::recording::{Counts, FrameThinning, GameState, ImportReport, Recording, Tick, TICK_HZ};
 use crate::resample::grid_tick;
+use crate::store::{StoreError, TickSpool};
 
 /// Samples pass one has sealed, per stream in file order. Every later sample of segment
 /// `current` is at or after `bound`; earlier segments are closed.
@@ -64,21 +68,49 @@ fn split_off<T: Copy>(
 }
 
 /// The recordings being built, one per segment seen.
-#[derive(Default)]
 pub struct Resampler {
     segments: Vec<Segment>,
     /// Segments before this one are closed and have all their ticks.
     closed: usize,
+    /// Where the ticks are spooled, and how many at a time ([`TickSpool::new`]).
+    spool: (Option<PathBuf>, usize),
+    /// Told the ordinal of each of the first segment's kept frames, in frame order, once
+    /// it is settled (until the segment closes).
+    first_frames: Option<Sender<u64>>,
 }
 
 impl Resampler {
+    /// Ticks spooled to a file in `dir` every `block`, or kept in memory (`None`); the
+    /// first segment's kept frames told to `first_frames` as they settle.
+    pub(super) fn new(
+        dir: Option<PathBuf>,
+        block: usize,
+        first_frames: Option<Sender<u64>>,
+    ) -> Resampler {
+        Resampler {
+            segments: Vec::new(),
+            closed: 0,
+            spool: (dir, block),
+            first_frames,
+        }
+    }
+
+    fn segment(&mut self) -> Segment {
+        Segment {
+            ticks: TickSpool::new(self.spool.0.clone(), self.spool.1),
+            frames_to: self.first_frames.take(),
+            ..Segment::default()
+        }
+    }
+
     /// Takes sealed samples: each segment's are sorted by time (stably, so file order breaks
     /// ties) and every tick they complete is made.
-    pub(super) fn take(&mut self, mut sealed: Sealed) {
+    pub(super) fn take(&mut self, mut sealed: Sealed) -> Result<(), StoreError> {
         // Pass one's samples lie in the current segment or earlier ones.
         let last = sealed.current;
-        if self.segments.len() <= last {
-            self.segments.resize_with(last + 1, Segment::default);
+        while self.segments.len() <= last {
+            let segment = self.segment();
+            self.segments.push(segment);
         }
         for segment in self.closed..=last {
             let closed = segment < sealed.current || sealed.bound.is_none();
@@ -90,21 +122,32 @@ impl Resampler {
                 images: take_segment(&mut sealed.images, segment),
                 game: take_segment(&mut sealed.game, segment),
             };
-            self.segments[segment].take(chunk, bound);
+            let seg = &mut self.segments[segment];
+            seg.take(chunk, bound)?;
+            seg.tell_frames(closed);
         }
         self.closed = match sealed.bound {
             Some(_) => sealed.current,
             None => last + 1,
         };
+        Ok(())
     }
 
     /// The recordings of every segment (after the bag's last samples were taken); a segment
     /// lacking a synchronized modality is reported (as an error in the list) and the others
-    /// are kept. `c` holds what pass one noticed on the way.
-    pub fn recordings(self, c: &Streams, name: &str) -> Vec<Result<Recording, ImportError>> {
+    /// are kept. `c` holds what pass one noticed on the way. Each recording's ticks are in
+    /// the spool beside it.
+    pub fn recordings(
+        mut self,
+        c: &Streams,
+        name: &str,
+    ) -> Vec<Result<(Recording, TickSpool), ImportError>> {
         let segments = c.timeline.as_ref().map_or(1, |t| t.segments());
-        let mut built = self.segments;
-        built.resize_with(segments.max(built.len()), Segment::default);
+        while self.segments.len() < segments {
+            let segment = self.segment();
+            self.segments.push(segment);
+        }
+        let built = self.segments;
         let total = built.len();
         built
             .into_iter()
@@ -315,13 +358,17 @@ struct Segment {
     /// The origin, once every synchronized stream has started.
     t0: Option<i64>,
     /// The ticks made: every one whose samples are all in, some maybe past the final end.
-    ticks: Ticks,
+    ticks: TickSpool,
+    /// Told each kept frame's ordinal once it is settled ([`Resampler::new`]), and how
+    /// far that has gone: the frame at the origin, and `frames.after`.
+    frames_to: Option<Sender<u64>>,
+    told: (bool, usize),
 }
 
 impl Segment {
     /// Takes a chunk of sealed samples; `bound`: later samples are at or after it (`None`:
     /// the segment is closed).
-    fn take(&mut self, chunk: Chunk, bound: Option<i64>) {
+    fn take(&mut self, chunk: Chunk, bound: Option<i64>) -> Result<(), StoreError> {
         if self.t0.is_none() {
             self.t0 = Spans::after(self, &chunk).origin();
         }
@@ -333,16 +380,43 @@ impl Segment {
                 None => Spans::after(self, &chunk).end().unwrap_or(i64::MIN),
             };
             loop {
-                let t = grid_tick(t0, self.ticks.len() as u64, TICK_HZ);
-                let later = self.ticks.time_ns.last().is_none_or(|&last| t > last);
+                let k = self.ticks.len() as u64;
+                let t = grid_tick(t0, k, TICK_HZ);
+                // The grid is strictly increasing until it saturates at the end of time.
+                let later = k == 0 || t > grid_tick(t0, k - 1, TICK_HZ);
                 if t > reach || !later {
                     break;
                 }
                 self.apply_until(&chunk, &mut at, t);
-                self.push_tick(t);
+                self.push_tick(t)?;
             }
         }
         self.apply_until(&chunk, &mut at, i64::MAX);
+        Ok(())
+    }
+
+    /// Tells `frames_to` the kept frames settled since it was last told. Once the origin is
+    /// known, the frame at it is final (later samples lie after it), and so is each kept
+    /// frame after it, but for the end: the recording may end before some of those told.
+    fn tell_frames(&mut self, closed: bool) {
+        let (Some(to), Some(_)) = (&self.frames_to, self.t0) else {
+            return;
+        };
+        if !self.told.0 {
+            if let Some((_, ordinal)) = self.frames.at_origin {
+                let _ = to.send(ordinal);
+            }
+            self.told.0 = true;
+        }
+        for &(_, ordinal, kept) in &self.frames.after[self.told.1..] {
+            if kept {
+                let _ = to.send(ordinal);
+            }
+        }
+        self.told.1 = self.frames.after.len();
+        if closed {
+            self.frames_to = None;
+        }
     }
 
     /// Applies the chunk's samples at or before `t`, from the positions `at` (one a stream).
@@ -375,20 +449,19 @@ impl Segment {
     }
 
     /// The tick at `t` from every stream's last value (all have started: `t` >= origin).
-    fn push_tick(&mut self, t: i64) {
+    fn push_tick(&mut self, t: i64) -> Result<(), StoreError> {
         let o = self
             .orient
             .expect("the origin is after the first orientation");
-        let ticks = &mut self.ticks;
-        ticks.time_ns.push(t);
-        ticks.joint_state.push(self.js.values);
-        ticks.joint_command.push(self.cmd.values);
-        ticks.orientation.push(o.q);
-        ticks.roll.push(o.roll);
-        ticks.pitch.push(o.pitch);
-        ticks
-            .game_state
-            .push(self.game.unwrap_or(GameState::Unknown));
+        self.ticks.push(&Tick {
+            time_ns: t,
+            joint_state: self.js.values,
+            joint_command: self.cmd.values,
+            orientation: o.q,
+            roll: o.roll,
+            pitch: o.pitch,
+            game_state: self.game.unwrap_or(GameState::Unknown),
+        })
     }
 
     /// Why the segment has no origin: the first synchronized modality missing.
@@ -402,14 +475,14 @@ impl Segment {
         "no orientation".into()
     }
 
-    /// The recording, its ticks cut at the segment's end.
+    /// The recording, and its ticks cut at the segment's end.
     fn finish(
         mut self,
         c: &Streams,
         name: String,
         segment: usize,
         segments: usize,
-    ) -> Result<Recording, ImportError> {
+    ) -> Result<(Recording, TickSpool), ImportError> {
         let fail = |reason: String| ImportError::NoSync {
             recording: name.clone(),
             reason,
@@ -420,12 +493,12 @@ impl Segment {
         let end = Spans::after(&self, &Chunk::default())
             .end()
             .unwrap_or(i64::MIN);
-        let n = self.ticks.time_ns.partition_point(|&t| t <= end);
+        let n = ticks_until(t0, self.ticks.len(), end);
         if n == 0 {
             return Err(fail("the synchronized streams do not overlap".into()));
         }
-        truncate(&mut self.ticks, n);
-        let last_tick = self.ticks.time_ns[n - 1];
+        self.ticks.truncate(n);
+        let last_tick = grid_tick(t0, n as u64 - 1, TICK_HZ);
         let (frames, thinned) = self.frames.kept(last_tick);
         let mut warnings = c.warnings.clone();
         warnings.extend(self.late_joint_warnings(t0));
@@ -464,7 +537,6 @@ impl Segment {
             warnings,
         };
         let mut rec = Recording {
-            ticks: self.ticks,
             frame_times_ns: frames.iter().map(|f| f.0).collect(),
             frame_ordinals: frames.iter().map(|f| f.1).collect(),
             ..Recording::default()
@@ -474,7 +546,7 @@ impl Segment {
         rec.meta.topics = c.topics.clone();
         rec.meta.camera_size = c.camera_size;
         rec.meta.report = report;
-        Ok(rec)
+        Ok((rec, self.ticks))
     }
 
     /// A warning per joint with no state at the origin (held at 0 until its first).
@@ -491,15 +563,18 @@ impl Segment {
     }
 }
 
-/// Keeps the first `n` ticks.
-fn truncate(t: &mut Ticks, n: usize) {
-    t.time_ns.truncate(n);
-    t.joint_state.truncate(n);
-    t.joint_command.truncate(n);
-    t.orientation.truncate(n);
-    t.roll.truncate(n);
-    t.pitch.truncate(n);
-    t.game_state.truncate(n);
+/// How many of the first `len` ticks of the grid from `t0` lie at or before `end`.
+fn ticks_until(t0: i64, len: usize, end: i64) -> usize {
+    let (mut lo, mut hi) = (0, len);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if grid_tick(t0, mid as u64, TICK_HZ) <= end {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
 }
 
 #[cfg(test)]
@@ -580,15 +655,26 @@ mod tests {
         best.map(|b| b.1)
     }
 
-    /// Handed over at random points as the timeline seals them, or all at the end: the same
-    /// recordings; and each tick the last value at or before it, by brute force.
+    /// The recording with its ticks in memory.
+    fn whole(r: Result<(Recording, TickSpool), ImportError>) -> Recording {
+        let (mut rec, ticks) = r.expect("a recording");
+        rec.ticks = ticks.into_ticks().expect("ticks read back");
+        rec
+    }
+
+    /// Handed over at random points as the timeline seals them (the ticks spooled to a file
+    /// a few at a time), or all at the end (in memory): the same recordings; and each tick
+    /// the last value at or before it, by brute force.
     #[test]
     fn streaming_equals_all_at_once_and_brute_force() {
+        let dir = std::env::temp_dir().join(format!("soccerdata-build-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("a spool directory");
         for seed in 0..8 {
             let mut rng = SplitMix(seed);
             let mut tl = Timeline::new(50_000_000, 1_000_000_000);
             let (mut pending, mut all) = (Streams::default(), Streams::default());
-            let mut streamed = Resampler::default();
+            let (told, kept) = std::sync::mpsc::channel();
+            let mut streamed = Resampler::new(Some(dir.clone()), 16, Some(told));
             let mut t = 1_000_000_000i64;
             for i in 0..6_000u64 {
                 t += 1_000_000 + (rng.next_u64() % 2_000_000) as i64;
@@ -598,23 +684,36 @@ mod tests {
                 message(&mut rng, &mut tl, t, i, &mut [&mut pending, &mut all]);
                 if rng.next_u64().is_multiple_of(50) {
                     let (current, bound) = tl.sealed();
-                    streamed.take(Sealed::take_from(&mut pending, current, Some(bound)));
+                    let sealed = Sealed::take_from(&mut pending, current, Some(bound));
+                    streamed.take(sealed).expect("spooled");
                 }
             }
             let last = tl.segments() - 1;
-            streamed.take(Sealed::take_from(&mut pending, last, None));
-            let mut at_once = Resampler::default();
+            let rest = Sealed::take_from(&mut pending, last, None);
+            streamed.take(rest).expect("spooled");
+            let mut at_once = Resampler::new(None, TickSpool::BLOCK, None);
             let samples = (all.joint_states.clone(), all.joint_commands.clone());
-            at_once.take(Sealed::take_from(&mut all, last, None));
+            let all = Sealed::take_from(&mut all, last, None);
+            at_once.take(all).expect("in memory");
             let c = Streams {
                 timeline: Some(tl),
                 ..Streams::default()
             };
-            let a: Vec<_> = streamed.recordings(&c, "r");
-            let b: Vec<_> = at_once.recordings(&c, "r");
+            let a = streamed.recordings(&c, "r");
+            // The first segment's kept frames, as told while streaming, begin with its frames.
+            let told: Vec<u64> = kept.try_iter().collect();
+            let first = a[0].as_ref().map(|(r, _)| r.frame_ordinals.clone());
+            let first = first.expect("the first segment");
+            assert!(
+                told.len() >= first.len() && told[..first.len()] == first[..],
+                "seed {seed}"
+            );
+            let b = at_once.recordings(&c, "r");
             assert_eq!(a.len(), 2, "seed {seed}: a clock jump, two segments");
             for (segment, (a, b)) in a.into_iter().zip(b).enumerate() {
-                let (a, b) = (a.expect("streamed"), b.expect("at once"));
+                let spooled = a.as_ref().is_ok_and(|(_, t)| t.is_on_disk());
+                assert!(spooled, "seed {seed}: ticks in the file");
+                let (a, b) = (whole(a), whole(b));
                 assert_eq!(a, b, "seed {seed} segment {segment}");
                 assert!(a.ticks.len() > 50 && !a.frame_times_ns.is_empty());
                 for (k, &tick) in a.ticks.time_ns.iter().enumerate() {
@@ -630,5 +729,6 @@ mod tests {
                 assert!(*a.ticks.time_ns.last().expect("ticks") <= end);
             }
         }
+        let _ = std::fs::remove_dir(&dir);
     }
 }

@@ -215,19 +215,22 @@ fn joint_set(index: &[Option<usize>], values: &[f64]) -> JointSet {
 }
 
 /// Pass one: reads every synchronized topic of `bag` as `profile` says, resampling as it
-/// goes, and calling `progress(messages read so far)` every 1024 messages.
+/// goes, and calling `progress(messages read so far)` every 1024 messages; the first
+/// segment's kept frames are told to `first_frames` as they settle ([`Resampler::new`]).
 pub fn read_streams(
     bag: &Bag,
     profile: &ImportProfile,
     options: &ImportOptions,
     progress: &mut dyn FnMut(u64),
+    first_frames: Option<std::sync::mpsc::Sender<u64>>,
 ) -> Result<(Streams, Resampler), ImportError> {
     let topics = Topics::choose(bag.path(), bag.topics(), profile, options)?;
     let mut pass = PassOne::new(topics, profile, options)?;
     let mut names: Vec<String> = pass.c.topics.values().cloned().collect();
     names.dedup();
     let mut read = 0u64;
-    let mut resampler = Resampler::default();
+    let spool = options.tick_spool.clone();
+    let mut resampler = Resampler::new(spool, crate::store::TickSpool::BLOCK, first_frames);
     bag.read(
         &Filter {
             topics: Some(names),
@@ -237,14 +240,14 @@ pub fn read_streams(
             read += 1;
             if read.is_multiple_of(1024) {
                 progress(read);
-                resampler.take(pass.sealed());
+                resampler.take(pass.sealed())?;
             }
             pass.visit(&m)?;
             Ok(Flow::Continue)
         },
     )?;
     let (streams, rest) = pass.finish();
-    resampler.take(rest);
+    resampler.take(rest)?;
     Ok((streams, resampler))
 }
 

@@ -3,16 +3,20 @@
 //! Pass one (`extract`) reads every synchronized sample through projections and hands each
 //! on to `build` once no later message can precede it; `build` resamples each segment of
 //! the bag onto the 50 Hz grid as the samples come and picks the camera frames kept (each
-//! at its own time, a fast camera thinned); pass two ([`frames`]) reads only those
-//! frames and converts them in parallel, streaming them to the store.
+//! at its own time, a fast camera thinned), its ticks spooled to a file beside the dataset
+//! until the commit ([`TickSpool`]); pass two ([`frames`]) reads only those frames and
+//! converts them in parallel, streaming them to the store, after the first of them were
+//! converted beside pass one ([`early`]).
 
 mod batch;
 pub(crate) mod build;
+pub mod early;
 pub(crate) mod extract;
 mod live;
 mod profile;
 
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::Sender;
 
 use rayon::prelude::*;
 
@@ -23,6 +27,7 @@ pub use profile::{GameStateRule, ImportProfile, ImuRule, ImuSourceRule, TimeSour
 use crate::bag::{Bag, BagError, Filter, Flow, OpenOptions, Projection};
 use crate::frame::{FrameEncoding, FrameError, RecordedFrame};
 use crate::recording::Recording;
+use crate::store::{TickRows, TickSpool};
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -65,6 +70,10 @@ pub struct ImportOptions {
     pub jpeg_quality: u8,
     pub msg_paths: Vec<PathBuf>,
     pub location: Option<String>,
+    /// Where ticks wait for the commit, so that memory does not grow with the recording:
+    /// a directory for files of them ([`TickSpool`]; an import into a dataset spools beside
+    /// it), or `None` for memory.
+    pub tick_spool: Option<PathBuf>,
 }
 
 impl Default for ImportOptions {
@@ -76,6 +85,7 @@ impl Default for ImportOptions {
             jpeg_quality: 90,
             msg_paths: Vec::new(),
             location: None,
+            tick_spool: None,
         }
     }
 }
@@ -83,7 +93,12 @@ impl Default for ImportOptions {
 /// A bag opened for import: its recordings resampled, frames not yet read.
 pub struct BagImport {
     pub bag: Bag,
+    /// The recordings; the ticks of one are in `spooled` instead when the import spooled
+    /// them ([`ImportOptions::tick_spool`]): [`ticks`](Self::ticks) gives either.
     pub recordings: Vec<Recording>,
+    spooled: Vec<Option<TickSpool>>,
+    /// The first segment's first kept frames, converted while pass one ran ([`early`]).
+    early: Vec<early::Early>,
     /// Segments that could not become recordings, with why.
     pub failed_segments: Vec<ImportError>,
 }
@@ -140,12 +155,25 @@ impl BagImport {
         )?;
         let files: Vec<_> = bag.files().into_iter().map(Path::to_path_buf).collect();
         let (hashed, read) = hash_while(&files, || {
-            BagImport::read(bag, profile, options, &mut |_| {})
+            BagImport::read(bag, profile, options, &mut |_| {}, None)
         });
         let (hash, bytes) = hashed?;
         let mut import = read?;
         import.identify(&hash, bytes);
         Ok(import)
+    }
+
+    /// The ticks of recording `which`, in memory or spooled.
+    pub fn ticks(&self, which: usize) -> &dyn TickRows {
+        match self.spooled.get(which) {
+            Some(Some(spool)) => spool,
+            _ => &self.recordings[which].ticks,
+        }
+    }
+
+    /// Takes frames [`early::convert`] converted for the bag's first segment.
+    pub fn converted_early(&mut self, frames: Vec<early::Early>) {
+        self.early = frames;
     }
 
     /// Records the bag's content hash and size ([`content_hash`]) in its recordings.
@@ -156,25 +184,36 @@ impl BagImport {
         }
     }
 
-    /// Pass one and resampling for one opened bag, reporting messages read as it goes. The
-    /// recordings' source hash is left empty for [`identify`](Self::identify).
+    /// Pass one and resampling for one opened bag, reporting messages read as it goes, and
+    /// telling `first_frames` the ordinal of each kept frame of the bag's first segment as
+    /// it settles (for [`early::convert`], which converts them meanwhile). The recordings'
+    /// source hash is left empty for [`identify`](Self::identify).
     pub fn read(
         bag: Bag,
         profile: &ImportProfile,
         options: &ImportOptions,
         progress: &mut dyn FnMut(u64),
+        first_frames: Option<Sender<u64>>,
     ) -> Result<BagImport, ImportError> {
-        let (collected, resampled) = extract::read_streams(&bag, profile, options, progress)?;
+        let (collected, resampled) =
+            extract::read_streams(&bag, profile, options, progress, first_frames)?;
         let files: Vec<String> = bag
             .files()
             .iter()
             .map(|f| f.display().to_string())
             .collect();
         let mut recordings = Vec::new();
+        let mut spooled = Vec::new();
         let mut failed_segments = Vec::new();
         for r in resampled.recordings(&collected, &recording_name(bag.path())) {
             match r {
-                Ok(mut rec) => {
+                Ok((mut rec, ticks)) => {
+                    if ticks.is_on_disk() {
+                        spooled.push(Some(ticks));
+                    } else {
+                        rec.ticks = ticks.into_ticks()?;
+                        spooled.push(None);
+                    }
                     rec.meta.source_files = files.clone();
                     rec.meta.profile = profile.name.clone();
                     rec.meta.team = profile.team.clone();
@@ -205,6 +244,8 @@ impl BagImport {
         Ok(BagImport {
             bag,
             recordings,
+            spooled,
+            early: Vec::new(),
             failed_segments,
         })
     }
@@ -268,23 +309,39 @@ const FRAME_BATCH: usize = 32;
 
 /// Pass two for recording `which` of the bag: reads the frames it keeps, converts them in
 /// parallel and hands each to `sink(frame index, bytes)` in frame order, on this thread.
+/// Frames converted early ([`BagImport::converted_early`]) go first, unconverted again.
 pub fn frames(
     import: &mut BagImport,
     which: usize,
     encoding: FrameEncoding,
     mut sink: impl FnMut(u32, &[u8]) -> Result<(), ImportError>,
 ) -> Result<(), ImportError> {
-    let Some(topic) = import
-        .recordings
-        .get(which)
-        .and_then(|r| r.meta.topics.get("images"))
-        .cloned()
-    else {
+    let Some(rec) = import.recordings.get(which) else {
         return Ok(());
     };
-    let wanted = wanted_frames(&import.recordings[which], which);
-    if wanted.is_empty() {
+    let Some(topic) = rec.meta.topics.get("images").cloned() else {
         return Ok(());
+    };
+    let mut order = InOrder::new(import.recordings.len());
+    // Those of the first segment: the frames it begins with, converted the same way.
+    let early = match rec.meta.report.segment {
+        0 => std::mem::take(&mut import.early),
+        _ => Vec::new(),
+    };
+    let rec = &import.recordings[which];
+    let early: Vec<Converted> = early
+        .into_iter()
+        .zip(&rec.frame_ordinals)
+        .take_while(|(e, &o)| e.ordinal == o)
+        .enumerate()
+        .map(|(f, (e, _))| (which, f as u32, e.stored))
+        .collect();
+    let done = early.len() as u32;
+    order.sink(early, &mut sink)?;
+    let mut wanted = wanted_frames(rec, which);
+    wanted.retain(|w| w.2 >= done);
+    if wanted.is_empty() {
+        return check_complete(import, which, &order);
     }
     let t = import
         .bag
@@ -294,7 +351,6 @@ pub fn frames(
             reason: "vanished".into(),
         })?;
     let mut reader = FrameReader::new(t)?;
-    let mut order = InOrder::new(import.recordings.len());
     // `&mut`: a `.db3` bag's connection may move to another thread but not be shared.
     let bag = &mut import.bag;
     // Three stages at once, a batch apart: the reading of the bag on a thread of its own, the

@@ -8,14 +8,17 @@ mod manifest;
 mod parquet;
 mod sqlite;
 pub(crate) mod still_mask;
+mod tick_spool;
 
 pub use dataset::Dataset;
 pub use manifest::{Entry, FrameFormat, Manifest, Rates, Rows, Stats, FORMAT_VERSION, MANIFEST};
 pub use still_mask::StillInfo;
+pub use tick_spool::TickSpool;
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use crate::recording::Recording;
+use crate::recording::{Recording, Ticks};
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -88,8 +91,48 @@ impl Format {
 pub trait RecordingWriter {
     /// Appends frame `index` (frames arrive in index order).
     fn write_frame(&mut self, index: u32, bytes: &[u8]) -> Result<(), StoreError>;
-    /// Writes the ticks and makes the recording visible, atomically.
-    fn commit(self: Box<Self>, recording: &Recording) -> Result<(), StoreError>;
+    /// Writes the ticks and makes the recording visible, atomically. The ticks come apart
+    /// from `recording` (whose own are then empty) when an import spooled them.
+    fn commit(
+        self: Box<Self>,
+        recording: &Recording,
+        ticks: &dyn TickRows,
+    ) -> Result<(), StoreError>;
+}
+
+/// What [`TickRows`] hands a block of ticks to: the ticks `range` of a `Ticks`.
+pub type TickBlocks<'a> = dyn FnMut(&Ticks, Range<usize>) -> Result<(), StoreError> + 'a;
+
+/// A recording's ticks as a store writes them, a block at a time: in memory ([`Ticks`]), or
+/// in the file an import spooled them to ([`TickSpool`]).
+pub trait TickRows {
+    fn len(&self) -> usize;
+
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Hands `f` the ticks `rows` (within `0..len()`).
+    fn with_rows(&self, rows: Range<usize>, f: &mut TickBlocks<'_>) -> Result<(), StoreError>;
+
+    /// Hands `f` every tick in order, at most `rows` at a time.
+    fn each_block(&self, rows: usize, f: &mut TickBlocks<'_>) -> Result<(), StoreError> {
+        let rows = rows.max(1);
+        for start in (0..self.len()).step_by(rows) {
+            self.with_rows(start..(start + rows).min(self.len()), f)?;
+        }
+        Ok(())
+    }
+}
+
+impl TickRows for Ticks {
+    fn len(&self) -> usize {
+        Ticks::len(self)
+    }
+
+    fn with_rows(&self, rows: Range<usize>, f: &mut TickBlocks<'_>) -> Result<(), StoreError> {
+        f(self, rows)
+    }
 }
 
 /// A dataset open for appending recordings.
@@ -105,6 +148,8 @@ pub trait DatasetWriter: Send + Sync {
     ) -> Result<Box<dyn RecordingWriter + '_>, StoreError>;
     /// How frames must be encoded for this store.
     fn frame_encoding(&self) -> crate::frame::FrameEncoding;
+    /// Where an import spools ticks until the commit: beside the dataset, on its disk.
+    fn spool_dir(&self) -> PathBuf;
 }
 
 /// `base`, or `base-2`, `base-3`, ...: the first name `taken` says is free (two bags with

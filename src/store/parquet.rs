@@ -16,7 +16,7 @@ use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
 
 use super::manifest::{Entry, Manifest, Rows, Stats};
-use super::{sync_dir, DatasetWriter, RecordingWriter, StoreError};
+use super::{sync_dir, DatasetWriter, RecordingWriter, StoreError, TickRows};
 use crate::frame::FrameEncoding;
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::recording::{GameState, Recording, Ticks};
@@ -79,17 +79,16 @@ fn aerr(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> StoreError + '_
 }
 
 /// Writes `ticks` to `path`, a row group at a time (so only one group's columns are built).
-fn write_ticks(path: &Path, ticks: &Ticks) -> Result<(), StoreError> {
+fn write_ticks(path: &Path, ticks: &dyn TickRows) -> Result<(), StoreError> {
     let file = File::create(path).map_err(StoreError::io(path))?;
     let schema = ticks_schema();
     let mut w = ArrowWriter::try_new(file, schema.clone(), Some(props(TICK_ROW_GROUP)))
         .map_err(perr(path))?;
-    for start in (0..ticks.len()).step_by(TICK_ROW_GROUP) {
-        let rows = start..(start + TICK_ROW_GROUP).min(ticks.len());
+    ticks.each_block(TICK_ROW_GROUP, &mut |ticks, rows| {
         let batch =
             RecordBatch::try_new(schema.clone(), ticks_columns(ticks, rows)).map_err(aerr(path))?;
-        w.write(&batch).map_err(perr(path))?;
-    }
+        w.write(&batch).map_err(perr(path))
+    })?;
     let file = w.into_inner().map_err(perr(path))?;
     file.sync_all().map_err(StoreError::io(path))
 }
@@ -123,25 +122,36 @@ fn ticks_columns(t: &Ticks, rows: std::ops::Range<usize>) -> Vec<ArrayRef> {
     cols
 }
 
-/// Summary statistics for the manifest.
-pub fn stats(rec: &Recording) -> Stats {
-    let n = rec.ticks.len().max(1) as f64;
-    let mean = |rows: &[[f64; JOINT_COUNT]]| {
-        (0..JOINT_COUNT)
-            .map(|j| rows.iter().map(|r| r[j]).sum::<f64>() / n)
-            .collect()
-    };
+/// Summary statistics for the manifest, a block of ticks at a time.
+fn stats(ticks: &dyn TickRows) -> Result<Stats, StoreError> {
+    // Sums from -0.0 in tick order, as `Iterator::sum` adds.
+    let mut sums = [[-0.0f64; JOINT_COUNT]; 2];
     let mut game_state_ticks = std::collections::BTreeMap::new();
-    for g in &rec.ticks.game_state {
-        *game_state_ticks.entry(g.as_str().to_string()).or_insert(0) += 1;
-    }
-    Stats {
-        first_tick_ns: rec.ticks.time_ns.first().copied().unwrap_or(0),
-        last_tick_ns: rec.ticks.time_ns.last().copied().unwrap_or(0),
-        joint_state_mean: mean(&rec.ticks.joint_state),
-        joint_command_mean: mean(&rec.ticks.joint_command),
+    let mut span: Option<(i64, i64)> = None;
+    ticks.each_block(TICK_ROW_GROUP, &mut |t, rows| {
+        for (sum, column) in sums.iter_mut().zip([&t.joint_state, &t.joint_command]) {
+            for row in &column[rows.clone()] {
+                sum.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+            }
+        }
+        for g in &t.game_state[rows.clone()] {
+            *game_state_ticks.entry(g.as_str().to_string()).or_insert(0) += 1;
+        }
+        let times = &t.time_ns[rows];
+        if let (Some(&first), Some(&last)) = (times.first(), times.last()) {
+            span = Some((span.map_or(first, |s| s.0), last));
+        }
+        Ok(())
+    })?;
+    let n = ticks.len().max(1) as f64;
+    let [state, command] = sums.map(|s| s.iter().map(|v| v / n).collect());
+    Ok(Stats {
+        first_tick_ns: span.map_or(0, |s| s.0),
+        last_tick_ns: span.map_or(0, |s| s.1),
+        joint_state_mean: state,
+        joint_command_mean: command,
         game_state_ticks,
-    }
+    })
 }
 
 /// A Parquet dataset open for appending.
@@ -230,6 +240,10 @@ impl DatasetWriter for ParquetWriter {
     fn frame_encoding(&self) -> FrameEncoding {
         FrameEncoding::Jpeg(self.manifest().frames.jpeg_quality)
     }
+
+    fn spool_dir(&self) -> PathBuf {
+        self.dir.join("recordings")
+    }
 }
 
 struct ParquetRecording<'a> {
@@ -283,14 +297,19 @@ impl RecordingWriter for ParquetRecording<'_> {
         Ok(())
     }
 
-    fn commit(mut self: Box<Self>, rec: &Recording) -> Result<(), StoreError> {
+    fn commit(
+        mut self: Box<Self>,
+        rec: &Recording,
+        ticks: &dyn TickRows,
+    ) -> Result<(), StoreError> {
         self.flush_frames()?;
         let frames_path = self.partial.join(FRAMES);
         if let Some(w) = self.frames.take() {
             let f = w.into_inner().map_err(perr(&frames_path))?;
             f.sync_all().map_err(StoreError::io(&frames_path))?;
         }
-        write_ticks(&self.partial.join(TICKS), &rec.ticks)?;
+        write_ticks(&self.partial.join(TICKS), ticks)?;
+        let stats = stats(ticks)?;
         sync_dir(&self.partial)?;
         crate::faults::point("files-written");
         let recordings = self.dataset.dir.join("recordings");
@@ -309,10 +328,10 @@ impl RecordingWriter for ParquetRecording<'_> {
         let entry = Entry {
             path: format!("recordings/{}", self.name),
             rows: Rows {
-                ticks: rec.ticks.len() as u64,
+                ticks: ticks.len() as u64,
                 frames: self.written,
             },
-            stats: stats(rec),
+            stats,
             still: None,
             embedding: None,
             meta,

@@ -7,7 +7,7 @@ use std::sync::{Mutex, MutexGuard};
 
 use rusqlite::{params, Connection, OptionalExtension};
 
-use super::{shift_angle, DatasetWriter, RecordingWriter, StoreError};
+use super::{shift_angle, DatasetWriter, RecordingWriter, StoreError, TickRows};
 use crate::frame::FrameEncoding;
 use crate::joints::CANONICAL_JOINTS;
 use crate::recording::Recording;
@@ -238,7 +238,6 @@ impl DatasetWriter for SqliteWriter {
                 );
                 Ok::<_, rusqlite::Error>(row.optional()?.is_some())
             })?;
-            let t_last = rec.ticks.time_ns.last().copied().unwrap_or(rec.meta.t0_ns);
             let original = rec
                 .meta
                 .source_files
@@ -251,9 +250,10 @@ impl DatasetWriter for SqliteWriter {
                 })
                 .collect::<Vec<_>>()
                 .join(",");
+            // `end_time` is the last tick's, set by the commit once it has read the ticks.
             w.conn.execute(
                 "INSERT INTO \"Recording\" (allow_public, original_file, team_name, team_color, robot_type, start_time, end_time, location, simulated, img_width, img_height, img_width_scaling, img_height_scaling) VALUES (0, ?1, ?2, ?3, ?4, ?5, ?6, ?7, 0, 480, 480, 1.0, 1.0)",
-                params![original, rec.meta.team, rec.meta.team_color, rec.meta.robot, datetime(rec.meta.t0_ns), datetime(t_last), rec.meta.location],
+                params![original, rec.meta.team, rec.meta.team_color, rec.meta.robot, datetime(rec.meta.t0_ns), datetime(rec.meta.t0_ns), rec.meta.location],
             )?;
             w.recording_id = w.conn.last_insert_rowid();
             Ok(())
@@ -265,7 +265,17 @@ impl DatasetWriter for SqliteWriter {
     fn frame_encoding(&self) -> FrameEncoding {
         FrameEncoding::RawRgb
     }
+
+    fn spool_dir(&self) -> PathBuf {
+        match self.path.parent() {
+            Some(dir) if !dir.as_os_str().is_empty() => dir.to_path_buf(),
+            _ => PathBuf::from("."),
+        }
+    }
 }
+
+/// Ticks read from their source and written at a time (a minute at 50 Hz).
+const TICKS_AT_ONCE: usize = 3000;
 
 struct SqliteRecording<'a> {
     path: PathBuf,
@@ -358,13 +368,18 @@ impl RecordingWriter for SqliteRecording<'_> {
         Ok(())
     }
 
-    fn commit(mut self: Box<Self>, rec: &Recording) -> Result<(), StoreError> {
+    fn commit(
+        mut self: Box<Self>,
+        rec: &Recording,
+        ticks: &dyn TickRows,
+    ) -> Result<(), StoreError> {
         let path = self.path.clone();
         let id = self.recording_id;
         let t0 = rec.meta.t0_ns;
         let name = self.name.clone();
         let conn: &Connection = &self.conn;
-        let result = (|| -> rusqlite::Result<()> {
+        let result = (|| -> Result<(), StoreError> {
+            let e = serr(&path);
             let cols: Vec<String> = SD_JOINT_COLUMNS
                 .iter()
                 .map(|c| format!("\"{c}\""))
@@ -376,70 +391,92 @@ impl RecordingWriter for SqliteRecording<'_> {
                 .iter()
                 .map(|c| CANONICAL_JOINTS.iter().position(|j| j == c))
                 .collect();
-            for table in ["JointStates", "JointCommands"] {
-                let mut st = conn.prepare(&format!(
+            let joints = |table: &str| {
+                conn.prepare(&format!(
                     "INSERT INTO \"{table}\" (stamp, recording_id, {}) VALUES (?1, ?2, {})",
                     cols.join(", "),
                     marks.join(", ")
-                ))?;
-                let rows = if table == "JointStates" {
-                    &rec.ticks.joint_state
-                } else {
-                    &rec.ticks.joint_command
-                };
-                for (t, row) in rec.ticks.time_ns.iter().zip(rows) {
-                    let mut values: Vec<rusqlite::types::Value> =
-                        vec![((t - t0) as f64 / 1e9).into(), id.into()];
-                    values.extend(
-                        canonical
-                            .iter()
-                            .map(|c| shift_angle(c.map_or(0.0, |j| row[j])).into()),
-                    );
-                    st.execute(rusqlite::params_from_iter(values))?;
-                }
-            }
-            let mut rot = conn.prepare("INSERT INTO \"Rotation\" (stamp, recording_id, x, y, z, w) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")?;
-            let mut tick = conn.prepare("INSERT INTO soccerdata_tick (recording_id, tick, time_ns, roll, pitch, game_state) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")?;
-            let mut game = conn.prepare(
-                "INSERT INTO \"GameState\" (stamp, recording_id, state) VALUES (?1, ?2, ?3)",
-            )?;
+                ))
+            };
+            let (mut states, mut commands) = (
+                joints("JointStates").map_err(serr(&path))?,
+                joints("JointCommands").map_err(serr(&path))?,
+            );
+            let mut rot = conn.prepare("INSERT INTO \"Rotation\" (stamp, recording_id, x, y, z, w) VALUES (?1, ?2, ?3, ?4, ?5, ?6)").map_err(serr(&path))?;
+            let mut tick = conn.prepare("INSERT INTO soccerdata_tick (recording_id, tick, time_ns, roll, pitch, game_state) VALUES (?1, ?2, ?3, ?4, ?5, ?6)").map_err(serr(&path))?;
+            let mut game = conn
+                .prepare(
+                    "INSERT INTO \"GameState\" (stamp, recording_id, state) VALUES (?1, ?2, ?3)",
+                )
+                .map_err(serr(&path))?;
             let mut last_game = None;
-            for (k, t) in rec.ticks.time_ns.iter().enumerate() {
-                let stamp = (t - t0) as f64 / 1e9;
-                let q = rec.ticks.orientation[k];
-                rot.execute(params![stamp, id, q[0], q[1], q[2], q[3]])?;
-                let g = rec.ticks.game_state[k];
-                tick.execute(params![
-                    id,
-                    k as i64,
-                    t,
-                    rec.ticks.roll[k],
-                    rec.ticks.pitch[k],
-                    g.as_str()
-                ])?;
-                // Game state rows on change: their loader holds the last one at or before.
-                if last_game != Some(g) {
-                    game.execute(params![stamp, id, g.as_str()])?;
-                    last_game = Some(g);
-                }
-            }
-            if let Some((w, h)) = rec.meta.camera_size {
-                conn.execute(
+            let (mut k, mut t_last) = (0i64, t0);
+            // Each table's rows in tick order (each table numbers its own rows), a block of
+            // ticks at a time.
+            ticks.each_block(TICKS_AT_ONCE, &mut |ticks, rows| {
+                let mut sql = || -> rusqlite::Result<()> {
+                    for (st, joints) in [
+                        (&mut states, &ticks.joint_state),
+                        (&mut commands, &ticks.joint_command),
+                    ] {
+                        for (t, row) in ticks.time_ns[rows.clone()]
+                            .iter()
+                            .zip(&joints[rows.clone()])
+                        {
+                            let mut values: Vec<rusqlite::types::Value> =
+                                vec![((t - t0) as f64 / 1e9).into(), id.into()];
+                            values.extend(
+                                canonical
+                                    .iter()
+                                    .map(|c| shift_angle(c.map_or(0.0, |j| row[j])).into()),
+                            );
+                            st.execute(rusqlite::params_from_iter(values))?;
+                        }
+                    }
+                    for i in rows.clone() {
+                        let t = ticks.time_ns[i];
+                        let stamp = (t - t0) as f64 / 1e9;
+                        let q = ticks.orientation[i];
+                        rot.execute(params![stamp, id, q[0], q[1], q[2], q[3]])?;
+                        let g = ticks.game_state[i];
+                        tick.execute(params![id, k, t, ticks.roll[i], ticks.pitch[i], g.as_str()])?;
+                        // Game state rows on change: their loader holds the last one at or before.
+                        if last_game != Some(g) {
+                            game.execute(params![stamp, id, g.as_str()])?;
+                            last_game = Some(g);
+                        }
+                        k += 1;
+                        t_last = t;
+                    }
+                    Ok(())
+                };
+                sql().map_err(serr(&path))
+            })?;
+            conn.execute(
+                "UPDATE \"Recording\" SET end_time = ?1 WHERE _id = ?2",
+                params![datetime(t_last), id],
+            )
+            .map_err(e)?;
+            let sql = || -> rusqlite::Result<()> {
+                if let Some((w, h)) = rec.meta.camera_size {
+                    conn.execute(
                     "UPDATE \"Recording\" SET img_width_scaling = ?1, img_height_scaling = ?2 WHERE _id = ?3",
                     params![480.0 / w.max(1) as f64, 480.0 / h.max(1) as f64, id],
                 )?;
-            }
-            let mut meta = rec.meta.clone();
-            meta.name = name.clone();
-            let json = serde_json::to_string(&meta).unwrap_or_default();
-            conn.execute(
+                }
+                let mut meta = rec.meta.clone();
+                meta.name = name.clone();
+                let json = serde_json::to_string(&meta).unwrap_or_default();
+                conn.execute(
                 "INSERT INTO soccerdata_recording (recording_id, name, source_hash, t0_ns, meta_json) VALUES (?1, ?2, ?3, ?4, ?5)",
                 params![id, name, rec.meta.source_hash, t0, json],
             )?;
-            crate::faults::point("before-commit");
-            conn.execute_batch("COMMIT")
+                crate::faults::point("before-commit");
+                conn.execute_batch("COMMIT")
+            };
+            sql().map_err(serr(&path))
         })();
-        result.map_err(serr(&path))?;
+        result?;
         self.open = false;
         Ok(())
     }

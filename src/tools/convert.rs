@@ -67,7 +67,7 @@ pub fn copy_into(
             };
             w.write_frame(f, &bytes)?;
         }
-        w.commit(&rec)?;
+        w.commit(&rec, &rec.ticks)?;
         out.push(Copied {
             name: rec.meta.name.clone(),
             status: CopyStatus::Copied,
