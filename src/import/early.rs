@@ -39,6 +39,7 @@ pub fn convert(
     kept: Receiver<u64>,
     stop: &AtomicBool,
 ) -> Vec<Early> {
+    lowest_priority();
     let mut out = Vec::new();
     let open = OpenOptions {
         msg_paths: options.msg_paths.clone(),
@@ -87,4 +88,17 @@ pub fn convert(
     );
     tracing::debug!(frames = out.len(), bytes, "converted beside pass one");
     out
+}
+
+/// Puts this thread last in the scheduler's queue (nice 19): it is to take only a core that
+/// pass one and the content hash leave idle, never to slow them (a bag already imported
+/// throws its work away).
+fn lowest_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain syscalls about the calling thread (Linux's nice value is a thread's);
+    // a failure leaves its priority as it was.
+    unsafe {
+        let thread = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, thread, 19);
+    }
 }
