@@ -95,11 +95,14 @@ impl Resampler {
         }
     }
 
-    fn segment(&mut self) -> Segment {
-        Segment {
-            ticks: TickSpool::new(self.spool.0.clone(), self.spool.1),
-            frames_to: self.first_frames.take(),
-            ..Segment::default()
+    /// Segments up to `n`, new ones with their spools (the first told of its frames).
+    fn grow_to(&mut self, n: usize) {
+        while self.segments.len() < n {
+            self.segments.push(Segment {
+                ticks: TickSpool::new(self.spool.0.clone(), self.spool.1),
+                frames_to: self.first_frames.take(),
+                ..Segment::default()
+            });
         }
     }
 
@@ -108,10 +111,7 @@ impl Resampler {
     pub(super) fn take(&mut self, mut sealed: Sealed) -> Result<(), StoreError> {
         // Pass one's samples lie in the current segment or earlier ones.
         let last = sealed.current;
-        while self.segments.len() <= last {
-            let segment = self.segment();
-            self.segments.push(segment);
-        }
+        self.grow_to(last + 1);
         for segment in self.closed..=last {
             let closed = segment < sealed.current || sealed.bound.is_none();
             let bound = if closed { None } else { sealed.bound };
@@ -142,11 +142,7 @@ impl Resampler {
         c: &Streams,
         name: &str,
     ) -> Vec<Result<(Recording, TickSpool), ImportError>> {
-        let segments = c.timeline.as_ref().map_or(1, |t| t.segments());
-        while self.segments.len() < segments {
-            let segment = self.segment();
-            self.segments.push(segment);
-        }
+        self.grow_to(c.timeline.as_ref().map_or(1, |t| t.segments()));
         let built = self.segments;
         let total = built.len();
         built

@@ -78,19 +78,23 @@ fn aerr(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> StoreError + '_
     }
 }
 
-/// Writes `ticks` to `path`, a row group at a time (so only one group's columns are built).
-fn write_ticks(path: &Path, ticks: &dyn TickRows) -> Result<(), StoreError> {
+/// Writes `ticks` to `path`, a row group at a time (so only one group's columns are built),
+/// and gives their statistics for the manifest, summed in the same pass.
+fn write_ticks(path: &Path, ticks: &dyn TickRows) -> Result<Stats, StoreError> {
     let file = File::create(path).map_err(StoreError::io(path))?;
     let schema = ticks_schema();
     let mut w = ArrowWriter::try_new(file, schema.clone(), Some(props(TICK_ROW_GROUP)))
         .map_err(perr(path))?;
+    let mut stats = TickStats::default();
     ticks.each_block(TICK_ROW_GROUP, &mut |ticks, rows| {
+        stats.add(ticks, rows.clone());
         let batch =
             RecordBatch::try_new(schema.clone(), ticks_columns(ticks, rows)).map_err(aerr(path))?;
         w.write(&batch).map_err(perr(path))
     })?;
     let file = w.into_inner().map_err(perr(path))?;
-    file.sync_all().map_err(StoreError::io(path))
+    file.sync_all().map_err(StoreError::io(path))?;
+    Ok(stats.finish(ticks.len()))
 }
 
 fn ticks_columns(t: &Ticks, rows: std::ops::Range<usize>) -> Vec<ArrayRef> {
@@ -123,35 +127,56 @@ fn ticks_columns(t: &Ticks, rows: std::ops::Range<usize>) -> Vec<ArrayRef> {
 }
 
 /// Summary statistics for the manifest, a block of ticks at a time.
-fn stats(ticks: &dyn TickRows) -> Result<Stats, StoreError> {
-    // Sums from -0.0 in tick order, as `Iterator::sum` adds.
-    let mut sums = [[-0.0f64; JOINT_COUNT]; 2];
-    let mut game_state_ticks = std::collections::BTreeMap::new();
-    let mut span: Option<(i64, i64)> = None;
-    ticks.each_block(TICK_ROW_GROUP, &mut |t, rows| {
-        for (sum, column) in sums.iter_mut().zip([&t.joint_state, &t.joint_command]) {
+struct TickStats {
+    /// Per joint, states' and commands' sums from -0.0 in tick order, as `Iterator::sum` adds.
+    sums: [[f64; JOINT_COUNT]; 2],
+    game_state_ticks: std::collections::BTreeMap<String, u64>,
+    /// The first and last tick's times.
+    span: Option<(i64, i64)>,
+}
+
+impl Default for TickStats {
+    fn default() -> Self {
+        TickStats {
+            sums: [[-0.0; JOINT_COUNT]; 2],
+            game_state_ticks: Default::default(),
+            span: None,
+        }
+    }
+}
+
+impl TickStats {
+    /// Takes in the ticks `rows` of `t`, which follow those taken before.
+    fn add(&mut self, t: &Ticks, rows: std::ops::Range<usize>) {
+        for (sum, column) in self.sums.iter_mut().zip([&t.joint_state, &t.joint_command]) {
             for row in &column[rows.clone()] {
                 sum.iter_mut().zip(row).for_each(|(s, v)| *s += v);
             }
         }
         for g in &t.game_state[rows.clone()] {
-            *game_state_ticks.entry(g.as_str().to_string()).or_insert(0) += 1;
+            *self
+                .game_state_ticks
+                .entry(g.as_str().to_string())
+                .or_insert(0) += 1;
         }
         let times = &t.time_ns[rows];
         if let (Some(&first), Some(&last)) = (times.first(), times.last()) {
-            span = Some((span.map_or(first, |s| s.0), last));
+            self.span = Some((self.span.map_or(first, |s| s.0), last));
         }
-        Ok(())
-    })?;
-    let n = ticks.len().max(1) as f64;
-    let [state, command] = sums.map(|s| s.iter().map(|v| v / n).collect());
-    Ok(Stats {
-        first_tick_ns: span.map_or(0, |s| s.0),
-        last_tick_ns: span.map_or(0, |s| s.1),
-        joint_state_mean: state,
-        joint_command_mean: command,
-        game_state_ticks,
-    })
+    }
+
+    /// The statistics of all `n` ticks taken in.
+    fn finish(self, n: usize) -> Stats {
+        let n = n.max(1) as f64;
+        let [state, command] = self.sums.map(|s| s.iter().map(|v| v / n).collect());
+        Stats {
+            first_tick_ns: self.span.map_or(0, |s| s.0),
+            last_tick_ns: self.span.map_or(0, |s| s.1),
+            joint_state_mean: state,
+            joint_command_mean: command,
+            game_state_ticks: self.game_state_ticks,
+        }
+    }
 }
 
 /// A Parquet dataset open for appending.
@@ -308,8 +333,7 @@ impl RecordingWriter for ParquetRecording<'_> {
             let f = w.into_inner().map_err(perr(&frames_path))?;
             f.sync_all().map_err(StoreError::io(&frames_path))?;
         }
-        write_ticks(&self.partial.join(TICKS), ticks)?;
-        let stats = stats(ticks)?;
+        let stats = write_ticks(&self.partial.join(TICKS), ticks)?;
         sync_dir(&self.partial)?;
         crate::faults::point("files-written");
         let recordings = self.dataset.dir.join("recordings");
