@@ -165,11 +165,12 @@ impl BagWriter {
             topic: c.topic.clone(),
             source,
         })?;
-        self.write_encoded(topic, log_time, publish_time, &data)
+        self.write_cdr(topic, log_time, publish_time, &data)
     }
 
-    /// Writes one message already CDR-encoded.
-    fn write_encoded(
+    /// Writes one message already CDR-encoded (encapsulation header first, as MCAP's `cdr`
+    /// messages are): `record` keeps the bytes as they arrived.
+    pub fn write_cdr(
         &mut self,
         topic: TopicId,
         log_time: u64,

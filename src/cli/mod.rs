@@ -16,6 +16,7 @@ mod info;
 mod merge;
 mod play;
 mod policy;
+mod record;
 mod replay;
 mod sample;
 mod stats;
@@ -79,6 +80,8 @@ enum Command {
     Replay(replay::Args),
     /// Publishes a recorded bag over ROS 2 (DDS) in real time, for `drive` or any ROS 2 tool.
     Play(play::Args),
+    /// Records a ROS 2 domain's topics to an MCAP bag (as `ros2 bag record`), until Ctrl-C.
+    Record(record::Args),
     /// Runs the policy as a live ROS 2 node: the robot's sensors in, its joint commands out.
     Drive(drive::Args),
     /// Benchmarks (figures on stdout, never asserted).
@@ -105,6 +108,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Distill(a) => distill::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Play(a) => play::run(a),
+        Command::Record(a) => record::run(a),
         Command::Drive(a) => drive::run(a),
         Command::Bench(a) => bench::run(a),
     }

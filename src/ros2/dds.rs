@@ -132,21 +132,27 @@ pub enum Delivery {
     Sensor { depth: usize },
     /// Reliable, the newest `depth` kept: commands and status.
     Reliable { depth: usize },
+    /// Reliable and transient local (ROS's "latched"): a reader gets the newest `depth`
+    /// messages sent before it joined.
+    Latched { depth: usize },
 }
 
 impl Delivery {
     fn qos(self) -> QosPolicies {
-        let (reliability, depth) = match self {
-            Delivery::Sensor { depth } => (policy::Reliability::BestEffort, depth),
-            Delivery::Reliable { depth } => (
-                policy::Reliability::Reliable {
-                    max_blocking_time: rustdds::Duration::from_millis(100),
-                },
+        let reliable = policy::Reliability::Reliable {
+            max_blocking_time: rustdds::Duration::from_millis(100),
+        };
+        let (reliability, durability, depth) = match self {
+            Delivery::Sensor { depth } => (
+                policy::Reliability::BestEffort,
+                policy::Durability::Volatile,
                 depth,
             ),
+            Delivery::Reliable { depth } => (reliable, policy::Durability::Volatile, depth),
+            Delivery::Latched { depth } => (reliable, policy::Durability::TransientLocal, depth),
         };
         QosPolicyBuilder::new()
-            .durability(policy::Durability::Volatile)
+            .durability(durability)
             .reliability(reliability)
             .history(policy::History::KeepLast {
                 depth: depth as i32,
@@ -172,6 +178,10 @@ pub struct Published {
     pub topic: String,
     /// ROS type, `sensor_msgs/msg/JointState`.
     pub type_name: String,
+    /// Some writer of it offers reliable delivery.
+    pub reliable: bool,
+    /// Some writer of it is transient local: latched, its last messages kept for late readers.
+    pub latched: bool,
 }
 
 impl Domain {
@@ -213,7 +223,9 @@ impl Domain {
         PathBuf::from(format!("DDS domain {}", self.id))
     }
 
-    /// The ROS topics some writer in the domain (other than ours) offers, with their types.
+    /// The ROS topics some writer in the domain (other than ours) offers, with their types
+    /// and the delivery the writers offer (a topic with several writers: any reliable, any
+    /// latched).
     pub fn published(&self) -> Vec<Published> {
         let participant = self.context.domain_participant();
         let ours = participant.guid().prefix;
@@ -226,11 +238,24 @@ impl Domain {
                 Some(Published {
                     topic: ros_topic(&d.topic_name)?,
                     type_name: ros_type(&d.type_name)?,
+                    reliable: matches!(d.reliability, Some(policy::Reliability::Reliable { .. })),
+                    latched: matches!(
+                        d.durability,
+                        Some(policy::Durability::TransientLocal | policy::Durability::Transient)
+                    ),
                 })
             })
             .collect();
         out.sort();
-        out.dedup();
+        // One entry a topic and type: the writers' offers combined.
+        out.dedup_by(|b, a| {
+            let same = a.topic == b.topic && a.type_name == b.type_name;
+            if same {
+                a.reliable |= b.reliable;
+                a.latched |= b.latched;
+            }
+            same
+        });
         out
     }
 

@@ -1,11 +1,12 @@
 //! The live side of ROS 2, with no ROS installed: [`play`] publishes a recorded bag over
-//! DDS in real time and [`drive`] runs the policy as a node, subscribed to a robot's
+//! DDS in real time, [`record`] writes what a domain publishes to a bag, and [`drive`] runs the policy as a node, subscribed to a robot's
 //! sensors and publishing its joint commands (`ros2-client` on RustDDS; messages travel as
 //! the CDR our own codec reads and writes, under ROS 2's middleware names, [`dds`]).
 
 pub mod dds;
 mod drive;
 mod play;
+mod record;
 
 use crate::bag::{BagError, CdrError};
 use crate::import::ImportError;
@@ -14,8 +15,9 @@ use crate::model::ModelError;
 pub use dds::{DdsError, Domain};
 pub use drive::{drive, DriveEvent, DriveOptions, DriveReport, Status};
 pub use play::{play, PlayOptions, PlayReport};
+pub use record::{record, RecordOptions, RecordReport};
 
-/// Why `play` or `drive` stopped with an error.
+/// Why `play`, `record` or `drive` stopped with an error.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Ros2Error {
