@@ -21,9 +21,13 @@ retry. One JSON line per episode goes to `--log`; the table per direction to std
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import time
+
+# Offscreen rendering (--filmstrip) with no display: EGL, before MuJoCo is loaded.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
@@ -125,11 +129,16 @@ def main():
     p.add_argument("--clock", action="store_true", help="publish /clock and stamp with the simulation's time")
     p.add_argument("--duration", type=float, default=None, help="s of simulated time, then stop")
     p.add_argument("--log", default=None, help="episode results, one JSON line each")
+    p.add_argument("--sent", default=None, help="every joint state and IMU message published, one JSON line each")
+    p.add_argument("--filmstrip", default=None, help="a PNG of each episode, a frame every 1.5 s from the push")
     p.add_argument("--ready", default=None, help="a file created once the node's topics exist")
+    p.add_argument("--wait-for-commands", action="store_true",
+                   help="hold the robot standing, and start no episode, until the first command arrives")
     p.add_argument("--json", action="store_true", help="the table as JSON on stdout")
     a = p.parse_args()
-    if a.speed != 1.0 and not a.clock:
-        p.error("--speed needs --clock: without it the messages are stamped by the wall clock")
+    if (a.speed != 1.0 or a.filmstrip) and not a.clock:
+        # Rendering stalls the loop: controllers must keep the simulation's time, not the wall's.
+        p.error("--speed and --filmstrip need --clock: without it the messages are stamped by the wall clock")
     directions = [d for d in a.push.split(",") if d]
     for d in directions:
         if d not in DIRECTIONS:
@@ -150,13 +159,19 @@ def main():
         open(a.ready, "w").close()
 
     world = World(a.seed)
+    film = None
+    if a.filmstrip:
+        from filmstrip import Filmstrip
+        film = Filmstrip(world)
     origin_ns = time.time_ns()
     wall0 = time.monotonic()
     log = open(a.log, "a") if a.log else None
+    sent = open(a.sent, "w") if a.sent else None
     results = []
     episode = None  # (judge, start time)
     next_episode = 0
-    if not episodes:
+    waiting = a.wait_for_commands
+    if not episodes or waiting:
         world.reset()
     commanded = np.array([walkready()[j] for j in JOINTS])
     last_game = -1.0
@@ -174,7 +189,7 @@ def main():
                 "pushed": False, "index": k}
 
     while not stop:
-        if episode is None and next_episode < len(episodes):
+        if episode is None and next_episode < len(episodes) and not waiting:
             episode = begin(next_episode)
             next_episode += 1
         now = world.time
@@ -185,29 +200,37 @@ def main():
                     i = JOINT_INDEX.get(name)
                     if i is not None and math.isfinite(value):
                         commanded[i] = value
-        held = episode is not None and now < episode["start"] + HOLD
+                waiting = False
+        held = waiting or (episode is not None and now < episode["start"] + HOLD)
         if not held:
             goal = np.clip(commanded, world.low, world.high)
             clipped += int(np.any(goal != commanded))
             world.command(dict(zip(JOINTS, goal)))
+        if film and episode is not None and not episode.get("filmed") and now >= episode["judge"].push_at - 0.5:
+            film.begin(f"{episode['judge'].direction} (push {episode['impulse']:.1f} N s)", episode["judge"].push_at)
+            episode["filmed"] = True
         if episode is not None and not episode["pushed"] and now >= episode["judge"].push_at:
             world.shove(episode["judge"].direction, episode["impulse"])
             episode["pushed"] = True
         world.step(STEPS)
         now = world.time
         ns = origin_ns + int(now * 1e9) if a.clock else time.time_ns()
-        publish(world, pub_joints, pub_imu, ns)
+        publish(world, pub_joints, pub_imu, ns, sent)
         if pub_clock is not None:
             pub_clock.write(ros.Clock(clock=ros.stamp(ns)))
         if now - last_game >= 1.0:
             pub_game.write(ros.GameState(header=ros.header(ns)))
             last_game = now
         if episode is not None:
+            if film:
+                film.see(now, episode["judge"].direction)
             verdict = episode["judge"].see(world, now, world.goal)
             if verdict is not None:
                 r = episode["judge"].result(world) | {"episode": episode["index"], "seed": a.seed,
                                                      "impulse": round(episode["impulse"], 3)}
                 results.append(r)
+                if film:
+                    film.end(r["outcome"])
                 print(json.dumps(r), file=sys.stderr, flush=True)
                 if log:
                     log.write(json.dumps(r) + "\n")
@@ -220,6 +243,8 @@ def main():
         if a.speed > 0:
             ros.sleep_until(wall0 + now / a.speed)
 
+    if film:
+        film.save(a.filmstrip)
     summary = {"table": table(results), "episodes": len(results), "clipped_commands": clipped,
                "simulated_s": round(world.time, 3), "wall_s": round(time.monotonic() - wall0, 3)}
     if a.json:
@@ -233,12 +258,15 @@ def main():
 JOINT_INDEX = {j: i for i, j in enumerate(JOINTS)}
 
 
-def publish(world, pub_joints, pub_imu, ns):
+def publish(world, pub_joints, pub_imu, ns, sent):
     h = ros.header(ns)
+    positions = world.joint_positions().tolist()
     pub_joints.write(ros.JointState(
-        header=h, name=list(JOINTS), position=world.joint_positions().tolist(),
+        header=h, name=list(JOINTS), position=positions,
         velocity=world.joint_velocities().tolist(), effort=world.joint_efforts().tolist()))
     q, gyro, accel = world.imu()
+    if sent is not None:
+        sent.write(json.dumps({"stamp_ns": ns, "position": positions, "orientation": list(q)}) + "\n")
     cov = [0.0] * 9
     pub_imu.write(ros.Imu(
         header=ros.header(ns, "imu_frame"),

@@ -1,7 +1,7 @@
 """The simulated Wolfgang-OP's physics: the MuJoCo model, its servos, pushes and ground truth.
 
 Nothing here talks to the network: `robot_node.py` puts this world on ROS 2, and the tests and
-`trials.py` drive it through that node only. Every number that is not in `wolfgang.xml` is here,
+`evaluate.sh` drive it through that node only. Every number that is not in `wolfgang.xml` is here,
 with where it comes from (docs/sim.md).
 """
 

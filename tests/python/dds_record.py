@@ -1,6 +1,6 @@
 """Records ROS 2 topics with Eclipse Cyclone DDS (an implementation independent of ours),
 under ROS 2's middleware names: topic `rt/<name>`, type `<pkg>::msg::dds_::<Type>_`, the
-message types declared here as ROS 2's IDL maps them (final structs, XCDR1).
+message types declared as ROS 2's IDL maps them (final structs, XCDR1) in `sim/ros.py`.
 
     dds_record.py OUT.json READY_FILE COMMAND_TOPIC
 
@@ -10,6 +10,7 @@ READY_FILE is created once the readers exist.
 """
 
 import json
+import os
 import signal
 import sys
 import time
@@ -20,46 +21,14 @@ from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import final
 from cyclonedds.internal import InvalidSample
-from cyclonedds.idl.types import float64, int32, sequence, uint32, uint8
+from cyclonedds.idl.types import sequence, uint8
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-
-@dataclass
-@final
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-@final
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time
-    frame_id: str
-
-
-@dataclass
-@final
-class JointCommand(IdlStruct, typename="bitbots_msgs::msg::dds_::JointCommand_"):
-    # bitbots_msgs/JointCommand as of RoboCup 2024 (schemas/ros2/bitbots_msgs/msg).
-    header: Header
-    joint_names: sequence[str]
-    positions: sequence[float64]
-    velocities: sequence[float64]
-    accelerations: sequence[float64]
-    max_currents: sequence[float64]
-
-
-@dataclass
-@final
-class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
-    header: Header
-    name: sequence[str]
-    position: sequence[float64]
-    velocity: sequence[float64]
-    effort: sequence[float64]
+# The ROS 2 message types the simulated robot speaks (Cyclone's IDL, not our code).
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "sim"))
+from ros import Header, JointCommand, JointState  # noqa: E402
 
 
 @dataclass
