@@ -359,9 +359,23 @@ impl Config {
                 Config::PRESETS.join(", ")
             )
         })?;
+        let named = |field: &str| value.get("model").and_then(|m| m.get(field)).is_some();
+        let (names_prediction, names_weighting) = (named("prediction"), named("weighting"));
         let mut merged = serde_json::to_value(&base).map_err(|e| e.to_string())?;
         merge(&mut merged, value.take());
-        let config: Config = serde_json::from_value(merged).map_err(|e| e.to_string())?;
+        let mut config: Config = serde_json::from_value(merged).map_err(|e| e.to_string())?;
+        let m = &mut config.model;
+        // A weighting is chosen for a prediction: one that names only the prediction gets
+        // that prediction's own, not the base's (chosen for the other).
+        if names_prediction && !names_weighting {
+            m.weighting = m.prediction.default_weighting();
+        }
+        if (m.prediction, m.weighting) == (Prediction::Epsilon, Weighting::TruncatedMinSnr) {
+            return Err("prediction \"epsilon\" with weighting \"truncated_min_snr\" trains a policy \
+                        worse than holding the last command (docs/model.md): use epsilon with \
+                        \"plain\" (the paper's) or \"min_snr\", or \"sample\" with \"truncated_min_snr\""
+                .into());
+        }
         config.model.check()?;
         Ok(config)
     }
@@ -530,6 +544,29 @@ mod tests {
         assert_eq!(c.model.prediction, Prediction::Epsilon);
         let c = Config::from_json(r#"{"base": "tiny", "model": {"weighting": "plain"}}"#).unwrap();
         assert_eq!(c.model.weighting, Weighting::Plain);
+    }
+
+    /// Naming only the prediction brings that prediction's own weighting; the pair measured
+    /// to fail is refused with the pairs to use.
+    #[test]
+    fn the_weighting_follows_the_prediction() {
+        let c =
+            Config::from_json(r#"{"base": "tiny", "model": {"prediction": "epsilon"}}"#).unwrap();
+        assert_eq!(
+            (c.model.prediction, c.model.weighting),
+            (Prediction::Epsilon, Weighting::Plain)
+        );
+        let c =
+            Config::from_json(r#"{"base": "paper", "model": {"prediction": "sample"}}"#).unwrap();
+        assert_eq!(c.model.weighting, Weighting::TruncatedMinSnr);
+        // Unnamed, the base's pair stays.
+        let c = Config::from_json(r#"{"base": "tiny", "model": {"hidden": 32}}"#).unwrap();
+        assert_eq!(c.model.weighting, Weighting::TruncatedMinSnr);
+        let e = Config::from_json(
+            r#"{"base": "tiny", "model": {"prediction": "epsilon", "weighting": "truncated_min_snr"}}"#,
+        )
+        .unwrap_err();
+        assert!(e.contains("\"plain\""), "{e}");
     }
 
     /// `sd-default` and `sd-larger` against SoccerDiffusion's published model code.

@@ -36,6 +36,17 @@ pub enum Prediction {
     Sample,
 }
 
+impl Prediction {
+    /// The weighting measured best with this prediction (docs/model.md): the paper's plain
+    /// MSE on the noise; truncated min-SNR on the sample.
+    pub fn default_weighting(self) -> Weighting {
+        match self {
+            Prediction::Epsilon => Weighting::Plain,
+            Prediction::Sample => Weighting::TruncatedMinSnr,
+        }
+    }
+}
+
 /// Per-step weights of the loss, as functions of the signal-to-noise ratio
 /// `SNR(t) = ab / (1 - ab)`. Since `|eps_hat - eps|^2 = SNR |x0_hat - x0|^2`, a weighting is
 /// written for each prediction so that both name the same objective.
