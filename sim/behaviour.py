@@ -74,6 +74,23 @@ def lying_on(q):
     return None
 
 
+class FallDetector:
+    """A fall as the HCM confirms it: seen falling for `smooth_threshold` s on end."""
+
+    def __init__(self):
+        self.since = None
+
+    def see(self, now, q, gyro):
+        """The direction of a confirmed fall at `now`, else None."""
+        direction = falling_direction(q, gyro)
+        if direction is None:
+            self.since = None
+            return None
+        if self.since is None:
+            self.since = now
+        return direction if now - self.since >= SMOOTH_THRESHOLD else None
+
+
 class Animation:
     """A keyframe animation played from the posture it starts at: each keyframe's goals reached
     over its duration along a smooth step (zero velocity at both ends, as the team's spline
@@ -114,7 +131,7 @@ class Expert:
         self.posture = dict(walkready() if posture is None else posture)
         self.state = "standing"
         self.animation = None
-        self.falling_since = None
+        self.detector = FallDetector()
         self.still_since = None
         self.goals = dict(self.posture)
         self.events = []  # (time, what): falls detected, animations started, stood up
@@ -126,12 +143,8 @@ class Expert:
     def tick(self, now, q, gyro):
         rate = math.sqrt(sum(g * g for g in gyro))
         if self.state == "standing":
-            direction = falling_direction(q, gyro)
-            if direction is None:
-                self.falling_since = None
-            elif self.falling_since is None:
-                self.falling_since = now
-            if direction is not None and now - self.falling_since >= SMOOTH_THRESHOLD:
+            direction = self.detector.see(now, q, gyro)
+            if direction is not None:
                 self.state = "falling"
                 self.events.append((now, "fall " + direction))
                 self._play("falling_" + direction, now)
@@ -177,3 +190,32 @@ class Expert:
         else:
             self.state = "standing_up"
             self._play("stand_up_" + side, now)
+
+
+class OpenLoop:
+    """The open-loop baseline: the fall detected as the expert detects it, then the average
+    recorded recovery for that direction (`recoveries.average`) played to its end with no
+    further look at the robot, then walkready held."""
+
+    def __init__(self, recoveries, posture=None):
+        self.recoveries = recoveries  # {direction: [ticks, 20]} on the 20 ms grid
+        self.posture = [dict(walkready() if posture is None else posture)[j] for j in JOINTS]
+        self.detector = FallDetector()
+        self.playing = None  # (direction, start time)
+        self.events = []
+
+    def tick(self, now, q, gyro):
+        if self.playing is None:
+            direction = self.detector.see(now, q, gyro)
+            if direction is not None:
+                self.playing = (direction, now)
+                self.events.append((now, "fall " + direction))
+            return list(self.posture)
+        direction, t0 = self.playing
+        track = self.recoveries[direction]
+        i = int((now - t0) / 0.02)
+        if i >= len(track):
+            self.playing = None
+            self.events.append((now, "played"))
+            return list(self.posture)
+        return [float(v) for v in track[i]]

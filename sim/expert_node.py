@@ -2,10 +2,14 @@
 (bitbots_msgs/JointCommand, all 20 joints) at 50 Hz, exactly as `soccerdata drive` would, so
 that the two are interchangeable in front of the simulated robot.
 
-    python3 sim/expert_node.py [--domain-id N] [--events FILE]
+    python3 sim/expert_node.py [--domain-id N] [--events FILE] [--open-loop DEMOS]
 
 Its clock is the IMU's stamps, so it keeps time with the simulation at any speed. Each fall
 seen, animation started and stand-up finished goes to `--events` as a JSON line.
+
+`--open-loop DEMOS` swaps the behaviour for the open-loop baseline: the fall detected as the
+expert detects it, then the average of the recoveries recorded in DEMOS (`demos.sh`) for
+that direction played blind (`behaviour.OpenLoop`).
 """
 
 import argparse
@@ -13,7 +17,7 @@ import json
 import signal
 
 import ros
-from behaviour import Expert
+from behaviour import Expert, OpenLoop
 from world import JOINTS
 
 PERIOD_NS = 20_000_000  # 50 Hz
@@ -24,7 +28,16 @@ def main():
     p.add_argument("--domain-id", type=int, default=0)
     p.add_argument("--events", default=None, help="what the behaviour did, one JSON line each")
     p.add_argument("--ready", default=None, help="a file created once the node's topics exist")
+    p.add_argument("--open-loop", default=None, metavar="DEMOS",
+                   help="play the average recovery recorded in DEMOS instead of the expert")
     a = p.parse_args()
+    if a.open_loop:
+        from recoveries import average
+        tracks, counts = average(a.open_loop)
+        print(json.dumps({"open_loop_recoveries": counts}), flush=True)
+        expert = OpenLoop(tracks)
+    else:
+        expert = Expert()
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
@@ -36,7 +49,6 @@ def main():
     if a.ready:
         open(a.ready, "w").close()
     events = open(a.events, "a") if a.events else None
-    expert = Expert()
     seen_events = 0
     next_ns = None
     waitset = ros.WaitSet(node.dp)

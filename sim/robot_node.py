@@ -100,6 +100,7 @@ class Judge:
             "fall_detected": self.detected,
             "retries": self.retries,
             "recovery_s": None if self.recovered_at is None else round(self.recovered_at - self.push_at, 3),
+            "push_at": round(self.push_at, 3),
             "final_torso_up": round(world.torso_up(), 3),
             "final_torso_height": round(world.torso_height(), 3),
         }
@@ -266,7 +267,8 @@ def publish(world, pub_joints, pub_imu, ns, sent):
         velocity=world.joint_velocities().tolist(), effort=world.joint_efforts().tolist()))
     q, gyro, accel = world.imu()
     if sent is not None:
-        sent.write(json.dumps({"stamp_ns": ns, "position": positions, "orientation": list(q)}) + "\n")
+        sent.write(json.dumps({"stamp_ns": ns, "t": round(world.time, 4), "position": positions,
+                               "orientation": list(q)}) + "\n")
     cov = [0.0] * 9
     pub_imu.write(ros.Imu(
         header=ros.header(ns, "imu_frame"),

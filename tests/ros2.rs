@@ -7,9 +7,8 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use common::{import_fixtures, interpreter, scratch};
+use common::{import_fixtures, in_netns, interpreter, read_json, scratch};
 use soccerdata::synth::Fixture;
 
 type J = serde_json::Value;
@@ -36,32 +35,6 @@ fn image_config(dir: &Path) -> PathBuf {
     let path = dir.join("images.json");
     std::fs::write(&path, c.to_string()).unwrap();
     path
-}
-
-/// Runs `script` (bash) inside a fresh network namespace with loopback up, in `dir`.
-fn in_netns(dir: &Path, script: &str) {
-    let full =
-        format!("set -euo pipefail\nip link set lo up\nip link set lo multicast on\n{script}");
-    // A bound on the whole session, so a DDS that never matches fails the test, not hangs it.
-    let o = Command::new("timeout")
-        .args(["180", "unshare", "-rn", "bash", "-c", &full])
-        .current_dir(dir)
-        .output()
-        .expect("unshare runs (util-linux)");
-    let log = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap_or_default();
-    assert!(
-        o.status.success(),
-        "the namespace script failed: {}{}\ndrive: {}\nplay: {}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr),
-        log("drive.err"),
-        log("play.err")
-    );
-}
-
-fn read_json(path: &Path) -> J {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}: {text}", path.display()))
 }
 
 /// The script's steps: the recorder up first (it says when its readers exist), then
@@ -132,6 +105,7 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
             "--command-topic /policy/command",
             "BIN play BAG --wait-for /imu/data --json > play.json 2> play.err",
         ),
+        180,
     );
     let drive = read_json(&run1.join("drive.json"));
     let play = read_json(&run1.join("play.json"));
@@ -251,6 +225,7 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
              BIN play BAG --topic /joint_states --duration 4 --wait-for /imu/data > play2.json 2> play2.err\n\
              wait $p",
         ),
+        180,
     );
     let drive = read_json(&run2.join("drive.json"));
     let rec = read_json(&run2.join("rec.json"));
@@ -300,6 +275,7 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
             "--command-topic /policy/command --use-sim-time",
             "BIN play BAG --clock 500 --rate 2 --wait-for /imu/data > play.json 2> play.err",
         ),
+        180,
     );
     let drive = read_json(&run3.join("drive.json"));
     let rec = read_json(&run3.join("rec.json"));

@@ -274,3 +274,40 @@ pub fn rewrite_after(
     .unwrap();
     w.finish().unwrap();
 }
+
+/// Runs `script` (bash) in `dir` inside a fresh network namespace with loopback up (with
+/// multicast, for DDS discovery), so nothing leaves the machine; bounded by `seconds`, so a
+/// DDS that never matches fails the test rather than hanging it. On failure, every `*.err`
+/// file the script left in `dir` is shown.
+pub fn in_netns(dir: &Path, script: &str, seconds: u32) {
+    let full =
+        format!("set -euo pipefail\nip link set lo up\nip link set lo multicast on\n{script}");
+    let o = std::process::Command::new("timeout")
+        .args([&seconds.to_string(), "unshare", "-rn", "bash", "-c", &full])
+        .current_dir(dir)
+        .output()
+        .expect("unshare runs (util-linux)");
+    if !o.status.success() {
+        let mut logs = String::new();
+        let mut errs: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map(|d| d.flatten().map(|e| e.path()).collect())
+            .unwrap_or_default();
+        errs.retain(|p| p.extension().is_some_and(|e| e == "err"));
+        errs.sort();
+        for p in errs {
+            let text = std::fs::read_to_string(&p).unwrap_or_default();
+            logs += &format!("\n{}: {text}", p.display());
+        }
+        panic!(
+            "the namespace script failed: {}{}{logs}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+/// A JSON file, parsed.
+pub fn read_json(path: &Path) -> J {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}: {text}", path.display()))
+}
