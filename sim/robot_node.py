@@ -26,8 +26,9 @@ import signal
 import sys
 import time
 
-# Offscreen rendering (--filmstrip) with no display: EGL, before MuJoCo is loaded.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# Before MuJoCo is loaded: offscreen rendering (--filmstrip) with no display through EGL;
+# without it no GL at all, so a machine with no GL libraries runs the node.
+os.environ.setdefault("MUJOCO_GL", "egl" if "--filmstrip" in sys.argv else "disable")
 
 import numpy as np
 
