@@ -51,8 +51,9 @@ fn lines(path: &Path) -> Vec<J> {
 
 /// The expert (the team's fall detection and stand-up keyframes, its own node) stands the
 /// robot up after a push in each direction, on a randomised robot, at the first try. On the
-/// simulation's clock (`/clock`, every message stamped with it), so a loaded machine slows
-/// the world and the expert together rather than the one against the other.
+/// simulation's clock (`/clock`, every message stamped with it; three times real time), so
+/// a loaded machine slows the world and the expert together rather than the one against
+/// the other.
 #[test]
 fn the_expert_recovers_from_a_push_in_each_direction() {
     let dir = scratch("sim-expert");
@@ -62,7 +63,7 @@ fn the_expert_recovers_from_a_push_in_each_direction() {
             r#"
 {expert} --ready expert.ready --events events.jsonl 2> expert.err & ex=$!
 while [ ! -e expert.ready ]; do sleep 0.05; done
-{robot} --push front,back,left,right --tries 1 --seed 9001 --randomise --clock --log episodes.jsonl --json > table.json 2> robot.err
+{robot} --push front,back,left,right --tries 1 --seed 9001 --randomise --clock --speed 3 --log episodes.jsonl --json > table.json 2> robot.err
 kill -INT $ex
 wait $ex
 "#,
@@ -86,7 +87,7 @@ wait $ex
 
 /// The closed loop through the deployment path: the trained policy committed in
 /// `fixtures/sim-teacher` (trained on `sim/demos.sh`'s seeds 100-107; 40/40 in docs/sim.md's
-/// table), run by `soccerdata drive` on the simulation's clock, stands the robot up after a
+/// table), run by `soccerdata drive` on the simulation's clock at twice real time, stands the robot up after a
 /// push in each direction (seed 46: never a demonstration's), judged from the torso's pose.
 /// A change to the live node, the engine, the player or the inputs that breaks the policy
 /// shows here. (The one-step student is not the one run here: its front recovery fails
@@ -100,7 +101,7 @@ fn the_trained_policy_stands_the_robot_up_in_each_direction() {
         &format!(
             r#"
 {bin} drive "{policy}" --profile bit-bots --use-sim-time --json > drive.json 2> drive.err & dr=$!
-{robot} --push front,back,left,right --tries 1 --seed 46 --randomise --clock --wait-for-commands --log episodes.jsonl --json > table.json 2> robot.err
+{robot} --push front,back,left,right --tries 1 --seed 46 --randomise --clock --speed 2 --wait-for-commands --log episodes.jsonl --json > table.json 2> robot.err
 kill -INT $dr
 wait $dr
 "#,
