@@ -44,7 +44,7 @@ pub use execution::ExecutionScore;
 pub use modes::{modes, Mode, Modes};
 pub use replay::{replay, write_commands, ReplayOptions, ReplayReport};
 pub use sample::{mse, score, wrap_angle, SampleScore};
-pub use timing::EngineTiming;
+pub use timing::{EngineTiming, Sample};
 pub use train::{split, train, Split, SplitChanges, TrainOptions, TrainReport};
 // Run the policy live: the engine and the delay-compensating player.
 pub use infer::{Engine, TickInput};

@@ -28,7 +28,7 @@ use crate::import::{ImportError, ImportOptions, ImportProfile, LiveInputs, TimeS
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::model::{
     quantile, write_commands, Clock, Engine, EngineTiming, ExecutionScore, ModelConfig, Player,
-    TickInput, Trained, Trajectory,
+    Sample, TickInput, Trained, Trajectory,
 };
 use crate::recording::TICK_HZ;
 
@@ -220,10 +220,10 @@ fn engine_thread(
     seed: u64,
     jobs: mpsc::Receiver<Job>,
     done: mpsc::Sender<Done>,
-) -> (usize, usize, Vec<f64>) {
+) -> (usize, usize, Sample) {
     let mut engine = Engine::new(trained, steps, seed);
     let dt = (1e9 / TICK_HZ) as i64;
-    let mut encodes = Vec::new();
+    let mut encodes = Sample::default();
     for job in jobs {
         match job {
             Job::Tick(t) => engine.push_tick(*t),
@@ -595,7 +595,7 @@ pub fn drive(
             late_ticks: 0,
             bad_messages: 0,
         },
-        latencies: Vec::new(),
+        latencies: Sample::default(),
         period: Period::default(),
         frames: Vec::new(),
         received: 0,
@@ -632,7 +632,7 @@ pub fn drive(
     if let Some(out) = &opts.output {
         write_commands(out, "/drive/command", &out_times, &out_commands)?;
     }
-    r.timing = EngineTiming::new(steps, &mut latencies, &mut encodes, frames_encoded);
+    r.timing = EngineTiming::sampled(steps, &mut latencies, &mut encodes, frames_encoded);
     r.score = r.score.finish(player.dropped);
     Ok(r)
 }
@@ -670,7 +670,7 @@ struct Node<'a> {
     player: Player<NodeClock>,
     live: LiveInputs<'a>,
     report: DriveReport,
-    latencies: Vec<f64>,
+    latencies: Sample,
     period: Period,
     /// Frames received, not yet handed to the engine.
     frames: Vec<(i64, Rgb)>,
