@@ -9,7 +9,8 @@
 # 5.5 minutes), on a robot randomised per push (friction, masses, servo gains, IMU noise)
 # from the seeds SEED, SEED+1, ... (default 100). Everything runs in real time, each session
 # inside a network namespace of its own (`unshare -rn`), so nothing leaves the machine and
-# JOBS sessions (default 1) can run at once without hearing each other. Needs the
+# JOBS sessions (default 1) can run at once without hearing each other. ROBOT_ARGS adds
+# options to sim/robot_node.py (e.g. `--push-again --time-limit 30`). Needs the
 # release binary (`cargo build --release`) and python3; the simulation's venv is made on
 # first use (scripts/venv.sh).
 set -euo pipefail
@@ -27,18 +28,19 @@ for ((s = 0; s < sessions; s++)); do
   while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n; done
   unshare -rn bash -euo pipefail -c '
     ip link set lo up; ip link set lo multicast on
-    py=$1 bin=$2 out=$3 k=$4 tries=$5
+    py=$1 bin=$2 out=$3 k=$4 tries=$5 robot_args=$6
     rm -f "$out/demo-$k".*
     "$py" sim/expert_node.py --ready "$out/demo-$k.ready" --events "$out/demo-$k.events.jsonl" & ex=$!
     "$bin" record -o "$out/demo-$k.mcap" --json > "$out/demo-$k.record.json" & rec=$!
     while [ ! -e "$out/demo-$k.ready" ]; do sleep 0.05; done
+    # shellcheck disable=SC2086
     "$py" sim/robot_node.py --push front,back,left,right --tries "$tries" --seed "$k" --randomise \
-      --log "$out/demo-$k.episodes.jsonl" --json > "$out/demo-$k.table.json"
+      $robot_args --log "$out/demo-$k.episodes.jsonl" --json > "$out/demo-$k.table.json"
     kill -INT $rec $ex
     wait $rec
     wait $ex || true
     rm -f "$out/demo-$k.ready"
-  ' demos "$py" "$bin" "$out" "$k" "$tries" &
+  ' demos "$py" "$bin" "$out" "$k" "$tries" "${ROBOT_ARGS:-}" &
 done
 wait
 for ((s = 0; s < sessions; s++)); do

@@ -15,7 +15,9 @@ walkready for the first second), pushed once at a random moment with a seeded st
 judged from the simulation's ground truth, never from what the controller says: it recovered
 when, within `--time-limit` s of the push, its torso stood upright (within 20 degrees, at
 walking height, both feet on the floor) for 2 s; a try that rose and fell again counts as a
-retry. One JSON line per episode goes to `--log`; the table per direction to stdout.
+retry. `--push-again` pushes once more, the same way, as the robot comes up (0.3 s after it
+first rises): what a recovery that looks at the robot survives and a blind one does not.
+One JSON line per episode goes to `--log`; the table per direction to stdout.
 """
 
 import argparse
@@ -136,6 +138,8 @@ def main():
     p.add_argument("--ready", default=None, help="a file created once the node's topics exist")
     p.add_argument("--wait-for-commands", action="store_true",
                    help="hold the robot standing, and start no episode, until the first command arrives")
+    p.add_argument("--push-again", action="store_true",
+                   help="push once more, the same way, 0.3 s after the robot first rises again")
     p.add_argument("--json", action="store_true", help="the table as JSON on stdout")
     a = p.parse_args()
     if (a.speed != 1.0 or a.filmstrip) and not a.clock:
@@ -188,7 +192,7 @@ def main():
         push_at = t0 + HOLD + rng.uniform(1.0, 2.0)
         impulse = rng.uniform(*IMPULSE[direction])
         return {"judge": Judge(direction, push_at, a.time_limit), "start": t0, "impulse": impulse,
-                "pushed": False, "index": k}
+                "pushed": False, "index": k, "again_at": None, "pushed_again": False}
 
     while not stop:
         if episode is None and next_episode < len(episodes) and not waiting:
@@ -214,6 +218,13 @@ def main():
         if episode is not None and not episode["pushed"] and now >= episode["judge"].push_at:
             world.shove(episode["judge"].direction, episode["impulse"])
             episode["pushed"] = True
+        if a.push_again and episode is not None and not episode["pushed_again"]:
+            # The disturbance a recovery must survive: a second push as the robot comes up.
+            if episode["again_at"] is None and episode["judge"].risen:
+                episode["again_at"] = now + 0.3
+            if episode["again_at"] is not None and now >= episode["again_at"]:
+                world.shove(episode["judge"].direction, episode["impulse"])
+                episode["pushed_again"] = True
         world.step(STEPS)
         now = world.time
         ns = origin_ns + int(now * 1e9) if a.clock else time.time_ns()
@@ -230,6 +241,8 @@ def main():
             if verdict is not None:
                 r = episode["judge"].result(world) | {"episode": episode["index"], "seed": a.seed,
                                                      "impulse": round(episode["impulse"], 3)}
+                if a.push_again:
+                    r["pushed_again"] = episode["pushed_again"]
                 results.append(r)
                 if film:
                     film.end(r["outcome"])
