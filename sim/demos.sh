@@ -47,4 +47,4 @@ for ((s = 0; s < sessions; s++)); do
   [ -s "$out/demo-$((seed + s)).table.json" ] || { echo "session $((s + 1)) (seed $((seed + s))) failed" >&2; exit 1; }
 done
 "$bin" import "$out"/demo-*.mcap --profile bit-bots -o "$out/dataset" --force --json > "$out/import.json"
-echo "$out/dataset: $(grep -o '"status":"imported"' "$out/import.json" | wc -l) of $sessions bags imported" >&2
+echo "$out/dataset: $(grep -o '"status": *"imported"' "$out/import.json" | wc -l) of $sessions bags imported" >&2
