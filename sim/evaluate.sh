@@ -11,7 +11,7 @@
 # MODEL --profile bit-bots`. TRIES (default 10) pushes per direction from SEED (default 45:
 # never a demonstration's seed; sim/demos.sh starts at 100), on a robot randomised per push,
 # in real time inside a network namespace of its own. Writes OUT_DIR/episodes.jsonl (one
-# line a try), OUT_DIR/table.json, OUT_DIR/controller.log, and prints the table.
+# line a try), OUT_DIR/table.json, OUT_DIR/controller.log, and prints the table (sim/table.py).
 # ROBOT_ARGS adds options to sim/robot_node.py (e.g. `--filmstrip F.png --clock`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -38,10 +38,4 @@ unshare -rn bash -euo pipefail -c '
     $wait_for $robot_args --log "$out/episodes.jsonl" --json > "$out/table.json"
   if [ -n "$ctl" ]; then kill -INT "$ctl"; wait "$ctl" || true; fi
 ' evaluate "$py" "$out" "${TRIES:-10}" "${SEED:-45}" "${ROBOT_ARGS:-}" "$@"
-"$py" - "$out/table.json" <<'EOF'
-import json, sys
-t = json.load(open(sys.argv[1]))["table"]
-print(f"{'direction':9} {'tries':>5} {'success':>7} {'partial':>7} {'failure':>7} {'no fall':>7} {'detected':>8}")
-for d, r in t.items():
-    print(f"{d:9} {r['tries']:5} {r['success']:7} {r['partial']:7} {r['failure']:7} {r['no fall']:7} {r['fall_detected']:8}")
-EOF
+"$py" sim/table.py "$(dirname "$out")" "$(basename "$out")"

@@ -28,7 +28,7 @@ from cyclonedds.util import duration
 
 # The ROS 2 message types the simulated robot speaks (Cyclone's IDL, not our code).
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "sim"))
-from ros import Header, JointCommand, JointState  # noqa: E402
+from ros import Header, JointCommand, JointState, stamp_ns  # noqa: E402
 
 
 @dataclass
@@ -53,10 +53,6 @@ class DiagnosticStatus(IdlStruct, typename="diagnostic_msgs::msg::dds_::Diagnost
 class DiagnosticArray(IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticArray_"):
     header: Header
     status: sequence[DiagnosticStatus]
-
-
-def stamp(h):
-    return h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
 
 
 def main():
@@ -88,7 +84,7 @@ def main():
                     continue
                 if kind == "command":
                     rec[kind].append(
-                        {"arrival_ns": t, "stamp_ns": stamp(s.header), "names": list(s.joint_names),
+                        {"arrival_ns": t, "stamp_ns": stamp_ns(s.header), "names": list(s.joint_names),
                          "positions": list(s.positions), "velocities": list(s.velocities)}
                     )
                 elif kind == "joint_states":
