@@ -114,15 +114,16 @@ fn the_engine_fed_live_predicts_what_the_window_predicts() {
             // Each frame went through the backbone once (plus the black padding).
             let distinct = rec.frames_until(tk.time_ns[259]);
             assert!(
-                engine.frames_encoded <= distinct + 1,
+                engine.frames_encoded() <= distinct + 1,
                 "{} > {distinct} + 1",
-                engine.frames_encoded
+                engine.frames_encoded()
             );
-            let before = engine.frames_encoded;
+            let before = engine.frames_encoded();
             engine.infer();
             engine.infer();
             assert_eq!(
-                engine.frames_encoded, before,
+                engine.frames_encoded(),
+                before,
                 "predicting re-encoded frames"
             );
         }

@@ -38,9 +38,16 @@ fn image_config(dir: &Path) -> PathBuf {
 }
 
 /// The script's steps: the recorder up first (it says when its readers exist), then
-/// `drive` in the background, then `play` (waiting for drive's subscription to the IMU,
-/// which the recorder does not read), then Ctrl-C to drive and the recorder.
-fn session(model: &Path, bag: &Path, command_topic: &str, drive_args: &str, play: &str) -> String {
+/// `drive` in the background (its environment prefixed with `drive_env`), then `play`
+/// (waiting for drive's subscription to the IMU, which the recorder does not read), then
+/// Ctrl-C to drive and the recorder.
+fn session(
+    model: &Path,
+    bag: &Path,
+    command_topic: &str,
+    (drive_env, drive_args): (&str, &str),
+    play: &str,
+) -> String {
     let py = interpreter().display().to_string();
     let rec = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/python/dds_record.py")
@@ -51,7 +58,7 @@ fn session(model: &Path, bag: &Path, command_topic: &str, drive_args: &str, play
         r#"
 "{py}" "{rec}" rec.json rec.ready {command_topic} & rec=$!
 while [ ! -e rec.ready ]; do sleep 0.05; done
-"{bin}" drive "{model}" --profile bit-bots --json -o drive.mcap {drive_args} > drive.json 2> drive.err & drv=$!
+{drive_env} "{bin}" drive "{model}" --profile bit-bots --json -o drive.mcap {drive_args} > drive.json 2> drive.err & drv=$!
 {play}
 kill -INT $drv
 wait $drv
@@ -93,7 +100,8 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
     ]))
     .unwrap();
 
-    // 1. The whole bag, in real time.
+    // 1. The whole bag, in real time; five sends of a command fail (the 100th to the
+    // 104th), each retried.
     let run1 = dir.join("live");
     std::fs::create_dir_all(&run1).unwrap();
     in_netns(
@@ -102,7 +110,10 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
             &model,
             &held_out.output,
             "/policy/command",
-            "--command-topic /policy/command",
+            (
+                "SOCCERDATA_FAIL_AT=write:/policy/command:100:5",
+                "--command-topic /policy/command",
+            ),
             "BIN play BAG --wait-for /imu/data --json > play.json 2> play.err",
         ),
         180,
@@ -114,6 +125,10 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
     let err = std::fs::read_to_string(run1.join("drive.err")).unwrap();
     assert!(err.contains("drive: waiting for"), "{err}");
     assert!(err.contains("Hz, latency p50"), "no status line: {err}");
+    // The failed sends: counted, said once, retried; the node went on.
+    assert_eq!(drive["write_errors"], 5, "{drive}");
+    assert!(err.contains("failed on purpose"), "{err}");
+    assert!(err.contains("commands failed to send"), "{err}");
 
     // What cyclonedds received is what drive says it published, value for value.
     let commands = rec["command"].as_array().unwrap();
@@ -219,7 +234,7 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
             &seeing,
             &held_out.output,
             "/DynamixelController/command",
-            "--stale-ms 100",
+            ("", "--stale-ms 100"),
             "BIN play BAG --exclude /joint_states --exclude /DynamixelController/command \
              --wait-for /imu/data > play.json 2> play.err & p=$!\n\
              BIN play BAG --topic /joint_states --duration 4 --wait-for /imu/data > play2.json 2> play2.err\n\
@@ -272,7 +287,7 @@ fn drive_fed_by_play_publishes_the_policys_commands_at_50_hz() {
             &model,
             &held_out.output,
             "/policy/command",
-            "--command-topic /policy/command --use-sim-time",
+            ("", "--command-topic /policy/command --use-sim-time"),
             "BIN play BAG --clock 500 --rate 2 --wait-for /imu/data > play.json 2> play.err",
         ),
         180,

@@ -1,20 +1,21 @@
 //! The real-time inference engine: rolling buffers fed by the caller (50 Hz ticks, camera
-//! frames at their own times, thinned as import thins them), image features cached per frame, and one decoder pass (a distilled student) or
-//! N DDIM steps (a teacher) per prediction.
+//! frames at their own times, thinned as import thins them), image features cached per
+//! frame, and one decoder pass (a distilled student) or N DDIM steps (a teacher) per
+//! prediction.
 
 use std::collections::VecDeque;
 
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::checkpoint::Trained;
-use super::frame_encoder::FrameEncoder;
-use super::inputs::{frame_chw, game_state_index, host};
+use super::frame_stage::FrameStage;
+use super::inputs::{game_state_index, host};
 use super::packed_net::{OneWindow, PackedNet};
 use super::schedule::NoiseSchedule;
 use super::train::gaussian;
-use crate::frame::{resize, Rgb};
+use crate::frame::Rgb;
 use crate::joints::JOINT_COUNT;
-use crate::recording::{FrameThinning, GameState};
+use crate::recording::GameState;
 use crate::rng::SplitMix;
 
 /// One 50 Hz sample of the robot's state, as the caller has it.
@@ -55,15 +56,13 @@ pub struct Engine {
     ticks: VecDeque<TickInput>,
     /// The network for one window at a time (a copy of `trained.net`'s weights).
     packed: PackedNet,
-    /// The image encoder's per-frame part, folded for one frame at a time.
-    frame_encoder: Option<FrameEncoder>,
+    /// Thinning and the backbone, for frames offered here (`None` without images, or once
+    /// taken by a caller that encodes frames elsewhere).
+    stage: Option<FrameStage>,
     /// Frame features of the newest kept frames, oldest first.
     frames: VecDeque<Vec<f32>>,
-    /// Which offered frames are kept.
-    thinning: FrameThinning,
-    black: Option<Vec<f32>>,
-    /// Frames that went through the backbone (each new frame once).
-    pub frames_encoded: usize,
+    /// The features of a window's missing frames.
+    padding: Vec<f32>,
 }
 
 impl Engine {
@@ -73,7 +72,8 @@ impl Engine {
         let steps = trained.steps_for(steps);
         let schedule = NoiseSchedule::for_model(&trained.config.model);
         let packed = PackedNet::new(&trained.net);
-        let frame_encoder = trained.net.images.as_ref().and_then(FrameEncoder::new);
+        let mut stage = FrameStage::new(&trained);
+        let padding = stage.as_mut().map(FrameStage::padding).unwrap_or_default();
         Engine {
             trained,
             schedule,
@@ -82,11 +82,9 @@ impl Engine {
             rng: SplitMix(seed),
             ticks: VecDeque::new(),
             packed,
-            frame_encoder,
+            stage,
             frames: VecDeque::new(),
-            thinning: FrameThinning::default(),
-            black: None,
-            frames_encoded: 0,
+            padding,
         }
     }
 
@@ -115,34 +113,33 @@ impl Engine {
     /// Offer the newest camera frame (any size, RGB) taken at `time_ns`: kept or thinned
     /// as import keeps frames (`FrameThinning`), and a kept frame resized and encoded once,
     /// now. The buffer holds the model's image history of kept frames, as a window does.
-    /// Returns whether the frame was kept.
+    /// Returns whether the frame was kept (never, once the stage is taken).
     pub fn push_frame(&mut self, frame: &Rgb, time_ns: i64) -> bool {
-        let m = &self.trained.config.model;
-        if !m.use_images || !self.thinning.keep(time_ns) {
-            return false;
-        }
-        let (side, keep) = (m.image_size, m.image_history);
-        let features = match &self.trained.frozen {
-            Some(frozen) => {
-                self.frames_encoded += 1;
-                frozen.features(frame)
-            }
-            None => {
-                let resized;
-                let px = if frame.width == side && frame.height == side {
-                    &frame.data
-                } else {
-                    resized = resize(frame, side, side);
-                    &resized.data
-                };
-                self.encode_frame(px)
-            }
-        };
+        let features = self.stage.as_mut().and_then(|s| s.offer(frame, time_ns));
+        let kept = features.is_some();
+        features.into_iter().for_each(|f| self.push_features(f));
+        kept
+    }
+
+    /// The features of the newest kept frame, encoded elsewhere (by the [`FrameStage`]
+    /// taken from this engine).
+    pub fn push_features(&mut self, features: Vec<f32>) {
         self.frames.push_back(features);
-        while self.frames.len() > keep {
+        while self.frames.len() > self.trained.config.model.image_history {
             self.frames.pop_front();
         }
-        true
+    }
+
+    /// The frame stage, for a caller that encodes frames on a thread of its own and hands
+    /// the features to [`Engine::push_features`]; `None` without images.
+    pub fn take_frame_stage(&mut self) -> Option<FrameStage> {
+        self.stage.take()
+    }
+
+    /// Frames that went through this engine's backbone (the padding's black frame
+    /// included); 0 once the stage is taken.
+    pub fn frames_encoded(&self) -> usize {
+        self.stage.as_ref().map_or(0, |s| s.frames_encoded)
     }
 
     /// The features of the kept frames, oldest first, as the backbone gave them: with a
@@ -151,21 +148,9 @@ impl Engine {
         self.frames.iter().map(Vec::as_slice)
     }
 
-    /// Backbone features `[1, frame features]` of one `side x side` RGB frame.
-    fn encode_frame(&mut self, px: &[u8]) -> Vec<f32> {
-        let side = self.trained.config.model.image_size as usize;
-        let mut chw = vec![0f32; side * side * 3];
-        frame_chw(px, &mut chw);
-        self.frames_encoded += 1;
-        match &self.frame_encoder {
-            Some(enc) => enc.features(&chw, side),
-            None => vec![0.0; self.trained.config.model.frame_features()],
-        }
-    }
-
     /// The conditioning of "now": the buffers, padded in front as the training windows are
     /// (zeros, the identity orientation, black frames; zeros for a frozen backbone's).
-    fn window(&mut self) -> OneWindow {
+    fn window(&self) -> OneWindow {
         let m = self.trained.config.model.clone();
         let h = m.history;
         let dims = m.orientation.dims();
@@ -203,19 +188,7 @@ impl Engine {
         let frames = m.use_images.then(|| {
             let missing = m.image_history - self.frames.len();
             let mut list = Vec::with_capacity(m.image_history * m.frame_features());
-            if missing > 0 {
-                let side = m.image_size as usize;
-                if self.black.is_none() {
-                    // A frozen backbone's stored windows pad with zeros (`ImageBackbone`).
-                    let black = match m.frozen() {
-                        false => self.encode_frame(&vec![0u8; side * side * 3]),
-                        true => vec![0.0; m.frame_features()],
-                    };
-                    self.black = Some(black);
-                }
-                let black = self.black.as_deref().unwrap_or_default();
-                (0..missing).for_each(|_| list.extend_from_slice(black));
-            }
+            (0..missing).for_each(|_| list.extend_from_slice(&self.padding));
             self.frames.iter().for_each(|f| list.extend_from_slice(f));
             list
         });

@@ -14,6 +14,7 @@ mod embed;
 mod execution;
 mod flex_host;
 mod frame_encoder;
+mod frame_stage;
 mod gradients;
 mod infer;
 mod inputs;
@@ -47,6 +48,7 @@ pub use sample::{mse, score, wrap_angle, SampleScore};
 pub use timing::{EngineTiming, Sample};
 pub use train::{split, train, Split, SplitChanges, TrainOptions, TrainReport};
 // Run the policy live: the engine and the delay-compensating player.
+pub use frame_stage::FrameStage;
 pub use infer::{Engine, TickInput};
 pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // The network and the diffusion, for benchmarks and for checking against other

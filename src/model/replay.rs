@@ -184,7 +184,7 @@ pub fn replay(
             engine.steps(),
             &mut latencies,
             &mut encodes,
-            engine.frames_encoded,
+            engine.frames_encoded(),
         ),
         score: score.finish(player.dropped),
     })

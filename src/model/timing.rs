@@ -100,6 +100,11 @@ impl Sample {
     pub fn kept(&self) -> usize {
         self.kept.len()
     }
+
+    /// The `q` quantile of the kept values (0 when there are none).
+    pub fn quantile(&mut self, q: f64) -> f64 {
+        quantile(&mut self.kept, q)
+    }
 }
 
 #[cfg(test)]

@@ -381,6 +381,12 @@ pub struct Writer {
 
 impl Writer {
     pub fn write(&self, message: Cdr) -> Result<(), DdsError> {
+        if crate::faults::fails("write", &self.topic) {
+            return Err(DdsError::Io {
+                topic: self.topic.clone(),
+                reason: "failed on purpose (SOCCERDATA_FAIL_AT)".into(),
+            });
+        }
         self.inner.write(message, None).map_err(|e| DdsError::Io {
             topic: self.topic.clone(),
             reason: e.to_string(),

@@ -16,10 +16,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use super::dds::{Cdr, Delivery, Domain, Reader, Writer};
+use super::engine_worker::{Limits, Worker};
 use super::play::CLOCK_TYPE;
 use super::Ros2Error;
 use crate::bag::{values, DecodePlan, Message, MsgLibrary, Topic, Value};
@@ -28,7 +29,7 @@ use crate::import::{ImportError, ImportOptions, ImportProfile, LiveInputs, TimeS
 use crate::joints::{CANONICAL_JOINTS, JOINT_COUNT};
 use crate::model::{
     quantile, write_commands, Clock, Engine, EngineTiming, ExecutionScore, ModelConfig, Player,
-    Sample, TickInput, Trained, Trajectory,
+    Sample, TickInput, Trained,
 };
 use crate::recording::TICK_HZ;
 
@@ -94,6 +95,8 @@ pub struct Status {
     pub dropped_points: usize,
     pub stale_ticks: usize,
     pub stale_input_ticks: usize,
+    /// Commands the writer failed to send (retried).
+    pub write_errors: usize,
 }
 
 impl std::fmt::Display for Status {
@@ -107,7 +110,11 @@ impl std::fmt::Display for Status {
             self.dropped_points,
             self.stale_ticks,
             self.stale_input_ticks
-        )
+        )?;
+        if self.write_errors > 0 {
+            write!(f, ", {} commands failed to send", self.write_errors)?;
+        }
+        Ok(())
     }
 }
 
@@ -134,6 +141,16 @@ pub struct DriveReport {
     pub stale_input_ticks: usize,
     /// Ticks the loop came to late by more than a tick (skipped, not bunched).
     pub late_ticks: usize,
+    /// From a prediction being asked for to its start (ms): what a busy engine added to
+    /// its latency (a frame's encoding runs beside it, not before it).
+    pub wait_ms_p50: f64,
+    pub wait_ms_p99: f64,
+    /// Ticks and camera frames dropped as stale: newer ones came before a busy engine (or
+    /// frame encoder) took them.
+    pub dropped_ticks: usize,
+    pub dropped_frames: usize,
+    /// Commands the DDS writer failed to send (each retried at the next turn of the loop).
+    pub write_errors: usize,
     /// Messages that did not decode (each named in a warning).
     pub bad_messages: usize,
 }
@@ -142,7 +159,7 @@ impl std::fmt::Display for DriveReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} commands on {} ({}) over {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms; executed MSE {:.5} rad^2 (hold {:.5}), {} stale ticks, {} on stale input, {} points dropped",
+            "{} commands on {} ({}) over {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms (waited p99 {:.2} ms); executed MSE {:.5} rad^2 (hold {:.5}), {} stale ticks, {} on stale input, {} points dropped",
             self.published,
             self.command_topic,
             self.command_type,
@@ -151,12 +168,28 @@ impl std::fmt::Display for DriveReport {
             self.timing.steps,
             self.timing.latency_ms_p50,
             self.timing.latency_ms_p99,
+            self.wait_ms_p99,
             self.score.executed_mse,
             self.score.hold_mse,
             self.score.stale_ticks,
             self.stale_input_ticks,
             self.score.dropped_points
-        )
+        )?;
+        if self.dropped_ticks + self.dropped_frames > 0 {
+            write!(
+                f,
+                ", {} ticks and {} frames dropped as stale",
+                self.dropped_ticks, self.dropped_frames
+            )?;
+        }
+        if self.write_errors > 0 {
+            write!(
+                f,
+                ", {} commands failed to send (retried)",
+                self.write_errors
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -194,64 +227,6 @@ impl Clock for NodeClock {
     fn now_ns(&self) -> i64 {
         self.now().unwrap_or(0)
     }
-}
-
-/// Work for the engine's thread, in order.
-enum Job {
-    Tick(Box<TickInput>),
-    Frame(Rgb, i64),
-    Infer {
-        start_ns: i64,
-        hold: [f64; JOINT_COUNT],
-    },
-}
-
-/// A finished prediction.
-struct Done {
-    trajectory: Trajectory,
-    hold: [f64; JOINT_COUNT],
-    ms: f64,
-}
-
-/// The engine's thread: ticks and frames pushed as they come, a prediction per request.
-fn engine_thread(
-    trained: Trained,
-    steps: Option<usize>,
-    seed: u64,
-    jobs: mpsc::Receiver<Job>,
-    done: mpsc::Sender<Done>,
-) -> (usize, usize, Sample) {
-    let mut engine = Engine::new(trained, steps, seed);
-    let dt = (1e9 / TICK_HZ) as i64;
-    let mut encodes = Sample::default();
-    for job in jobs {
-        match job {
-            Job::Tick(t) => engine.push_tick(*t),
-            Job::Frame(f, t) => {
-                let began = Instant::now();
-                if engine.push_frame(&f, t) {
-                    encodes.push(began.elapsed().as_secs_f64() * 1e3);
-                }
-            }
-            Job::Infer { start_ns, hold } => {
-                let began = Instant::now();
-                let flat = engine.infer();
-                let ms = began.elapsed().as_secs_f64() * 1e3;
-                let trajectory = Trajectory::from_flat(start_ns, dt, &flat);
-                if done
-                    .send(Done {
-                        trajectory,
-                        hold,
-                        ms,
-                    })
-                    .is_err()
-                {
-                    break;
-                }
-            }
-        }
-    }
-    (engine.steps(), engine.frames_encoded, encodes)
 }
 
 /// A topic of `type_name`, with its decoder from the built-in (and `--msg-path`)
@@ -421,6 +396,7 @@ fn diagnostics(stamp_ns: u64, s: &Status, warn: bool) -> Value<'static> {
                 kv("dropped_points", s.dropped_points.to_string()),
                 kv("stale_ticks", s.stale_ticks.to_string()),
                 kv("stale_input_ticks", s.stale_input_ticks.to_string()),
+                kv("write_errors", s.write_errors.to_string()),
             ]),
         ),
     ]);
@@ -454,13 +430,17 @@ pub fn drive(
     let trained = Trained::load(model_dir, &crate::model::cpu())?;
     let m = trained.config.model.clone();
     // The engine is made (its weights packed) while discovery runs.
-    let (job_tx, job_rx) = mpsc::channel::<Job>();
-    let (done_tx, done_rx) = mpsc::channel::<Done>();
+    let steps_each = trained.steps_for(opts.steps);
+    let limits = Limits {
+        ticks: m.history,
+        frames: m.image_history,
+    };
     let (steps, seed) = (opts.steps, opts.seed);
-    let worker = std::thread::Builder::new()
-        .name("soccerdata-engine".into())
-        .spawn(move || engine_thread(trained, steps, seed, job_rx, done_tx))
-        .map_err(|e| Ros2Error::Engine(e.to_string()))?;
+    let worker = Worker::start(limits, move || {
+        let mut engine = Engine::new(trained, steps, seed);
+        let frames = engine.take_frame_stage();
+        (engine, frames)
+    })?;
 
     let joined = Instant::now();
     let domain = Domain::join(opts.domain_id, "soccerdata_drive")?;
@@ -569,8 +549,7 @@ pub fn drive(
         commands,
         diag,
         names,
-        jobs: job_tx,
-        done: done_rx,
+        worker,
         dt,
         publish_dt: (1e9 / opts.rate_hz) as i64,
         stale_ns: (opts.stale_ms * 1e6) as i64,
@@ -593,9 +572,15 @@ pub fn drive(
             score: ExecutionScore::new(m.target),
             stale_input_ticks: 0,
             late_ticks: 0,
+            wait_ms_p50: 0.0,
+            wait_ms_p99: 0.0,
+            dropped_ticks: 0,
+            dropped_frames: 0,
+            write_errors: 0,
             bad_messages: 0,
         },
         latencies: Sample::default(),
+        waits: Sample::default(),
         period: Period::default(),
         frames: Vec::new(),
         received: 0,
@@ -615,24 +600,28 @@ pub fn drive(
     };
     let outcome = node.run(stop, on_event);
     let Node {
-        jobs,
+        worker,
         report: mut r,
         mut latencies,
+        mut waits,
         player,
         out_times,
         out_commands,
         ..
     } = node;
-    // The engine's thread ends with its queue.
-    drop(jobs);
-    let (steps, frames_encoded, mut encodes) = worker
-        .join()
-        .map_err(|_| Ros2Error::Engine("the engine panicked".into()))?;
+    let mut finished = worker.finish()?;
     outcome?;
     if let Some(out) = &opts.output {
         write_commands(out, "/drive/command", &out_times, &out_commands)?;
     }
-    r.timing = EngineTiming::sampled(steps, &mut latencies, &mut encodes, frames_encoded);
+    r.timing = EngineTiming::sampled(
+        steps_each,
+        &mut latencies,
+        &mut finished.encodes,
+        finished.frames_encoded,
+    );
+    (r.wait_ms_p50, r.wait_ms_p99) = (waits.quantile(0.5), waits.quantile(0.99));
+    (r.dropped_ticks, r.dropped_frames) = (finished.dropped.ticks, finished.dropped.frames);
     r.score = r.score.finish(player.dropped);
     Ok(r)
 }
@@ -653,8 +642,8 @@ struct Node<'a> {
     diag: Out,
     /// The profile's recorded joint names, for the published commands.
     names: Value<'static>,
-    jobs: mpsc::Sender<Job>,
-    done: mpsc::Receiver<Done>,
+    /// The engine's threads.
+    worker: Worker,
     /// The tick and the publishing periods, and the stale limit (ns).
     dt: i64,
     publish_dt: i64,
@@ -671,6 +660,8 @@ struct Node<'a> {
     live: LiveInputs<'a>,
     report: DriveReport,
     latencies: Sample,
+    /// From a prediction asked for to its start.
+    waits: Sample,
     period: Period,
     /// Frames received, not yet handed to the engine.
     frames: Vec<(i64, Rgb)>,
@@ -777,9 +768,10 @@ impl Node<'_> {
 
     /// Finished predictions to the player (the newest wins).
     fn take_predictions(&mut self) {
-        while let Ok(d) = self.done.try_recv() {
+        for d in self.worker.finished() {
             self.busy = false;
             self.latencies.push(d.ms);
+            self.waits.push(d.waited_ms);
             self.period.latencies.push(d.ms);
             if self.player.submit(d.trajectory) {
                 self.current_hold = Some(d.hold);
@@ -837,21 +829,15 @@ impl Node<'_> {
         self.report.ticks += 1;
         self.commanded = Some(row.joint_command[0]);
         let seen = self.frames.partition_point(|(t, _)| *t <= tick_at);
-        let stopped = |_| Ros2Error::Engine("stopped".into());
         for (t, f) in self.frames.drain(..seen) {
-            self.jobs.send(Job::Frame(f, t)).map_err(stopped)?;
+            self.worker.frame(f, t);
         }
-        let row_input = TickInput::from_ticks(&row, 0);
-        self.jobs
-            .send(Job::Tick(Box::new(row_input)))
-            .map_err(stopped)?;
+        let hold = row.joint_command[0];
+        self.worker
+            .tick(tick_at, hold, TickInput::from_ticks(&row, 0))?;
         if !self.busy {
             self.busy = true;
-            let hold = row.joint_command[0];
-            let start_ns = tick_at + dt;
-            self.jobs
-                .send(Job::Infer { start_ns, hold })
-                .map_err(stopped)?;
+            self.worker.ask()?;
         }
         Ok(())
     }
@@ -867,32 +853,44 @@ impl Node<'_> {
             .live
             .last_joint_state_ns()
             .is_none_or(|t| now - t > self.stale_ns);
-        let command = if stale_input {
-            self.report.stale_input_ticks += 1;
-            self.period.stale_input_ticks += 1;
-            self.last_published
-        } else {
-            self.player.step().map(|e| {
-                self.period.stale_ticks += e.stale as usize;
-                // Our own commands as the history score nothing: they are not the robot's
-                // but ours, a tick late.
-                if let (false, Some(robot)) = (self.own_history, &self.commanded) {
-                    let hold = self.current_hold.as_ref().unwrap_or(robot);
-                    self.report.score.add(&e, robot, hold);
-                }
-                e.command.map(|v| v as f64)
-            })
-        };
-        let Some(c) = command else {
-            return Ok(());
+        let executed = (!stale_input).then(|| self.player.step()).flatten();
+        let command = match &executed {
+            Some(e) => Some(e.command.map(|v| v as f64)),
+            None if stale_input => self.last_published,
+            None => None,
         };
         // Stamped with the instant on the grid it is for.
         let at = self.next_publish - self.publish_dt;
+        let Some(c) = command else {
+            self.count_stale_input(stale_input);
+            return Ok(());
+        };
         let data = self.commands.encode(&values::joint_command(
             at.max(0) as u64,
             self.names.clone(),
             &c,
         ))?;
+        if let Err(e) = self.commands.writer.write(Cdr(data.clone())) {
+            // Not fatal: the same grid instant is tried again at the next turn of the loop
+            // (with the command for then), as often as it takes; counted when sent.
+            self.report.write_errors += 1;
+            self.period.write_errors += 1;
+            if self.period.write_errors == 1 {
+                tracing::warn!("{e} (retrying; failures counted in the status line)");
+            }
+            self.next_publish = at;
+            return Ok(());
+        }
+        self.count_stale_input(stale_input);
+        if let Some(e) = executed {
+            self.period.stale_ticks += e.stale as usize;
+            // Our own commands as the history score nothing: they are not the robot's but
+            // ours, a tick late.
+            if let (false, Some(robot)) = (self.own_history, &self.commanded) {
+                let hold = self.current_hold.as_ref().unwrap_or(robot);
+                self.report.score.add(&e, robot, hold);
+            }
+        }
         if self.own_history {
             let msg = Message {
                 topic: &self.topics[self.history],
@@ -905,7 +903,6 @@ impl Node<'_> {
             };
             self.live.visit(&msg)?;
         }
-        self.commands.writer.write(Cdr(data))?;
         if self.opts.output.is_some() {
             self.out_times.push(at);
             self.out_commands.push(c);
@@ -916,6 +913,11 @@ impl Node<'_> {
         Ok(())
     }
 
+    fn count_stale_input(&mut self, stale: bool) {
+        self.report.stale_input_ticks += stale as usize;
+        self.period.stale_input_ticks += stale as usize;
+    }
+
     /// Once a second: the status line and `/diagnostics`.
     fn status(&mut self, now: i64, on_event: &mut dyn FnMut(DriveEvent)) -> Result<(), Ros2Error> {
         if Instant::now() < self.next_status {
@@ -924,8 +926,11 @@ impl Node<'_> {
         self.next_status += Duration::from_secs(1);
         if self.started_at.is_some() {
             let s = self.period.finish(self.player.dropped);
-            let warn = s.stale_ticks + s.stale_input_ticks > 0;
-            self.diag.send(&diagnostics(now.max(0) as u64, &s, warn))?;
+            let warn = s.stale_ticks + s.stale_input_ticks + s.write_errors > 0;
+            if let Err(e) = self.diag.send(&diagnostics(now.max(0) as u64, &s, warn)) {
+                // The status is for people; the commands go on without it.
+                tracing::warn!("{e}");
+            }
             on_event(DriveEvent::Status(s));
         }
         Ok(())
@@ -959,6 +964,7 @@ struct Period {
     latencies: Vec<f64>,
     stale_ticks: usize,
     stale_input_ticks: usize,
+    write_errors: usize,
     dropped_before: usize,
 }
 
@@ -974,6 +980,7 @@ impl Period {
             dropped_points: dropped - self.dropped_before,
             stale_ticks: self.stale_ticks,
             stale_input_ticks: self.stale_input_ticks,
+            write_errors: self.write_errors,
         };
         *self = Period {
             began: Some(Instant::now()),

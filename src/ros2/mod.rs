@@ -5,6 +5,7 @@
 
 pub mod dds;
 mod drive;
+mod engine_worker;
 mod play;
 mod record;
 
