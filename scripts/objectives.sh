@@ -3,23 +3,26 @@
 # 60 s walking recordings of one robot with different rhythms (one held out by the
 # validation split), `tiny` trained with each prediction/weighting pair, and the held-out
 # DDIM-30 sample MSE against a zero-order hold.
-#   scripts/objectives.sh [STEPS] [BIN]     (STEPS defaults to 1500; BIN to target/release)
+#   scripts/objectives.sh [STEPS] [BIN]   (STEPS: tiny's own budget when left out or "-";
+#                                          BIN: target/release/soccerdata)
+# PAIRS="epsilon:plain sample:truncated_min_snr" runs only those pairs.
 set -euo pipefail
-steps=${1:-1500}
+steps=${1:--}
 bin=${2:-target/release/soccerdata}
+budget=()
+[ "$steps" = - ] || budget=(--max-steps "$steps")
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 for seed in 1 2 3 4; do
-  "$bin" fixture -o "$work/walk$seed.mcap" --duration 60 --images none \
+  "$bin" fixture -o "$work/walk$seed.mcap" --duration 60 --images none --seed "$seed" \
     --walk-s "$((2 + seed))" --stand-s "$((1 + seed / 2))" --start-sec "$((1721483360 + seed * 1000))" >/dev/null
 done
 "$bin" import "$work"/walk*.mcap --profile bit-bots --no-images -o "$work/ds" >/dev/null
 printf '%-10s %-18s %10s %10s %7s\n' prediction weighting sample_mse hold_mse ratio
-for objective in 'epsilon plain' 'epsilon min_snr' 'sample plain' 'sample min_snr' \
-  'sample truncated_min_snr'; do
-  set -- $objective
+for objective in ${PAIRS:-epsilon:plain epsilon:min_snr sample:plain sample:min_snr sample:truncated_min_snr}; do
+  set -- ${objective/:/ }
   printf '{"base":"tiny","model":{"prediction":"%s","weighting":"%s"}}' "$1" "$2" >"$work/c.json"
-  "$bin" train "$work/ds" --config "$work/c.json" --max-steps "$steps" --seed 1 \
+  "$bin" train "$work/ds" --config "$work/c.json" "${budget[@]}" --seed 1 \
     -o "$work/m" --json 2>/dev/null >"$work/r.json"
   python3 - "$1" "$2" "$work/r.json" <<'PY'
 import json, sys

@@ -195,20 +195,46 @@ class Expert:
 class OpenLoop:
     """The open-loop baseline: the fall detected as the expert detects it, then the average
     recorded recovery for that direction (`recoveries.average`) played to its end with no
-    further look at the robot, then walkready held."""
+    further look at the robot, then walkready held. With `once`, a fall is looked for again
+    only once the robot has stood upright (within 20 degrees) for `REARM_S` since the last
+    one: a fall during the playback, or a robot left lying after it, gets no second
+    playback."""
 
-    def __init__(self, recoveries, posture=None):
+    REARM_S = 1.0
+
+    def __init__(self, recoveries, posture=None, once=False):
         self.recoveries = recoveries  # {direction: [ticks, 20]} on the 20 ms grid
         self.posture = [dict(walkready() if posture is None else posture)[j] for j in JOINTS]
         self.detector = FallDetector()
         self.playing = None  # (direction, start time)
         self.events = []
+        self.once = once
+        self.armed = True
+        self.upright_since = None
+
+    def _rearm(self, now, q):
+        roll, pitch = fused_roll_pitch(q)
+        if max(abs(roll), abs(pitch)) > 20.0:
+            self.upright_since = None
+            return
+        self.upright_since = now if self.upright_since is None else self.upright_since
+        if now - self.upright_since >= self.REARM_S:
+            self.armed = True
+            self.events.append((now, "armed"))
 
     def tick(self, now, q, gyro):
+        if not self.armed:
+            # Standing counts while the track still plays: its end may come after the
+            # robot is up (and the next push on its way).
+            self._rearm(now, q)
         if self.playing is None:
+            if not self.armed:
+                return list(self.posture)
             direction = self.detector.see(now, q, gyro)
             if direction is not None:
                 self.playing = (direction, now)
+                self.armed = not self.once
+                self.upright_since = None
                 self.events.append((now, "fall " + direction))
             return list(self.posture)
         direction, t0 = self.playing

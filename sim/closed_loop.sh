@@ -8,7 +8,8 @@
 #
 #   sim/closed_loop.sh OUT_DIR TEACHER STUDENT DEMOS [ROW...]
 #
-# ROWs (default all five): expert teacher student open-loop hold. Each row's episodes, table
+# ROWs (default all five): expert teacher student open-loop hold; also open-loop-once (the
+# recovery played once a fall, no replay before the robot stood again). Each row's episodes, table
 # and controller log go to OUT_DIR/ROW/; the table of those run to OUT_DIR/table.md
 # (`sim/table.py OUT_DIR ROW...` puts rows run apart into one table).
 set -euo pipefail
@@ -27,8 +28,9 @@ for row in "${rows[@]}"; do
     teacher) sim/evaluate.sh "$out/$row" "$bin" drive "$(realpath "$teacher")" --profile bit-bots --json ;;
     student) sim/evaluate.sh "$out/$row" "$bin" drive "$(realpath "$student")" --profile bit-bots --json ;;
     open-loop) sim/evaluate.sh "$out/$row" open-loop "$(realpath "$demos")" ;;
+    open-loop-once) sim/evaluate.sh "$out/$row" open-loop "$(realpath "$demos")" --once ;;
     hold) sim/evaluate.sh "$out/$row" none ;;
-    *) echo "sim/closed_loop.sh: no row $row (expert, teacher, student, open-loop, hold)" >&2; exit 1 ;;
+    *) echo "sim/closed_loop.sh: no row $row (expert, teacher, student, open-loop, open-loop-once, hold)" >&2; exit 1 ;;
   esac
 done
 py=$(scripts/venv.sh sim-venv sim/requirements.txt)

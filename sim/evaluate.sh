@@ -5,8 +5,9 @@
 #
 #   sim/evaluate.sh OUT_DIR CONTROLLER [ARG...]
 #
-# CONTROLLER is `expert` (sim/expert_node.py), `open-loop DEMOS` (the average recovery
-# recorded in DEMOS for the detected direction, played blind), `none` (no controller: the
+# CONTROLLER is `expert` (sim/expert_node.py), `open-loop DEMOS [--once]` (the average
+# recovery recorded in DEMOS for the detected direction, played blind; --once: no second
+# playback before the robot stood upright again), `none` (no controller: the
 # robot holds its last set points) or any command, run as given, e.g. `target/release/soccerdata drive
 # MODEL --profile bit-bots`. TRIES (default 10) pushes per direction from SEED (default 45:
 # never a demonstration's seed; sim/demos.sh starts at 100), on a robot randomised per push,
@@ -29,7 +30,7 @@ unshare -rn bash -euo pipefail -c '
   wait_for=--wait-for-commands
   case "$1" in
     expert) "$py" sim/expert_node.py --events "$out/events.jsonl" > "$out/controller.log" 2>&1 & ctl=$! ;;
-    open-loop) "$py" sim/expert_node.py --open-loop "$2" --events "$out/events.jsonl" > "$out/controller.log" 2>&1 & ctl=$! ;;
+    open-loop) "$py" sim/expert_node.py --open-loop "$2" ${3:+"$3"} --events "$out/events.jsonl" > "$out/controller.log" 2>&1 & ctl=$! ;;
     none) ctl= wait_for= ;;
     *) "$@" > "$out/controller.log" 2>&1 & ctl=$! ;;
   esac

@@ -2,14 +2,15 @@
 (bitbots_msgs/JointCommand, all 20 joints) at 50 Hz, exactly as `soccerdata drive` would, so
 that the two are interchangeable in front of the simulated robot.
 
-    python3 sim/expert_node.py [--domain-id N] [--events FILE] [--open-loop DEMOS]
+    python3 sim/expert_node.py [--domain-id N] [--events FILE] [--open-loop DEMOS [--once]]
 
 Its clock is the IMU's stamps, so it keeps time with the simulation at any speed. Each fall
 seen, animation started and stand-up finished goes to `--events` as a JSON line.
 
 `--open-loop DEMOS` swaps the behaviour for the open-loop baseline: the fall detected as the
 expert detects it, then the average of the recoveries recorded in DEMOS (`demos.sh`) for
-that direction played blind (`behaviour.OpenLoop`).
+that direction played blind (`behaviour.OpenLoop`); with `--once`, no second playback
+until the robot has stood upright again.
 """
 
 import argparse
@@ -30,12 +31,14 @@ def main():
     p.add_argument("--ready", default=None, help="a file created once the node's topics exist")
     p.add_argument("--open-loop", default=None, metavar="DEMOS",
                    help="play the average recovery recorded in DEMOS instead of the expert")
+    p.add_argument("--once", action="store_true",
+                   help="with --open-loop: look for a fall again only once the robot stood upright")
     a = p.parse_args()
     if a.open_loop:
         from recoveries import average
         tracks, counts = average(a.open_loop)
         print(json.dumps({"open_loop_recoveries": counts}), flush=True)
-        expert = OpenLoop(tracks)
+        expert = OpenLoop(tracks, once=a.once)
     else:
         expert = Expert()
     stop = []

@@ -138,17 +138,16 @@ fn steps(var: &str, default: usize) -> usize {
         .unwrap_or(default)
 }
 
+/// `tiny` as shipped (`MODES_CONFIG`, a config's JSON, and `MODES_STEPS` to try others).
 fn train(ds: &Path, out: &Path) -> Trained {
     let config = match std::env::var("MODES_CONFIG") {
         Ok(j) => Config::from_json(&j).unwrap(),
-        Err(_) => {
-            let mut c = Config::tiny();
-            c.train.ema = Some(0.999);
-            c
-        }
+        Err(_) => Config::tiny(),
     };
     let opts = TrainOptions {
-        max_steps: Some(steps("MODES_STEPS", 8000)),
+        max_steps: std::env::var("MODES_STEPS")
+            .ok()
+            .and_then(|v| v.parse().ok()),
         seed: 1,
         ..Default::default()
     };
@@ -177,11 +176,10 @@ fn check(name: &str, p: f64, s: &Shares) -> Option<String> {
 }
 
 /// Trains a teacher on gestures going up with probability `p`, distills it, and returns
-/// what is off in either's shares. The teacher: six training recordings, 8000 steps, EMA
-/// 0.999 (`tiny` otherwise). The student: 10000 distillation steps (`MODES_DISTILL_STEPS`)
-/// at a peak learning rate of 4e-3 (`MODES_DISTILL_LR`), each teacher result used eight
-/// times; with 1000 steps its one step blurred the teacher's sharp boundary between the
-/// gestures (a fifth of its samples went neither way).
+/// what is off in either's shares. The teacher: `tiny` as shipped (8000 steps, EMA 0.999)
+/// on six training recordings. The student: `distill`'s defaults (10000 steps, each
+/// teacher result used eight times); with 1000 steps its one step blurred the teacher's
+/// sharp boundary between the gestures (a fifth of its samples went neither way).
 fn teacher_and_student(p: f64) -> Vec<String> {
     let mut failures = Vec::new();
     let ds = gesture_dataset(&format!("modes-{p}"), p);
@@ -191,31 +189,24 @@ fn teacher_and_student(p: f64) -> Vec<String> {
     failures.extend(check("teacher DDIM-30", p, &shares(&teacher, &onsets, 16)));
 
     let student_dir = ds.with_file_name("student");
-    let report = soccerdata::model::distill(
-        &teacher_dir,
-        &ds,
-        &student_dir,
-        &distill_options(steps("MODES_DISTILL_STEPS", 10_000)),
-    )
-    .unwrap();
+    let report =
+        soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &distill_options()).unwrap();
     eprintln!("{report}");
     let student = Trained::load(&student_dir, &cpu()).unwrap();
     failures.extend(check("student", p, &shares(&student, &onsets, 16)));
     failures
 }
 
-fn distill_options(max_steps: usize) -> soccerdata::model::DistillOptions {
+/// `distill`'s defaults (`MODES_DISTILL_STEPS`, `_REUSE` and `_LR` to try others).
+fn distill_options() -> soccerdata::model::DistillOptions {
+    let var = |k: &str| std::env::var(k).ok();
+    let d = soccerdata::model::DistillOptions::default();
     soccerdata::model::DistillOptions {
-        max_steps: Some(max_steps),
-        reuse: steps("MODES_DISTILL_REUSE", 8),
-        lr: Some(
-            std::env::var("MODES_DISTILL_LR")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(4e-3),
-        ),
+        max_steps: var("MODES_DISTILL_STEPS").and_then(|v| v.parse().ok()),
+        reuse: var("MODES_DISTILL_REUSE").map_or(d.reuse, |v| v.parse().unwrap()),
+        lr: var("MODES_DISTILL_LR").and_then(|v| v.parse().ok()),
         seed: 3,
-        ..Default::default()
+        ..d
     }
 }
 
@@ -276,7 +267,10 @@ fn sampler_sweep() {
     }
     if let Ok(n) = std::env::var("MODES_DISTILL") {
         let student_dir = dir.join(format!("student-{n}"));
-        let opts = distill_options(n.parse().unwrap());
+        let opts = soccerdata::model::DistillOptions {
+            max_steps: Some(n.parse().unwrap()),
+            ..distill_options()
+        };
         let began = std::time::Instant::now();
         let report = soccerdata::model::distill(&teacher_dir, &ds, &student_dir, &opts).unwrap();
         eprintln!("{report}; {:.0} s", began.elapsed().as_secs_f64());

@@ -146,7 +146,7 @@ pub struct Config {
 }
 
 impl Config {
-    /// `tiny`: trains in minutes on two CPU cores; no images.
+    /// `tiny`: trains in minutes on two CPU cores (8000 steps: about six); no images.
     pub fn tiny() -> Config {
         Config {
             base: Some("tiny".into()),
@@ -188,11 +188,14 @@ impl Config {
                 batch_size: 32,
                 lr: 1e-3,
                 warmup_steps: 50,
-                max_steps: 1500,
+                // The EMA and 8000 steps sample a two-future task as often as each future
+                // happened (`tests/modes.rs`); at 1500 steps without the EMA half the
+                // samples fell between the two.
+                max_steps: 8000,
                 epochs: None,
                 weight_decay: 1e-4,
                 grad_clip: 1.0,
-                ema: None,
+                ema: Some(0.999),
                 validation: 0.2,
                 skip_still: false,
                 stride: 2,
@@ -511,6 +514,22 @@ mod tests {
     }
 
     /// `paper` against the SoccerDiffusion paper's Table 2 (and its code's feed-forward width).
+    /// The shorter half of the shipped-defaults test: `tests/modes.rs` (ignored, 27
+    /// minutes a core) trains `tiny` exactly as shipped and measures its mode shares; this
+    /// holds the preset to what it measured.
+    #[test]
+    fn every_preset_trains_with_the_ema_and_tiny_for_8000_steps() {
+        let tiny = Config::tiny();
+        assert_eq!((tiny.train.ema, tiny.train.max_steps), (Some(0.999), 8000));
+        for c in [
+            Config::default_preset(),
+            Config::paper(),
+            Config::sd_default(),
+        ] {
+            assert_eq!(c.train.ema, Some(0.999), "{:?}", c.base);
+        }
+    }
+
     #[test]
     fn paper_is_the_papers_table_2() {
         let c = Config::paper();

@@ -86,6 +86,12 @@ impl std::fmt::Display for TrainReport {
                 s.sample_mse / s.hold_mse.max(1e-12),
                 s.windows
             )?;
+            if s.sample_mse > s.hold_mse {
+                write!(
+                    f,
+                    ". On these windows the model predicts worse than holding the last command"
+                )?;
+            }
         }
         if let Some(b) = self.held_out_beyond_clip {
             write!(
