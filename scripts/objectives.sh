@@ -14,7 +14,7 @@ budget=()
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 for seed in 1 2 3 4; do
-  "$bin" fixture -o "$work/walk$seed.mcap" --duration 60 --images none --seed "$seed" \
+  "$bin" fixture -o "$work/walk$seed.mcap" --duration 60 --images none \
     --walk-s "$((2 + seed))" --stand-s "$((1 + seed / 2))" --start-sec "$((1721483360 + seed * 1000))" >/dev/null
 done
 "$bin" import "$work"/walk*.mcap --profile bit-bots --no-images -o "$work/ds" >/dev/null

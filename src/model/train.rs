@@ -1001,6 +1001,29 @@ mod tests {
     use crate::model::Config;
     use burn::module::Module;
 
+    /// The report says in words when the held-out samples lose to the hold, and only then.
+    #[test]
+    fn the_report_says_when_the_model_loses_to_the_hold() {
+        let report = |sample_mse| TrainReport {
+            steps: 10,
+            train_windows: 100,
+            validation_windows: 20,
+            first_validation: Some(1.0),
+            last_validation: Some(0.5),
+            last_train: 0.5,
+            windows_per_s: 100.0,
+            held_out: Some(SampleScore {
+                windows: 20,
+                sample_mse,
+                hold_mse: 0.01,
+            }),
+            held_out_beyond_clip: None,
+        };
+        let words = "worse than holding the last command";
+        assert!(report(0.04).to_string().contains(words));
+        assert!(!report(0.005).to_string().contains(words));
+    }
+
     #[test]
     fn ema_moves_each_weight_towards_the_model() {
         let d = crate::model::cpu();
