@@ -159,7 +159,7 @@ impl std::fmt::Display for DriveReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} commands on {} ({}) over {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms (waited p99 {:.2} ms); executed MSE {:.5} rad^2 (hold {:.5}), {} stale ticks, {} on stale input, {} points dropped",
+            "{} commands on {} ({}) over {} ticks, {} predictions ({} steps each): latency p50 {:.2} ms, p99 {:.2} ms (waited p99 {:.2} ms); {}, {} stale ticks, {} on stale input, {} points dropped",
             self.published,
             self.command_topic,
             self.command_type,
@@ -169,8 +169,14 @@ impl std::fmt::Display for DriveReport {
             self.timing.latency_ms_p50,
             self.timing.latency_ms_p99,
             self.wait_ms_p99,
-            self.score.executed_mse,
-            self.score.hold_mse,
+            match self.score.executed_ticks {
+                0 => "executed commands not scored (no robot commands to score them against)"
+                    .to_string(),
+                _ => format!(
+                    "executed MSE {:.5} rad^2 (hold {:.5})",
+                    self.score.executed_mse, self.score.hold_mse
+                ),
+            },
             self.score.stale_ticks,
             self.stale_input_ticks,
             self.score.dropped_points
