@@ -247,7 +247,9 @@ impl NoiseSchedule {
         let mut x0 = (x.clone() - eps.clone().mul_scalar((1.0 - ab).sqrt())).div_scalar(ab.sqrt());
         let mut eps = eps;
         if let Some(c) = self.clip {
-            // Clip x0 and take the noise consistent with it, as diffusers does.
+            // Clip x0 and take the noise consistent with it: diffusers' DDIM with
+            // `use_clipped_model_output` (its default keeps the model's noise; the two
+            // part where the clip bites, `tests/diffusers.rs`).
             x0 = x0.clamp(-c, c);
             eps = (x - x0.clone().mul_scalar(ab.sqrt())).div_scalar((1.0 - ab).sqrt());
         }
