@@ -6,8 +6,6 @@
 
 mod common;
 
-use std::process::Command;
-
 use burn::tensor::Tensor;
 use serde_json::json;
 use soccerdata::model::{cpu, ddim_with, gaussian, host, NoiseSchedule, Prediction};
@@ -67,28 +65,8 @@ fn our_schedule_noising_and_ddim_are_diffusers() {
     let dir = common::scratch("diffusers");
     let path = dir.join("cases.json");
     std::fs::write(&path, cases.to_string()).unwrap();
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/python/check_diffusers.py"
-    );
-    let out = Command::new(common::torch_interpreter())
-        .arg(script)
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    eprintln!("{got}");
-    // diffusers keeps its schedule in f32, ours in f64.
-    assert!(got["alphas_cumprod"].as_f64().unwrap() < 1e-6, "{got}");
-    assert!(got["add_noise"].as_f64().unwrap() < 1e-5, "{got}");
-    for case in got["ddim"].as_array().unwrap() {
-        assert_eq!(case["timesteps"], true, "{case}");
-        // Thirty steps in f32 on each side.
-        assert!(case["clipped_output"].as_f64().unwrap() < 1e-4, "{case}");
-    }
+    // The script fails (printing the differences) beyond f32 rounding: 1e-6 on the
+    // schedule (diffusers keeps it in f32, ours in f64), 1e-5 on noising, 1e-4 after
+    // thirty DDIM steps on each side.
+    common::torch_python("check_diffusers.py", &[path.as_os_str()]);
 }

@@ -4,7 +4,9 @@ Reads the case file our side wrote (the starting noise, a clean sample and train
 our schedule, our add_noise and our DDIM results) and computes the same with
 `DDPMScheduler(beta_schedule="squaredcos_cap_v2")` and `DDIMScheduler` (leading spacing,
 alpha 1 at the end), the decoder being the same fixed function on both sides:
-`out = tanh(0.7 x + 0.3 t / 1000)`. Prints the largest differences as JSON.
+`out = tanh(0.7 x + 0.3 t / 1000)`. Prints the largest differences as JSON, and exits 1
+when one is beyond f32 rounding (diffusers' default DDIM, which keeps the network's noise
+where the clip of x0 bites, is printed and not held to it).
 
     python check_diffusers.py CASES.json
 """
@@ -64,6 +66,9 @@ def main():
             **diffs,
         })
     print(json.dumps(out))
+    bad = out["alphas_cumprod"] > 1e-6 or out["add_noise"] > 1e-5 or any(
+        not c["timesteps"] or c["clipped_output"] > 1e-4 for c in out["ddim"])
+    sys.exit(1 if bad else 0)
 
 
 if __name__ == "__main__":
