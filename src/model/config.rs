@@ -513,8 +513,7 @@ mod tests {
         );
     }
 
-    /// `paper` against the SoccerDiffusion paper's Table 2 (and its code's feed-forward width).
-    /// The shorter half of the shipped-defaults test: `tests/modes.rs` (ignored, 27
+    /// The shorter half of the shipped-defaults test: `tests/modes.rs` (ignored, 21
     /// minutes a core) trains `tiny` exactly as shipped and measures its mode shares; this
     /// holds the preset to what it measured.
     #[test]
@@ -530,6 +529,7 @@ mod tests {
         }
     }
 
+    /// `paper` against the SoccerDiffusion paper's Table 2 (and its code's feed-forward width).
     #[test]
     fn paper_is_the_papers_table_2() {
         let c = Config::paper();

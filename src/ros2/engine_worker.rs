@@ -403,6 +403,16 @@ mod tests {
         gate: Option<mpsc::Receiver<()>>,
     }
 
+    impl Counting {
+        fn new(gate: Option<mpsc::Receiver<()>>) -> Counting {
+            Counting {
+                ticks: 0,
+                features: 0,
+                gate,
+            }
+        }
+    }
+
     impl Predictor for Counting {
         fn push_tick(&mut self, _: TickInput) {
             self.ticks += 1;
@@ -442,15 +452,7 @@ mod tests {
     #[test]
     fn a_prediction_does_not_wait_for_a_frame_being_encoded() {
         let (open, gate) = mpsc::channel();
-        let w = Worker::start(LIMITS, move || {
-            let p = Counting {
-                ticks: 0,
-                features: 0,
-                gate: None,
-            };
-            (p, Some(Gated(gate)))
-        })
-        .unwrap();
+        let w = Worker::start(LIMITS, move || (Counting::new(None), Some(Gated(gate)))).unwrap();
         w.frame(frame(), 0);
         w.tick(0, [0.5; JOINT_COUNT], tick(0.5)).unwrap();
         w.ask().unwrap();
@@ -480,15 +482,7 @@ mod tests {
     #[test]
     fn a_slow_prediction_leaves_only_the_newest_ticks_waiting() {
         let (open, gate) = mpsc::channel();
-        let w = Worker::start(LIMITS, move || {
-            let p = Counting {
-                ticks: 0,
-                features: 0,
-                gate: Some(gate),
-            };
-            (p, None::<Gated>)
-        })
-        .unwrap();
+        let w = Worker::start(LIMITS, move || (Counting::new(Some(gate)), None::<Gated>)).unwrap();
         w.tick(0, [0.0; JOINT_COUNT], tick(0.0)).unwrap();
         w.ask().unwrap();
         // The engine takes the tick and the request, then waits in its prediction (the
