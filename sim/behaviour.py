@@ -196,11 +196,12 @@ class OpenLoop:
     """The open-loop baseline: the fall detected as the expert detects it, then the average
     recorded recovery for that direction (`recoveries.average`) played to its end with no
     further look at the robot, then walkready held. With `once`, a fall is looked for again
-    only once the robot has stood upright (within 20 degrees) for `REARM_S` since the last
-    one: a fall during the playback, or a robot left lying after it, gets no second
+    only once the robot has stood upright (within `REARM_LEAN`, the judge's 20 degrees) for
+    `REARM_S` since the last one: a fall during the playback, or a robot left lying after it, gets no second
     playback."""
 
     REARM_S = 1.0
+    REARM_LEAN = 20.0  # degrees, as robot_node's judge counts upright
 
     def __init__(self, recoveries, posture=None, once=False):
         self.recoveries = recoveries  # {direction: [ticks, 20]} on the 20 ms grid
@@ -214,7 +215,7 @@ class OpenLoop:
 
     def _rearm(self, now, q):
         roll, pitch = fused_roll_pitch(q)
-        if max(abs(roll), abs(pitch)) > 20.0:
+        if max(abs(roll), abs(pitch)) > self.REARM_LEAN:
             self.upright_since = None
             return
         self.upright_since = now if self.upright_since is None else self.upright_since
