@@ -24,6 +24,14 @@ fn helper() -> String {
     format!("\"{}\" \"{}\"", interpreter().display(), path.display())
 }
 
+/// One of these tests at a time: each runs in real time (or a multiple of it) on a
+/// machine's worth of cores, and a controller that shares them with another test's
+/// simulation acts later than it would alone. What they measure is the robot's, not the load's.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static SIM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SIM.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn bin() -> String {
     format!("\"{}\"", env!("CARGO_BIN_EXE_soccerdata"))
 }
@@ -56,6 +64,7 @@ fn lines(path: &Path) -> Vec<J> {
 /// the other.
 #[test]
 fn the_expert_recovers_from_a_push_in_each_direction() {
+    let _one = one_at_a_time();
     let dir = scratch("sim-expert");
     in_netns(
         &dir,
@@ -86,14 +95,16 @@ wait $ex
 }
 
 /// The closed loop through the deployment path: the trained policy committed in
-/// `fixtures/sim-teacher` (trained on `sim/demos.sh`'s seeds 100-107; 40/40 in docs/sim.md's
-/// table), run by `soccerdata drive` on the simulation's clock at twice real time, stands the robot up after a
-/// push in each direction (seed 46: never a demonstration's), judged from the torso's pose.
-/// A change to the live node, the engine, the player or the inputs that breaks the policy
-/// shows here. (The one-step student is not the one run here: its front recovery fails
-/// one try in ten, docs/sim.md.)
+/// `fixtures/sim-teacher` (trained on `sim/demos.sh`'s seeds, single pushes and second
+/// pushes; 40/40 in docs/sim.md's table), run by `soccerdata drive` in real time as on the
+/// robot, on the simulation's clock, stands the robot up after a push in each direction
+/// (seed 46: never a demonstration's), judged from the torso's pose; a retry counts, a try
+/// it never gets up from does not. A change to the live node, the engine, the player or
+/// the inputs that breaks the policy shows here. (The one-step student is not the one run
+/// here: its front recovery is the weak one, docs/sim.md.)
 #[test]
 fn the_trained_policy_stands_the_robot_up_in_each_direction() {
+    let _one = one_at_a_time();
     let dir = scratch("sim-policy");
     let policy = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim-teacher");
     in_netns(
@@ -101,7 +112,7 @@ fn the_trained_policy_stands_the_robot_up_in_each_direction() {
         &format!(
             r#"
 {bin} drive "{policy}" --profile bit-bots --use-sim-time --json > drive.json 2> drive.err & dr=$!
-{robot} --push front,back,left,right --tries 1 --seed 46 --randomise --clock --speed 2 --wait-for-commands --log episodes.jsonl --json > table.json 2> robot.err
+{robot} --push front,back,left,right --tries 1 --seed 46 --randomise --clock --wait-for-commands --log episodes.jsonl --json > table.json 2> robot.err
 kill -INT $dr
 wait $dr
 "#,
@@ -124,6 +135,7 @@ wait $dr
 /// down; a command past a joint's limit is clipped to the limit, not obeyed.
 #[test]
 fn the_robot_left_alone_stays_down_and_out_of_range_commands_are_clipped() {
+    let _one = one_at_a_time();
     let dir = scratch("sim-alone");
     in_netns(
         &dir,
@@ -175,6 +187,7 @@ wait $rb
 /// message recorded at or before it, and an orientation.
 #[test]
 fn record_of_a_live_session_reimports_to_the_messages_sent() {
+    let _one = one_at_a_time();
     let dir = scratch("sim-record");
     in_netns(
         &dir,
