@@ -5,7 +5,8 @@
 # DDIM-30 sample MSE against a zero-order hold.
 #   scripts/objectives.sh [STEPS] [BIN]   (STEPS: tiny's own budget when left out or "-";
 #                                          BIN: target/release/soccerdata)
-# PAIRS="epsilon:plain sample:truncated_min_snr" runs only those pairs.
+# PAIRS="epsilon:plain sample:truncated_min_snr" runs only those pairs; DATA=varied trains on
+# scripts/varied-walks.sh's dataset instead (five recordings unlike the fixture's walking).
 set -euo pipefail
 steps=${1:--}
 bin=${2:-target/release/soccerdata}
@@ -13,11 +14,15 @@ budget=()
 [ "$steps" = - ] || budget=(--max-steps "$steps")
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-for seed in 1 2 3 4; do
-  "$bin" fixture -o "$work/walk$seed.mcap" --duration 60 --images none \
-    --walk-s "$((2 + seed))" --stand-s "$((1 + seed / 2))" --start-sec "$((1721483360 + seed * 1000))" >/dev/null
-done
-"$bin" import "$work"/walk*.mcap --profile bit-bots --no-images -o "$work/ds" >/dev/null
+if [ "${DATA:-}" = varied ]; then
+  "$(dirname "$0")/varied-walks.sh" "$work" "$bin"
+else
+  for seed in 1 2 3 4; do
+    "$bin" fixture -o "$work/walk$seed.mcap" --duration 60 --images none \
+      --walk-s "$((2 + seed))" --stand-s "$((1 + seed / 2))" --start-sec "$((1721483360 + seed * 1000))" >/dev/null
+  done
+  "$bin" import "$work"/walk*.mcap --profile bit-bots --no-images -o "$work/ds" >/dev/null
+fi
 printf '%-10s %-18s %10s %10s %7s\n' prediction weighting sample_mse hold_mse ratio
 for objective in ${PAIRS:-epsilon:plain epsilon:min_snr sample:plain sample:min_snr sample:truncated_min_snr}; do
   set -- ${objective/:/ }

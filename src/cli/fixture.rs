@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use soccerdata::synth::{ChunkCompression, CommandLayout, Fixture, ImageKind, Task};
+use soccerdata::synth::{ChunkCompression, CommandLayout, Fixture, ImageKind, Task, Variation};
 
 fn defaults() -> Fixture {
     Fixture::new("")
@@ -95,6 +95,18 @@ pub struct Args {
     /// which shapes the robot: one robot, other draws.
     #[arg(long, default_value_t = defaults().task_seed)]
     task_seed: u64,
+    /// Joint swings per second of walking (the gait's rhythm).
+    #[arg(long, default_value_t = defaults().variation.step_hz)]
+    step_hz: f64,
+    /// Every joint's swing scaled by this.
+    #[arg(long, default_value_t = defaults().variation.amplitude)]
+    amplitude: f64,
+    /// The head's commands sweep this many radians to either side, once every 20 s.
+    #[arg(long, default_value_t = defaults().variation.head_drift)]
+    head_drift: f64,
+    /// Scale of the measured angles' noise, radians: uniform on (-3, 1) times this.
+    #[arg(long, default_value_t = defaults().variation.sensor_noise)]
+    sensor_noise: f64,
     /// Recording start, seconds since the epoch.
     #[arg(long, default_value_t = defaults().start_sec)]
     start_sec: u64,
@@ -132,6 +144,12 @@ impl Args {
             task: self.task,
             gesture_up: self.gesture_up,
             task_seed: self.task_seed,
+            variation: Variation {
+                step_hz: self.step_hz,
+                amplitude: self.amplitude,
+                head_drift: self.head_drift,
+                sensor_noise: self.sensor_noise,
+            },
             start_sec: self.start_sec,
         }
     }

@@ -1,10 +1,12 @@
 //! Pictures for people: a window as the model sees it, sampled futures against the recorded
 //! one, loss curves. Drawn with `plotters`; text in the Ubuntu font that is compiled into
-//! the binary (`epaint_default_fonts`), so a PNG reads the same on a robot without fonts.
+//! the binary (`epaint_default_fonts`), so a PNG reads the same on a robot without fonts, and
+//! set by its own glyph metrics (`typeset`).
 
 mod loss;
 mod panel;
 mod sample;
+mod typeset;
 mod window;
 
 pub use loss::{loss_svg, Curves};
@@ -37,20 +39,18 @@ impl<T, E: std::fmt::Display> Drawn<T> for Result<T, E> {
     }
 }
 
-/// The family every text is drawn in.
+/// The family every text is drawn in, and its font: Ubuntu Light, whose proportional digits
+/// and point read as numbers at an axis label's 11 px.
 const FONT: &str = "sans-serif";
+const FONT_DATA: &[u8] = epaint_default_fonts::UBUNTU_LIGHT;
 
 /// Registers the embedded font with `plotters`, once per process.
 fn font() -> Result<(), PictureError> {
     static FONT_REGISTERED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     FONT_REGISTERED
         .get_or_init(|| {
-            plotters::style::register_font(
-                FONT,
-                plotters::style::FontStyle::Normal,
-                epaint_default_fonts::HACK_REGULAR,
-            )
-            .map_err(|_| "the embedded font does not parse".to_string())
+            plotters::style::register_font(FONT, plotters::style::FontStyle::Normal, FONT_DATA)
+                .map_err(|_| "the embedded font does not parse".to_string())
         })
         .clone()
         .map_err(PictureError)
@@ -120,6 +120,83 @@ mod tests {
         rows.flat_map(|y| (0..image.width()).map(move |x| (x, y)))
             .filter(|&(x, y)| image.get_pixel(x, y).0.iter().all(|&c| c < 100))
             .count()
+    }
+
+    /// The ink columns of `text` drawn in `size` px, through [`typeset::Typeset`] or by
+    /// plotters alone: runs of columns with a dark pixel.
+    fn ink_runs_at(text: &str, size: u32, typeset: bool) -> Vec<std::ops::Range<u32>> {
+        use plotters::prelude::*;
+        font().unwrap();
+        let (w, h) = (240u32, 40u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let backend = BitMapBackend::with_buffer(&mut buf, (w, h));
+            let style = (FONT, size).into_font().color(&BLACK);
+            if typeset {
+                let root = typeset::Typeset::new(backend, FONT_DATA)
+                    .unwrap()
+                    .into_drawing_area();
+                root.draw_text(text, &style, (4, 4)).unwrap();
+            } else {
+                let root = backend.into_drawing_area();
+                root.draw_text(text, &style, (4, 4)).unwrap();
+            }
+        }
+        let image = image::RgbImage::from_raw(w, h, buf).unwrap();
+        let inked = |x: u32| (0..h).any(|y| image.get_pixel(x, y).0.iter().all(|&c| c < 160));
+        let mut runs: Vec<std::ops::Range<u32>> = Vec::new();
+        for x in 0..w {
+            match runs.last_mut() {
+                Some(r) if inked(x) && r.end == x => r.end = x + 1,
+                _ if inked(x) => runs.push(x..x + 1),
+                _ => {}
+            }
+        }
+        runs
+    }
+
+    /// The sizes the pictures' text comes in.
+    const SIZES: [u32; 4] = [11, 13, 15, 18];
+
+    /// "0.20", not "0. 20": the decimal point sits between its digits, the space after it no
+    /// wider than the one between two digits (plotters draws each glyph from its ink's left
+    /// edge, ignoring its side bearing, so a narrow glyph in a wide cell shifts left).
+    #[test]
+    fn a_decimal_point_sits_between_its_digits() {
+        for size in SIZES {
+            let runs = ink_runs_at("0.20", size, true);
+            assert_eq!(runs.len(), 4, "{size} px: {runs:?}");
+            let gap = |k: usize| runs[k + 1].start - runs[k].end;
+            let (before, after, digits) = (gap(0), gap(1), gap(2));
+            assert!(
+                after <= digits + 1,
+                "{size} px: {after} px after the point, {digits} between digits"
+            );
+            assert!(
+                before.abs_diff(after) <= 1,
+                "{size} px: {before} px before the point, {after} after"
+            );
+        }
+    }
+
+    /// Every letter its own ink at every size, "command" not "comman d" with "co" touching:
+    /// plotters' own drawing runs letters into each other here (the check that this test
+    /// can fail), the typeset text does not.
+    #[test]
+    fn letters_stand_apart_at_every_size() {
+        let apart = |typeset: bool| {
+            SIZES.iter().all(|&size| {
+                ["command", "window 200", "-2.0 s"].iter().all(|text| {
+                    let glyphs = text.chars().filter(|c| *c != ' ').count();
+                    ink_runs_at(text, size, typeset).len() == glyphs
+                })
+            })
+        };
+        assert!(apart(true));
+        assert!(
+            !apart(false),
+            "plotters alone kept every letter apart: the test shows nothing"
+        );
     }
 
     #[test]

@@ -6,12 +6,13 @@ use std::ops::Range;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{Drawn, PictureError, FONT};
+use super::typeset::Typeset;
+use super::{Drawn, PictureError, FONT, FONT_DATA};
 use crate::joints::JOINT_COUNT;
 use crate::recording::{GameState, TICK_HZ};
 use crate::window::{Window, WindowSpec};
 
-pub(super) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub(super) type Area<'a> = DrawingArea<Typeset<BitMapBackend<'a>>, Shift>;
 
 pub(super) const STATE: RGBColor = RGBColor(31, 119, 180);
 pub(super) const COMMAND: RGBColor = RGBColor(255, 127, 14);
@@ -214,7 +215,8 @@ pub(super) fn canvas(
     let full = HEADER + height;
     let mut buf = vec![255u8; (width * full * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut buf, (width, full)).into_drawing_area();
+        let backend = BitMapBackend::with_buffer(&mut buf, (width, full));
+        let root = Typeset::new(backend, FONT_DATA)?.into_drawing_area();
         root.fill(&WHITE).drawn()?;
         let (head, rest) = root.split_vertically(HEADER);
         text(&head, title, 18, (12, 6))?;

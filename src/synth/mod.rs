@@ -14,8 +14,8 @@ use crate::bag::{BagWriter, MsgLibrary, TopicId, Value, WriteError, WriterOption
 use crate::joints::{HEAD_JOINTS, JOINT_COUNT};
 use crate::rng::SplitMix;
 pub use motion::{
-    quaternion_from_roll_pitch, Motion, Task, ARM_JOINTS, CUE_ARMS_RAD, CUE_LEAD_S, CUE_MOVE_S,
-    CUE_PERIOD_S, GESTURE_S, GESTURE_STILL_S, STAND_S, WALK_S,
+    quaternion_from_roll_pitch, Motion, Task, Variation, ARM_JOINTS, CUE_ARMS_RAD, CUE_LEAD_S,
+    CUE_MOVE_S, CUE_PERIOD_S, GESTURE_S, GESTURE_STILL_S, STAND_S, WALK_S,
 };
 
 /// Image width and height of the Bit-Bots Basler camera with binning 4.
@@ -126,6 +126,8 @@ pub struct Fixture {
     /// Seeds the task's random draws (cue sides, gesture directions) apart from `--seed`,
     /// which shapes the robot: one robot, other draws.
     pub task_seed: u64,
+    /// How the walking differs from the default robot's (rhythm, swing, head, noise).
+    pub variation: Variation,
     /// Recording start, seconds since the epoch.
     pub start_sec: u64,
 }
@@ -163,6 +165,7 @@ impl Fixture {
             task: Task::Walk,
             gesture_up: 0.5,
             task_seed: 0,
+            variation: Variation::default(),
             start_sec: 1_721_483_360,
         }
     }
@@ -384,7 +387,8 @@ fn write_events(
     let motion = Motion::with_phases(args.seed, args.walk_s, args.stand_s)
         .with_task(args.task)
         .with_up_share(args.gesture_up)
-        .with_draws(args.task_seed);
+        .with_draws(args.task_seed)
+        .with_variation(args.variation);
     let mut frame = Vec::new();
     let mut jpeg = Vec::new();
     for e in events {

@@ -1,7 +1,7 @@
 //! The synthetic robot: smooth, deterministic joint, command and torso signals with
 //! alternating walking and standing phases, so tests know the truth at any instant.
 
-use crate::joints::JOINT_COUNT;
+use crate::joints::{HEAD_JOINTS, JOINT_COUNT};
 use crate::rng::SplitMix;
 
 /// Default seconds of walking, then of standing still, repeated.
@@ -40,6 +40,38 @@ pub const CUE_ARMS_RAD: f64 = 0.5;
 /// The arm joints (shoulders and elbows) in canonical order.
 pub const ARM_JOINTS: std::ops::Range<usize> = 2..8;
 
+/// How one recording's walking differs from another's on the same robot (the seed shapes
+/// the robot: its postures, swings and phases): datasets unlike the shipped fixture, for
+/// checking that a result holds on data it was not tuned on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Variation {
+    /// The gait's rhythm: joint swings per second of walking.
+    pub step_hz: f64,
+    /// Every joint's swing scaled by this.
+    pub amplitude: f64,
+    /// The head's commands sweep this many radians to either side, once every
+    /// [`HEAD_DRIFT_PERIOD_S`], walking or standing.
+    pub head_drift: f64,
+    /// Scale of the measured angles' noise (radians): uniform on (-3, 1) times this, an
+    /// offset of one scale and a spread of two either side (the generator's noise since its
+    /// first version; a hash of the time, so every run writes the same bag).
+    pub sensor_noise: f64,
+}
+
+impl Default for Variation {
+    fn default() -> Self {
+        Variation {
+            step_hz: 1.6,
+            amplitude: 1.0,
+            head_drift: 0.0,
+            sensor_noise: 1e-4,
+        }
+    }
+}
+
+/// Seconds of one sweep of the drifting head.
+pub const HEAD_DRIFT_PERIOD_S: f64 = 20.0;
+
 /// A deterministic robot whose signals are functions of time (seconds since start).
 #[derive(Debug, Clone)]
 pub struct Motion {
@@ -52,6 +84,7 @@ pub struct Motion {
     /// Draws each cue's side and each gesture's direction (a hash of it and the cycle's
     /// number), apart from the seed that shapes the robot.
     draws: u64,
+    pub variation: Variation,
     base: [f64; JOINT_COUNT],
     amplitude: [f64; JOINT_COUNT],
     phase: [f64; JOINT_COUNT],
@@ -79,6 +112,7 @@ impl Motion {
             task: Task::Walk,
             up_share: 0.5,
             draws: seed,
+            variation: Variation::default(),
             base: [0.0; JOINT_COUNT],
             amplitude: [0.0; JOINT_COUNT],
             phase: [0.0; JOINT_COUNT],
@@ -106,6 +140,12 @@ impl Motion {
     /// The same robot with gestures going up with probability `p`.
     pub fn with_up_share(mut self, p: f64) -> Self {
         self.up_share = p.clamp(0.0, 1.0);
+        self
+    }
+
+    /// The same robot walking as `variation` says.
+    pub fn with_variation(mut self, variation: Variation) -> Self {
+        self.variation = variation;
         self
     }
 
@@ -180,21 +220,31 @@ impl Motion {
         if let Some(arms) = arms {
             return self.base[j] + if ARM_JOINTS.contains(&j) { arms } else { 0.0 };
         }
+        let v = &self.variation;
         let tau = self.walked(t);
-        self.base[j] + self.amplitude[j] * (std::f64::consts::TAU * 1.6 * tau + self.phase[j]).sin()
+        let swing = (std::f64::consts::TAU * v.step_hz * tau + self.phase[j]).sin();
+        let head = if HEAD_JOINTS.contains(&j) {
+            v.head_drift * (std::f64::consts::TAU * t / HEAD_DRIFT_PERIOD_S).sin()
+        } else {
+            0.0
+        };
+        self.base[j] + v.amplitude * self.amplitude[j] * swing + head
     }
 
     /// The measured angle: the command 20 ms earlier, plus a little deterministic noise.
     pub fn state(&self, j: usize, t: f64) -> f64 {
-        let noise = ((t * 1e3).sin() * 43758.5453 + j as f64).fract() * 2e-4 - 1e-4;
+        // `fract` keeps the sign: `unit` lies in (-1, 1).
+        let unit = ((t * 1e3).sin() * 43758.5453 + j as f64).fract();
+        let scale = self.variation.sensor_noise;
+        let noise = unit * (2.0 * scale) - scale;
         self.command(j, t - 0.02) + noise
     }
 
     /// Torso roll and pitch against gravity (radians).
     pub fn roll_pitch(&self, t: f64) -> (f64, f64) {
-        let tau = self.walked(t);
-        let roll = 0.03 * (std::f64::consts::TAU * 1.6 * tau).sin();
-        let pitch = 0.05 + 0.02 * (std::f64::consts::TAU * 3.2 * tau).sin();
+        let (tau, hz) = (self.walked(t), self.variation.step_hz);
+        let roll = 0.03 * (std::f64::consts::TAU * hz * tau).sin();
+        let pitch = 0.05 + 0.02 * (std::f64::consts::TAU * 2.0 * hz * tau).sin();
         (roll, pitch)
     }
 }
@@ -265,5 +315,45 @@ mod tests {
         let q = quaternion_from_roll_pitch(0.3, -0.2);
         let n: f64 = q.iter().map(|x| x * x).sum();
         assert!((n - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_variation_changes_rhythm_swing_head_and_noise_alone() {
+        let plain = Motion::new(4);
+        let v = Variation {
+            step_hz: 3.2,
+            amplitude: 2.0,
+            head_drift: 0.3,
+            sensor_noise: 0.01,
+        };
+        let varied = Motion::new(4).with_variation(v);
+        let leg = 12;
+        for k in 0..40 {
+            let t = k as f64 * 0.05; // walking: the first phase
+            let swing = |m: &Motion, t: f64| m.command(leg, t) - m.base[leg];
+            // Twice the rhythm and twice the swing: at t what the plain robot does at 2t, doubled.
+            assert!(
+                (swing(&varied, t) - 2.0 * swing(&plain, 2.0 * t)).abs() < 1e-9,
+                "t {t}"
+            );
+        }
+        // Standing, the head still sweeps; the legs hold.
+        let (a, b) = (WALK_S + 0.5, WALK_S + 2.5);
+        assert_eq!(varied.command(leg, a), varied.command(leg, b));
+        let want = |t: f64| 0.3 * (std::f64::consts::TAU * t / HEAD_DRIFT_PERIOD_S).sin();
+        assert!((varied.command(0, b) - varied.command(0, a) - (want(b) - want(a))).abs() < 1e-12);
+        // The measured angle: the command 20 ms before, within (-3, 1) times the noise's
+        // scale, and filling that range.
+        let errors: Vec<f64> = (0..500)
+            .map(|k| {
+                let t = 1.0 + k as f64 * 0.013;
+                varied.state(leg, t) - varied.command(leg, t - 0.02)
+            })
+            .collect();
+        assert!(errors
+            .iter()
+            .all(|&e| (-0.03 - 1e-12..=0.01 + 1e-12).contains(&e)));
+        assert!(errors.iter().any(|&e| e > 0.009) && errors.iter().any(|&e| e < -0.027));
+        assert_eq!(Motion::new(4).variation, Variation::default());
     }
 }
