@@ -30,6 +30,7 @@ mod resnet;
 mod sample;
 mod schedule;
 mod softmax;
+mod split;
 mod synthetic;
 mod team;
 mod timing;
@@ -45,8 +46,9 @@ pub use execution::ExecutionScore;
 pub use modes::{modes, Mode, Modes};
 pub use replay::{replay, write_commands, ReplayOptions, ReplayReport};
 pub use sample::{mse, score, wrap_angle, SampleScore};
+pub use split::{split, Split, SplitChanges};
 pub use timing::{EngineTiming, Sample};
-pub use train::{split, train, Split, SplitChanges, TrainOptions, TrainReport};
+pub use train::{train, TrainOptions, TrainReport};
 // Run the policy live: the engine and the delay-compensating player.
 pub use frame_stage::FrameStage;
 pub use infer::{Engine, TickInput};
@@ -183,7 +185,7 @@ pub enum ModelError {
         step: usize,
     },
     #[error("{0}: resuming would move windows across the train/validation split")]
-    SplitChanged(train::SplitChanges),
+    SplitChanged(split::SplitChanges),
     #[error("{path}: {message}")]
     Checkpoint { path: PathBuf, message: String },
     #[error(transparent)]

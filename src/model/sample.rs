@@ -214,7 +214,7 @@ pub fn score(
     steps: Option<usize>,
     device: &Device,
 ) -> Result<SampleScore, super::ModelError> {
-    let batches = super::train::fixed_batches(windows, indices, n.div_ceil(32), 32)?;
+    let batches = super::split::fixed_batches(windows, indices, n.div_ceil(32), 32)?;
     let (mut s, mut h, mut count) = (0.0, 0.0, 0usize);
     for (i, b) in batches.iter().enumerate() {
         let pred = trained.sample_batch(b, steps, 1000 + i as u64, device);
