@@ -2,7 +2,7 @@
 //! module of the library names only a module that its layer may use.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The data model: plain types and pure functions every layer shares.
 const DATA_MODEL: &[&str] = &[
@@ -38,7 +38,7 @@ fn allowed() -> BTreeMap<&'static str, Vec<&'static str>> {
     m
 }
 
-fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap().flatten() {
         let p = e.path();
         if p.is_dir() {
@@ -49,34 +49,61 @@ fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
     }
 }
 
+/// Every Rust file under `dir` (from the crate's root): the module it belongs to (its first
+/// path component below `dir`), its path below `dir`, and its text.
+fn sources(dir: &str) -> Vec<(String, PathBuf, String)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
+    let mut files = Vec::new();
+    rust_files(&root, &mut files);
+    files
+        .iter()
+        .map(|f| {
+            let rel = f.strip_prefix(&root).unwrap().to_path_buf();
+            let module = rel
+                .components()
+                .next()
+                .unwrap()
+                .as_os_str()
+                .to_string_lossy();
+            let module = module.trim_end_matches(".rs").to_string();
+            (module, rel, std::fs::read_to_string(f).unwrap())
+        })
+        .collect()
+}
+
+/// The text after each `prefix` in code (comments left out).
+fn after<'a>(text: &'a str, prefix: &'a str) -> impl Iterator<Item = &'a str> + 'a {
+    text.lines().flat_map(move |line| {
+        let code = line.split("//").next().unwrap_or("");
+        code.match_indices(prefix)
+            .map(move |(i, _)| &code[i + prefix.len()..])
+    })
+}
+
+/// The identifier `s` starts with.
+fn ident(s: &str) -> String {
+    s.chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .collect()
+}
+
 /// The module names after every `crate::` in code (comments left out).
 fn crate_uses(text: &str) -> Vec<String> {
     let mut out = Vec::new();
-    for line in text.lines() {
-        let code = line.split("//").next().unwrap_or("");
-        for (i, _) in code.match_indices("crate::") {
-            let rest = &code[i + "crate::".len()..];
-            let name: String = rest
-                .chars()
-                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                .collect();
-            if name.is_empty() {
-                // `crate::{a, b}`: every name in the braces.
-                let inner = rest.trim_start_matches('{');
-                let inner = inner.split('}').next().unwrap_or("");
-                for part in inner.split(',') {
-                    let n: String = part
-                        .trim()
-                        .chars()
-                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                        .collect();
-                    if !n.is_empty() {
-                        out.push(n);
-                    }
-                }
-            } else {
-                out.push(name);
-            }
+    for rest in after(text, "crate::") {
+        let name = ident(rest);
+        if name.is_empty() {
+            // `crate::{a, b}`: every name in the braces.
+            let inner = rest.trim_start_matches('{');
+            let inner = inner.split('}').next().unwrap_or("");
+            out.extend(
+                inner
+                    .split(',')
+                    .map(|p| ident(p.trim()))
+                    .filter(|n| !n.is_empty()),
+            );
+        } else {
+            out.push(name);
         }
     }
     out
@@ -84,22 +111,10 @@ fn crate_uses(text: &str) -> Vec<String> {
 
 #[test]
 fn every_module_uses_only_the_layers_below_it() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let mut files = Vec::new();
-    rust_files(&src, &mut files);
     let allowed = allowed();
     let mut checked = 0;
     let mut wrong = Vec::new();
-    for f in &files {
-        let rel = f.strip_prefix(&src).unwrap();
-        let top = rel
-            .components()
-            .next()
-            .unwrap()
-            .as_os_str()
-            .to_string_lossy()
-            .trim_end_matches(".rs")
-            .to_string();
+    for (top, rel, text) in sources("src") {
         if matches!(top.as_str(), "lib" | "main" | "cli") {
             continue;
         }
@@ -107,7 +122,6 @@ fn every_module_uses_only_the_layers_below_it() {
             panic!("{}: module {top} has no place in the layers", rel.display());
         };
         checked += 1;
-        let text = std::fs::read_to_string(f).unwrap();
         for used in crate_uses(&text) {
             let ok =
                 used == top || DATA_MODEL.contains(&used.as_str()) || may.contains(&used.as_str());
@@ -116,12 +130,80 @@ fn every_module_uses_only_the_layers_below_it() {
             }
         }
     }
-    assert!(
-        checked > 40,
-        "only {checked} files found under {}",
-        src.display()
-    );
+    assert!(checked > 40, "only {checked} files found under src/");
     assert!(wrong.is_empty(), "layering broken:\n{}", wrong.join("\n"));
+}
+
+/// `model/`'s rooms (docs/architecture.md), bottom to top, and what each may use besides
+/// itself and the module's lobby (`model/mod.rs`: errors, devices, progress). `embed.rs` is
+/// a room of one file.
+fn model_rooms() -> BTreeMap<&'static str, Vec<&'static str>> {
+    let mut m: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
+    m.insert("kernels", vec![]);
+    m.insert("diffusion", vec!["kernels"]);
+    m.insert("network", vec!["kernels", "diffusion"]);
+    m.insert("inference", vec!["kernels", "diffusion", "network"]);
+    let below_policy = vec!["kernels", "diffusion", "network", "inference"];
+    m.insert("policy", below_policy.clone());
+    m.insert("embed", below_policy.clone());
+    let above = [below_policy, vec!["policy"]].concat();
+    m.insert("training", above.clone());
+    m.insert("engine", above);
+    m
+}
+
+/// The rooms named after every `crate::model::` in code (comments left out); `super::` in a
+/// room's file stays in that room, and the lobby's items (`ModelError`, `cpu()`) are no room.
+fn model_uses(text: &str) -> Vec<String> {
+    after(text, "crate::model::")
+        .map(|rest| (ident(rest), rest))
+        .filter(|(name, rest)| {
+            name.starts_with(|c: char| c.is_ascii_lowercase())
+                && rest[name.len()..].starts_with("::")
+        })
+        .map(|(name, _)| name)
+        .collect()
+}
+
+#[test]
+fn every_room_of_the_model_uses_only_the_rooms_below_it() {
+    let rooms = model_rooms();
+    let mut wrong = Vec::new();
+    let mut checked = 0;
+    for (room, rel, text) in sources("src/model") {
+        if room == "mod" {
+            continue;
+        }
+        let Some(may) = rooms.get(room.as_str()) else {
+            panic!(
+                "src/model/{}: {room} is not one of model's rooms",
+                rel.display()
+            );
+        };
+        checked += 1;
+        for used in model_uses(&text) {
+            if used != room && !may.contains(&used.as_str()) {
+                wrong.push(format!(
+                    "src/model/{} uses crate::model::{used}",
+                    rel.display()
+                ));
+            }
+        }
+    }
+    assert!(checked > 30, "only {checked} files found under src/model/");
+    assert!(
+        wrong.is_empty(),
+        "model's rooms broken:\n{}",
+        wrong.join("\n")
+    );
+}
+
+#[test]
+fn the_model_checker_sees_rooms_but_not_the_lobby() {
+    let uses = model_uses(
+        "use crate::model::network::net::X;\nlet e = crate::model::ModelError::Io; crate::model::cpu();\n// crate::model::training::x\n",
+    );
+    assert_eq!(uses, ["network"]);
 }
 
 #[test]

@@ -31,34 +31,34 @@ impl std::error::Error for CdrError {}
 
 /// Nesting deeper than this is refused: ROS message types cannot recurse, so a deeper plan
 /// means a cyclic (hostile) schema.
-const MAX_DEPTH: usize = 64;
+pub(super) const MAX_DEPTH: usize = 64;
 
 /// One field of a compiled struct.
 #[derive(Debug, Clone)]
-struct FieldPlan {
-    name: String,
-    kind: Kind,
-    arity: Arity,
+pub(super) struct FieldPlan {
+    pub(super) name: String,
+    pub(super) kind: Kind,
+    pub(super) arity: Arity,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
+pub(super) enum Kind {
     Primitive(Primitive),
     /// Index into [`DecodePlan::structs`].
     Struct(usize),
 }
 
 #[derive(Debug, Clone)]
-struct StructPlan {
-    name: String,
-    fields: Vec<FieldPlan>,
+pub(super) struct StructPlan {
+    pub(super) name: String,
+    pub(super) fields: Vec<FieldPlan>,
 }
 
 /// A message type compiled for decoding: every referenced type resolved, in an arena.
 #[derive(Debug, Clone)]
 pub struct DecodePlan {
     /// `structs[0]` is the root type.
-    structs: Vec<StructPlan>,
+    pub(super) structs: Vec<StructPlan>,
 }
 
 impl DecodePlan {
@@ -197,7 +197,7 @@ impl DecodePlan {
     }
 
     /// The fewest bytes one value of `kind` can occupy: bounds what a length may claim.
-    fn min_size(&self, kind: Kind) -> usize {
+    pub(super) fn min_size(&self, kind: Kind) -> usize {
         match kind {
             Kind::Primitive(p) => p.size().unwrap_or(4),
             // Every struct has at least one byte (empty ones get a placeholder).
@@ -207,7 +207,7 @@ impl DecodePlan {
 
     /// Finds the primitive field at a dotted path (`header.stamp.sec`, `transforms.child_frame_id`)
     /// as the (struct, field) steps leading to it.
-    fn resolve(&self, path: &str) -> Option<Vec<(usize, usize)>> {
+    pub(super) fn resolve(&self, path: &str) -> Option<Vec<(usize, usize)>> {
         let parts: Vec<&str> = path.split('.').collect();
         let mut steps = Vec::with_capacity(parts.len());
         let mut s = 0;
@@ -440,17 +440,17 @@ impl Value<'_> {
 }
 
 /// A read position in one payload.
-struct Cursor<'a> {
+pub(super) struct Cursor<'a> {
     /// The whole message data, encapsulation header included (offsets in errors count from it).
-    data: &'a [u8],
+    pub(super) data: &'a [u8],
     /// Absolute position in `data`; alignment is computed on `pos - 4`.
-    pos: usize,
+    pub(super) pos: usize,
     big_endian: bool,
 }
 
 macro_rules! read_num {
     ($name:ident, $t:ty) => {
-        fn $name(&mut self) -> Result<$t, CdrError> {
+        pub(super) fn $name(&mut self) -> Result<$t, CdrError> {
             const N: usize = std::mem::size_of::<$t>();
             self.align(N);
             let bytes: [u8; N] = self
@@ -467,7 +467,7 @@ macro_rules! read_num {
 }
 
 impl<'a> Cursor<'a> {
-    fn new(data: &'a [u8]) -> Result<Self, CdrError> {
+    pub(super) fn new(data: &'a [u8]) -> Result<Self, CdrError> {
         if data.len() < 4 {
             return Err(CdrError {
                 offset: 0,
@@ -497,7 +497,7 @@ impl<'a> Cursor<'a> {
         })
     }
 
-    fn err(&self, reason: impl Into<String>) -> CdrError {
+    pub(super) fn err(&self, reason: impl Into<String>) -> CdrError {
         CdrError {
             offset: self.pos,
             reason: reason.into(),
@@ -505,13 +505,13 @@ impl<'a> Cursor<'a> {
     }
 
     #[inline]
-    fn align(&mut self, n: usize) {
+    pub(super) fn align(&mut self, n: usize) {
         let rel = self.pos - 4;
         self.pos += (n - rel % n) % n;
     }
 
     #[inline]
-    fn ensure(&self, n: usize) -> Result<(), CdrError> {
+    pub(super) fn ensure(&self, n: usize) -> Result<(), CdrError> {
         if self.data.len().saturating_sub(self.pos) < n {
             Err(self.err(format!(
                 "needs {n} bytes, {} left",
@@ -523,7 +523,7 @@ impl<'a> Cursor<'a> {
     }
 
     #[inline]
-    fn take(&mut self, n: usize) -> Result<&'a [u8], CdrError> {
+    pub(super) fn take(&mut self, n: usize) -> Result<&'a [u8], CdrError> {
         self.ensure(n)?;
         let s = &self.data[self.pos..self.pos + n];
         self.pos += n;
@@ -531,13 +531,13 @@ impl<'a> Cursor<'a> {
     }
 
     #[inline]
-    fn skip(&mut self, n: usize) -> Result<(), CdrError> {
+    pub(super) fn skip(&mut self, n: usize) -> Result<(), CdrError> {
         self.ensure(n)?;
         self.pos += n;
         Ok(())
     }
 
-    fn read_u8(&mut self) -> Result<u8, CdrError> {
+    pub(super) fn read_u8(&mut self) -> Result<u8, CdrError> {
         Ok(self.take(1)?[0])
     }
 
@@ -551,7 +551,7 @@ impl<'a> Cursor<'a> {
     read_num!(read_f64, f64);
 
     /// A sequence length, refused if `len * min_elem` exceeds the bytes left.
-    fn read_len(&mut self, min_elem: usize) -> Result<usize, CdrError> {
+    pub(super) fn read_len(&mut self, min_elem: usize) -> Result<usize, CdrError> {
         let n = self.read_u32()? as usize;
         let left = self.data.len().saturating_sub(self.pos);
         if n.saturating_mul(min_elem) > left {
@@ -563,7 +563,7 @@ impl<'a> Cursor<'a> {
     }
 
     /// A string's bytes without its terminating NUL.
-    fn read_string_bytes(&mut self) -> Result<&'a [u8], CdrError> {
+    pub(super) fn read_string_bytes(&mut self) -> Result<&'a [u8], CdrError> {
         let n = self.read_len(1)?;
         let bytes = self.take(n)?;
         // Writers count the NUL; a zero length (no NUL at all) also means "".
@@ -573,7 +573,7 @@ impl<'a> Cursor<'a> {
         })
     }
 
-    fn read_wstring(&mut self) -> Result<String, CdrError> {
+    pub(super) fn read_wstring(&mut self) -> Result<String, CdrError> {
         // Fast-CDR writes a wstring as a count of 32-bit code units, then the units.
         let n = self.read_len(4)?;
         let mut s = String::with_capacity(n);
@@ -584,7 +584,7 @@ impl<'a> Cursor<'a> {
         Ok(s)
     }
 
-    fn read_primitive(&mut self, p: Primitive) -> Result<Value<'a>, CdrError> {
+    pub(super) fn read_primitive(&mut self, p: Primitive) -> Result<Value<'a>, CdrError> {
         Ok(match p {
             Primitive::Bool => Value::Bool(self.read_u8()? != 0),
             Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
@@ -605,7 +605,7 @@ impl<'a> Cursor<'a> {
     }
 
     /// Advances past `n` values of primitive `p` without decoding them.
-    fn skip_primitives(&mut self, p: Primitive, n: usize) -> Result<(), CdrError> {
+    pub(super) fn skip_primitives(&mut self, p: Primitive, n: usize) -> Result<(), CdrError> {
         match p {
             Primitive::String => {
                 for _ in 0..n {
@@ -631,336 +631,10 @@ impl<'a> Cursor<'a> {
     }
 }
 
-/// What one selected field collects from a message.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Slot {
-    /// `float32` / `float64` values.
-    Float(Vec<f64>),
-    /// Integers, booleans and chars (`uint64` above `i64::MAX` wraps).
-    Int(Vec<i64>),
-    /// Strings as byte ranges of the message data.
-    Text(Vec<(u32, u32)>),
-    /// `uint8[]` / `byte[]` arrays as one byte range of the message data each.
-    Blob(Vec<(u32, u32)>),
-}
-
-impl Slot {
-    fn clear(&mut self) {
-        match self {
-            Slot::Float(v) => v.clear(),
-            Slot::Int(v) => v.clear(),
-            Slot::Text(v) | Slot::Blob(v) => v.clear(),
-        }
-    }
-}
-
-/// The fields a [`Projection`] pulled from one message; buffers are reused across messages.
-#[derive(Debug, Clone, Default)]
-pub struct Extracted {
-    pub slots: Vec<Slot>,
-}
-
-impl Extracted {
-    pub fn floats(&self, slot: usize) -> &[f64] {
-        match self.slots.get(slot) {
-            Some(Slot::Float(v)) => v,
-            _ => &[],
-        }
-    }
-
-    pub fn ints(&self, slot: usize) -> &[i64] {
-        match self.slots.get(slot) {
-            Some(Slot::Int(v)) => v,
-            _ => &[],
-        }
-    }
-
-    /// The strings of a text slot, sliced from the message `data` they were extracted from.
-    pub fn texts<'d>(&'d self, slot: usize, data: &'d [u8]) -> impl Iterator<Item = &'d [u8]> + 'd {
-        let ranges: &[(u32, u32)] = match self.slots.get(slot) {
-            Some(Slot::Text(v)) => v,
-            _ => &[],
-        };
-        ranges
-            .iter()
-            .map(move |&(a, b)| &data[a as usize..b as usize])
-    }
-
-    /// The byte arrays of a blob slot, sliced from the message `data`.
-    pub fn blobs<'d>(&'d self, slot: usize, data: &'d [u8]) -> impl Iterator<Item = &'d [u8]> + 'd {
-        let ranges: &[(u32, u32)] = match self.slots.get(slot) {
-            Some(Slot::Blob(v)) => v,
-            _ => &[],
-        };
-        ranges
-            .iter()
-            .map(move |&(a, b)| &data[a as usize..b as usize])
-    }
-}
-
-/// What to do with one field while walking a struct.
-#[derive(Debug, Clone)]
-enum Step {
-    Skip(Kind, Arity),
-    Take(Kind, Arity, usize),
-    /// A struct (or array of structs) holding selected fields: walk its own program.
-    Descend(usize, Arity),
-}
-
-/// A plan narrowed to a few fields: everything else is skipped, nothing is allocated per
-/// message once the slot buffers have grown.
-#[derive(Debug, Clone)]
-pub struct Projection {
-    plan: DecodePlan,
-    /// One step list per struct of the plan that holds a selected field.
-    programs: Vec<Vec<Step>>,
-    /// Per struct of the plan: its program, if it has one.
-    program_of: Vec<Option<usize>>,
-    /// The empty slots, shaped to the selected fields' types.
-    template: Vec<Slot>,
-}
-
-impl Projection {
-    /// Selects `paths` (dotted field names) from `plan`; unknown paths are an error naming them.
-    pub fn new(plan: &DecodePlan, paths: &[&str]) -> Result<Self, BagError> {
-        let mut wanted: Vec<Vec<(usize, usize)>> = Vec::new();
-        let mut template = Vec::new();
-        for path in paths {
-            let steps = plan.resolve(path).ok_or_else(|| BagError::Schema {
-                type_name: plan.type_name().to_string(),
-                reason: format!("no primitive field `{path}`"),
-            })?;
-            let &(s, f) = steps.last().expect("resolve returns at least one step");
-            let field = &plan.structs[s].fields[f];
-            let slot = match (field.kind, field.arity) {
-                (Kind::Primitive(Primitive::UInt8 | Primitive::Byte), Arity::Fixed(_))
-                | (Kind::Primitive(Primitive::UInt8 | Primitive::Byte), Arity::Sequence) => {
-                    Slot::Blob(Vec::new())
-                }
-                (Kind::Primitive(Primitive::Float32 | Primitive::Float64), _) => {
-                    Slot::Float(Vec::new())
-                }
-                (Kind::Primitive(Primitive::String), _) => Slot::Text(Vec::new()),
-                (Kind::Primitive(Primitive::WString), _) => {
-                    return Err(BagError::Schema {
-                        type_name: plan.type_name().to_string(),
-                        reason: format!("`{path}` is a wstring, which projections do not extract"),
-                    })
-                }
-                _ => Slot::Int(Vec::new()),
-            };
-            template.push(slot);
-            wanted.push(steps);
-        }
-        let n = plan.structs.len();
-        let mut program_of = vec![None; n];
-        // Which (struct, field) pairs are selected leaves, and which lead to them.
-        let mut leaf = std::collections::HashMap::new();
-        let mut inner = std::collections::HashSet::new();
-        for (slot, steps) in wanted.iter().enumerate() {
-            let (last, path) = steps.split_last().expect("non-empty");
-            leaf.insert(*last, slot);
-            for s in path {
-                inner.insert(*s);
-            }
-        }
-        let mut programs = Vec::new();
-        // Root first, then every struct reached through an inner step.
-        let mut order = vec![0usize];
-        let mut i = 0;
-        while i < order.len() {
-            let s = order[i];
-            i += 1;
-            if program_of[s].is_some() {
-                continue;
-            }
-            program_of[s] = Some(programs.len());
-            programs.push(Vec::new());
-            for (fi, f) in plan.structs[s].fields.iter().enumerate() {
-                if inner.contains(&(s, fi)) {
-                    if let Kind::Struct(c) = f.kind {
-                        order.push(c);
-                    }
-                }
-            }
-        }
-        for (s, prog) in program_of.iter().enumerate() {
-            let Some(p) = *prog else { continue };
-            let steps = plan.structs[s]
-                .fields
-                .iter()
-                .enumerate()
-                .map(|(fi, f)| {
-                    if let Some(&slot) = leaf.get(&(s, fi)) {
-                        Step::Take(f.kind, f.arity, slot)
-                    } else if inner.contains(&(s, fi)) {
-                        match f.kind {
-                            Kind::Struct(c) => Step::Descend(c, f.arity),
-                            Kind::Primitive(_) => Step::Skip(f.kind, f.arity),
-                        }
-                    } else {
-                        Step::Skip(f.kind, f.arity)
-                    }
-                })
-                .collect();
-            programs[p] = steps;
-        }
-        Ok(Projection {
-            plan: plan.clone(),
-            programs,
-            program_of,
-            template,
-        })
-    }
-
-    /// Fresh output buffers for this projection.
-    pub fn output(&self) -> Extracted {
-        Extracted {
-            slots: self.template.clone(),
-        }
-    }
-
-    /// Decodes the selected fields of `data` into `out` (cleared first).
-    pub fn extract(&self, data: &[u8], out: &mut Extracted) -> Result<(), CdrError> {
-        if out.slots.len() != self.template.len() {
-            *out = self.output();
-        }
-        for s in &mut out.slots {
-            s.clear();
-        }
-        let mut cur = Cursor::new(data)?;
-        self.run(&mut cur, 0, out, 0)
-    }
-
-    fn run(
-        &self,
-        cur: &mut Cursor<'_>,
-        s: usize,
-        out: &mut Extracted,
-        depth: usize,
-    ) -> Result<(), CdrError> {
-        if depth > MAX_DEPTH {
-            return Err(cur.err("nesting too deep"));
-        }
-        let prog = &self.programs[self.program_of[s].expect("program exists")];
-        if prog.is_empty() {
-            cur.read_u8()?;
-            return Ok(());
-        }
-        for step in prog {
-            match *step {
-                Step::Skip(kind, arity) => self.skip(cur, kind, arity, depth)?,
-                Step::Take(kind, arity, slot) => {
-                    let n = self.count(cur, kind, arity)?;
-                    let Kind::Primitive(p) = kind else {
-                        unreachable!("leaves are primitives")
-                    };
-                    self.take(cur, p, n, &mut out.slots[slot])?;
-                }
-                Step::Descend(c, arity) => {
-                    let n = self.count(cur, Kind::Struct(c), arity)?;
-                    for _ in 0..n {
-                        self.run(cur, c, out, depth + 1)?;
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
-
-    fn count(&self, cur: &mut Cursor<'_>, kind: Kind, arity: Arity) -> Result<usize, CdrError> {
-        Ok(match arity {
-            Arity::Single => 1,
-            Arity::Fixed(n) => n,
-            Arity::Sequence => cur.read_len(self.plan.min_size(kind))?,
-        })
-    }
-
-    fn take(
-        &self,
-        cur: &mut Cursor<'_>,
-        p: Primitive,
-        n: usize,
-        slot: &mut Slot,
-    ) -> Result<(), CdrError> {
-        match slot {
-            Slot::Blob(v) => {
-                let start = cur.pos;
-                cur.skip(n)?;
-                v.push((start as u32, cur.pos as u32));
-            }
-            Slot::Text(v) => {
-                cur.ensure(n.saturating_mul(4))?;
-                for _ in 0..n {
-                    let bytes = cur.read_string_bytes()?;
-                    let start = bytes.as_ptr() as usize - cur.data.as_ptr() as usize;
-                    v.push((start as u32, (start + bytes.len()) as u32));
-                }
-            }
-            Slot::Float(v) => {
-                let size = p.size().unwrap_or(8);
-                cur.ensure(n.saturating_mul(size))?;
-                v.reserve(n);
-                for _ in 0..n {
-                    v.push(match p {
-                        Primitive::Float32 => cur.read_f32()? as f64,
-                        _ => cur.read_f64()?,
-                    });
-                }
-            }
-            Slot::Int(v) => {
-                cur.ensure(n.saturating_mul(p.size().unwrap_or(1)))?;
-                v.reserve(n);
-                for _ in 0..n {
-                    v.push(match cur.read_primitive(p)? {
-                        Value::Bool(b) => b as i64,
-                        Value::Int(i) => i,
-                        Value::UInt(u) => u as i64,
-                        _ => 0,
-                    });
-                }
-            }
-        }
-        Ok(())
-    }
-
-    fn skip(
-        &self,
-        cur: &mut Cursor<'_>,
-        kind: Kind,
-        arity: Arity,
-        depth: usize,
-    ) -> Result<(), CdrError> {
-        let n = self.count(cur, kind, arity)?;
-        match kind {
-            Kind::Primitive(p) => cur.skip_primitives(p, n),
-            Kind::Struct(c) => {
-                for _ in 0..n {
-                    self.skip_struct(cur, c, depth + 1)?;
-                }
-                Ok(())
-            }
-        }
-    }
-
-    fn skip_struct(&self, cur: &mut Cursor<'_>, s: usize, depth: usize) -> Result<(), CdrError> {
-        if depth > MAX_DEPTH {
-            return Err(cur.err("nesting too deep"));
-        }
-        let fields = &self.plan.structs[s].fields;
-        if fields.is_empty() {
-            return cur.skip(1);
-        }
-        for f in fields {
-            self.skip(cur, f.kind, f.arity, depth)?;
-        }
-        Ok(())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bag::projection::Projection;
 
     fn registry() -> Registry {
         let mut r = Registry::default();

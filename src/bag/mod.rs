@@ -11,6 +11,7 @@ mod error;
 mod mcap_file;
 mod msgdef;
 mod msglib;
+mod projection;
 mod rosbag2;
 pub(crate) mod values;
 mod writer;
@@ -19,13 +20,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-pub use cdr::{BytesAs, CdrError, DecodePlan, Extracted, Projection, Slot, Value};
+pub use cdr::{BytesAs, CdrError, DecodePlan, Value};
 pub use error::BagError;
 pub use mcap_file::{Flow, McapFile, WalkEnd};
 pub use msgdef::{
     normalize_type_name, parse_msg, Arity, Field, FieldType, MsgDef, Primitive, Registry,
 };
 pub use msglib::MsgLibrary;
+pub use projection::{Extracted, Projection, Slot};
 pub use rosbag2::Metadata;
 pub use writer::{BagWriter, TopicId, WriteError, WriterOptions};
 

@@ -6,60 +6,13 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
-use sha2::Digest;
 
-use super::checkpoint::load_resnet18;
-use super::dinov2::Dinov2;
-use super::frame_encoder::FrameEncoder;
-use super::inputs::frame_chw;
-use super::resnet::ResNet18;
-use super::ModelError;
-use crate::frame::{resize, Rgb};
-use crate::store::embeddings::{self, EmbeddingInfo};
+use crate::frame::Rgb;
+use crate::model::inference::frozen::FrozenBackbone;
+use crate::model::ModelError;
+use crate::store::embeddings;
 use crate::store::Dataset;
-
-/// The frozen backbones `embed` runs (and a model with `image_backbone: frozen` encodes
-/// its live frames with). Each sees the frame area-resized to 224 x 224 and normalised
-/// with ImageNet's mean and std.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Backbone {
-    /// torchvision's ResNet-18 (its state dict's names): the 512 globally average-pooled
-    /// features.
-    #[default]
-    #[serde(rename = "resnet18")]
-    Resnet18,
-    /// DINOv2 ViT-S/14 (`facebook/dinov2-small`'s `Dinov2Model` names): the 384-float CLS
-    /// token after the final layer norm.
-    #[serde(rename = "dinov2-s14")]
-    Dinov2S14,
-}
-
-crate::names::named!(Backbone, "backbone", "resnet18" => Backbone::Resnet18, "dinov2-s14" => Backbone::Dinov2S14);
-
-impl Backbone {
-    pub fn name(self) -> &'static str {
-        match self {
-            Backbone::Resnet18 => "resnet18",
-            Backbone::Dinov2S14 => "dinov2-s14",
-        }
-    }
-
-    /// Floats per frame.
-    pub fn dims(self) -> usize {
-        match self {
-            Backbone::Resnet18 => super::resnet::FEATURES,
-            Backbone::Dinov2S14 => DINOV2_S_WIDTH,
-        }
-    }
-}
-
-/// The side frames are resized to for either backbone.
-pub(super) const SIDE: u32 = 224;
-
-/// ViT-S's width.
-const DINOV2_S_WIDTH: usize = 384;
 
 /// What `embed` did.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -92,126 +45,6 @@ impl std::fmt::Display for EmbedReport {
             self.recordings
         )
     }
-}
-
-/// A frozen backbone ready to encode frames.
-pub struct FrozenBackbone {
-    backbone: Backbone,
-    net: Net,
-    info: EmbeddingInfo,
-    /// The weights file it was loaded from (a model directory copies it).
-    source: PathBuf,
-}
-
-impl std::fmt::Debug for FrozenBackbone {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FrozenBackbone")
-            .field("info", &self.info)
-            .field("source", &self.source)
-            .finish()
-    }
-}
-
-/// One per loaded backbone: boxing the larger would only add a hop.
-#[allow(clippy::large_enum_variant)]
-enum Net {
-    /// The inference path's folded ResNet-18.
-    Resnet(FrameEncoder),
-    Dinov2(Dinov2),
-}
-
-impl FrozenBackbone {
-    /// `backbone` with the weights in `weights` (a safetensors file).
-    pub fn load(backbone: Backbone, weights: &Path) -> Result<FrozenBackbone, ModelError> {
-        let weights_sha256 = sha256_file(weights)?;
-        let net = match backbone {
-            Backbone::Resnet18 => {
-                let mut r = ResNet18::new(&super::cpu());
-                load_resnet18(&mut r, weights)?;
-                Net::Resnet(FrameEncoder::pooled(&r))
-            }
-            Backbone::Dinov2S14 => {
-                let d = Dinov2::load(weights, SIDE as usize)?;
-                if d.width() != DINOV2_S_WIDTH {
-                    return Err(ModelError::checkpoint(
-                        weights,
-                        format!(
-                            "a DINOv2 {} wide, not ViT-S/14 ({DINOV2_S_WIDTH})",
-                            d.width()
-                        ),
-                    ));
-                }
-                Net::Dinov2(d)
-            }
-        };
-        Ok(FrozenBackbone {
-            backbone,
-            net,
-            info: EmbeddingInfo {
-                backbone: backbone.name().into(),
-                weights_sha256,
-                dims: backbone.dims(),
-            },
-            source: weights.to_path_buf(),
-        })
-    }
-
-    /// Which backbone and weights these features come from.
-    pub fn info(&self) -> &EmbeddingInfo {
-        &self.info
-    }
-
-    pub fn backbone(&self) -> Backbone {
-        self.backbone
-    }
-
-    /// The weights file it was loaded from.
-    pub fn source(&self) -> &Path {
-        &self.source
-    }
-
-    /// One frame (RGB at any size) to its feature vector.
-    pub fn features(&self, frame: &Rgb) -> Vec<f32> {
-        self.encode(std::slice::from_ref(frame))
-    }
-
-    /// Frames (RGB at any size) to their feature vectors, one after another: ResNet-18
-    /// encodes the frames side by side on the cores, DINOv2 as one batch.
-    pub fn encode(&self, frames: &[Rgb]) -> Vec<f32> {
-        match &self.net {
-            Net::Resnet(enc) => frames
-                .par_iter()
-                .map(|f| enc.features(&prepare(f), SIDE as usize))
-                .collect::<Vec<_>>()
-                .concat(),
-            Net::Dinov2(d) => {
-                let side = SIDE as usize;
-                let mut chw = Vec::with_capacity(frames.len() * 3 * side * side);
-                frames.iter().for_each(|f| chw.extend(prepare(f)));
-                let x = Tensor::from_data(
-                    TensorData::new(chw, [frames.len(), 3, side, side]),
-                    &super::cpu(),
-                );
-                super::on_workers(|| super::inputs::host(d.forward(x)))
-            }
-        }
-    }
-}
-
-/// A backbone's input: resized, ImageNet-normalised channel planes.
-fn prepare(frame: &Rgb) -> Vec<f32> {
-    let side = SIDE as usize;
-    let resized = resize(frame, SIDE, SIDE);
-    let mut chw = vec![0.0; side * side * 3];
-    frame_chw(&resized.data, &mut chw);
-    chw
-}
-
-/// The SHA-256 of a file, hex: what names a backbone's weights.
-pub(super) fn sha256_file(path: &Path) -> Result<String, ModelError> {
-    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
-    let hash = sha2::Sha256::digest(&bytes);
-    Ok(hash.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// Encodes every frame of `dataset` with `backbone` and stores the features, recording by
@@ -255,7 +88,7 @@ pub fn embed(
             progress(done, total);
             continue;
         }
-        let mut features = Vec::with_capacity(frames * backbone.info.dims);
+        let mut features = Vec::with_capacity(frames * backbone.info().dims);
         for first in (0..frames).step_by(batch.max(1)) {
             let ids: Vec<u32> = (first as u32..(first + batch.max(1)).min(frames) as u32).collect();
             let rgb: Vec<Rgb> = ids
@@ -272,9 +105,9 @@ pub fn embed(
     let seconds = start.elapsed().as_secs_f64();
     Ok(EmbedReport {
         dataset: dataset.to_path_buf(),
-        backbone: backbone.backbone.name(),
-        weights_sha256: backbone.info.weights_sha256.clone(),
-        dims: backbone.info.dims,
+        backbone: backbone.backbone().name(),
+        weights_sha256: backbone.info().weights_sha256.clone(),
+        dims: backbone.info().dims,
         recordings: ds.recordings().len(),
         unchanged,
         frames: encoded,

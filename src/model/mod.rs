@@ -3,68 +3,50 @@
 
 use std::path::{Path, PathBuf};
 
-mod batch_norm;
-mod checkpoint;
-mod config;
-mod conv;
-mod curve;
-mod dinov2;
-mod distill;
+// The rooms, bottom to top; each uses only those above it in this list (docs/architecture.md,
+// held by tests/architecture.rs).
+mod diffusion;
 mod embed;
-mod execution;
-mod flex_host;
-mod frame_encoder;
-mod frame_stage;
-mod gradients;
-mod infer;
-mod inputs;
-mod layer_norm;
-mod layers;
-mod modes;
-mod net;
-mod packed;
-mod packed_net;
-mod player;
-mod replay;
-mod resnet;
-mod sample;
-mod schedule;
-mod softmax;
-mod split;
-mod synthetic;
-mod team;
-mod timing;
-mod train;
-mod winograd;
+mod engine;
+mod inference;
+mod kernels;
+mod network;
+mod policy;
+mod training;
 
 // Configure, train, distill, sample, replay.
-pub use checkpoint::{load_image_weights, load_resnet18, LossPoint, ModelState, Trained};
-pub use config::{Config, ImageBackbone, ModelConfig, TrainConfig};
-pub use distill::{distill, DistillOptions, DistillReport, DEFAULT_DISTILL_STEPS};
-pub use embed::{embed, Backbone, EmbedReport, FrozenBackbone};
-pub use execution::ExecutionScore;
-pub use modes::{modes, Mode, Modes};
-pub use replay::{replay, write_commands, ReplayOptions, ReplayReport};
-pub use sample::{mse, score, wrap_angle, SampleScore};
-pub use split::{split, Split, SplitChanges};
-pub use timing::{EngineTiming, Sample};
-pub use train::{train, TrainOptions, TrainReport};
+pub use embed::{embed, EmbedReport};
+pub use engine::execution::ExecutionScore;
+pub use engine::replay::{replay, write_commands, ReplayOptions, ReplayReport};
+pub use engine::timing::{EngineTiming, Sample};
+pub use inference::frozen::FrozenBackbone;
+pub use network::backbone::Backbone;
+pub use network::config::{Config, ImageBackbone, ModelConfig, TrainConfig};
+pub use network::weights::{load_image_weights, load_resnet18};
+pub use policy::checkpoint::{LossPoint, ModelState, Trained};
+pub use policy::modes::{modes, Mode, Modes};
+pub use policy::sample::{mse, score, wrap_angle, SampleScore};
+pub use training::distill::{distill, DistillOptions, DistillReport, DEFAULT_DISTILL_STEPS};
+pub use training::split::{split, Split, SplitChanges};
+pub use training::train::{train, TrainOptions, TrainReport};
 // Run the policy live: the engine and the delay-compensating player.
-pub use frame_stage::FrameStage;
-pub use infer::{Engine, TickInput};
-pub use player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
+pub use engine::frame_stage::FrameStage;
+pub use engine::infer::{Engine, TickInput};
+pub use engine::player::{Clock, Executed, FakeClock, Player, SystemClock, Trajectory};
 // The network and the diffusion, for benchmarks and for checking against other
 // implementations.
-pub use frame_encoder::FrameEncoder;
-pub use gradients::gradients;
-pub use inputs::{game_state_index, host, tensor3, Normalization};
-pub use net::{FrameInput, Inputs, Memory, SoccerDiffusion};
-pub use packed_net::{OneWindow, PackedMemory, PackedNet};
-pub use resnet::ResNet18;
-pub use sample::{ddim_from_latents, ddim_with, one_step};
-pub use schedule::{NoiseSchedule, Prediction, Weighting};
-pub use synthetic::{batch as synthetic_batch, Jitter};
-pub use train::{diffusion_loss, gaussian, Noised};
+pub use diffusion::noise::gaussian;
+pub use diffusion::schedule::{NoiseSchedule, Prediction, Weighting};
+pub use inference::frame_encoder::FrameEncoder;
+pub use inference::packed_net::{OneWindow, PackedMemory, PackedNet};
+pub use kernels::host::{host, tensor3};
+pub use network::inputs::{game_state_index, Normalization};
+pub use network::net::{FrameInput, Inputs, Memory, SoccerDiffusion};
+pub use network::resnet::ResNet18;
+pub use network::synthetic::{batch as synthetic_batch, Jitter};
+pub use policy::sample::{ddim_from_latents, ddim_with, one_step};
+pub use training::gradients::gradients;
+pub use training::train::{diffusion_loss, Noised};
 
 use crate::store::StoreError;
 use crate::window::WindowError;
@@ -185,7 +167,7 @@ pub enum ModelError {
         step: usize,
     },
     #[error("{0}: resuming would move windows across the train/validation split")]
-    SplitChanged(split::SplitChanges),
+    SplitChanged(training::split::SplitChanges),
     #[error("{path}: {message}")]
     Checkpoint { path: PathBuf, message: String },
     #[error(transparent)]

@@ -5,6 +5,7 @@
 
 pub mod dds;
 mod drive;
+mod drive_report;
 mod engine_worker;
 mod play;
 mod record;
@@ -14,7 +15,8 @@ use crate::import::ImportError;
 use crate::model::ModelError;
 
 pub use dds::{DdsError, Domain};
-pub use drive::{drive, DriveEvent, DriveOptions, DriveReport, Status};
+pub use drive::{drive, DriveOptions};
+pub use drive_report::{DriveEvent, DriveReport, Status};
 pub use play::{play, PlayOptions, PlayReport};
 pub use record::{record, RecordOptions, RecordReport};
 
