@@ -177,42 +177,56 @@ fn a_batch_names_each_failure_imports_the_rest_and_exits_2() {
         .is_file());
 }
 
+/// Shards of a bag list, one given as `K/N` and one read from a Slurm array job's
+/// variables, import disjoint parts; merged, they hold what one import of the whole list
+/// holds, ticks and stored JPEG bytes alike.
 #[test]
-fn shards_split_a_bag_list_without_overlap() {
+fn shards_split_a_bag_list_and_merge_into_one_import() {
     let dir = scratch("stores_shard");
     let mut bags = Vec::new();
     for i in 0..3 {
         let mut a = soccerdata::synth::Fixture::new(dir.join(format!("b{i}.mcap")));
         a.duration = 1.5;
-        a.images = soccerdata::synth::ImageKind::None;
+        a.images = soccerdata::synth::ImageKind::Jpeg;
         a.seed = i + 10;
         soccerdata::synth::write_fixture(&a).unwrap();
         bags.push(a.output);
     }
-    let mut names = Vec::new();
-    for k in 1..=2 {
-        let ds = dir.join(format!("ds{k}"));
-        let mut args: Vec<String> = bags.iter().map(|b| b.display().to_string()).collect();
-        args.extend([
-            "--profile".into(),
-            "bit-bots".into(),
-            "-o".into(),
-            ds.display().to_string(),
-            "--shard".into(),
-            format!("{k}/2"),
-        ]);
-        let (code, text) = import(&args.iter().map(String::as_str).collect::<Vec<_>>());
-        assert_eq!(code, 0, "{text}");
-        names.extend(
-            Manifest::load(&ds)
-                .unwrap()
-                .recordings
-                .into_iter()
-                .map(|e| e.meta.name),
-        );
-    }
-    names.sort();
-    assert_eq!(names, vec!["b0", "b1", "b2"]);
+    let bag_args: Vec<String> = bags.iter().map(|b| b.display().to_string()).collect();
+    let import_to = |ds: &Path, extra: &[&str], env: &[(&str, &str)]| {
+        let out = bin()
+            .arg("import")
+            .args(&bag_args)
+            .args(["--profile", "bit-bots", "-o"])
+            .arg(ds)
+            .args(extra)
+            .envs(env.iter().copied())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned()
+            + &String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{text}");
+        let mut names: Vec<String> = Manifest::load(ds)
+            .unwrap()
+            .recordings
+            .into_iter()
+            .map(|e| e.meta.name)
+            .collect();
+        names.sort();
+        (names, text)
+    };
+    let (first, _) = import_to(&dir.join("ds1"), &["--shard", "1/2"], &[]);
+    // `sbatch --array=0-1`'s second task.
+    let slurm = [
+        ("SLURM_ARRAY_TASK_ID", "1"),
+        ("SLURM_ARRAY_TASK_MIN", "0"),
+        ("SLURM_ARRAY_TASK_COUNT", "2"),
+    ];
+    let (second, text) = import_to(&dir.join("ds2"), &["--shard", "auto"], &slurm);
+    assert!(text.contains("shard 2/2"), "{text}");
+    assert_eq!(first, ["b0", "b2"]);
+    assert_eq!(second, ["b1"]);
+    let (whole, _) = import_to(&dir.join("one"), &[], &[]);
     // The shards merge into one dataset; merging again adds nothing.
     let all = dir.join("all");
     for _ in 0..2 {
@@ -228,14 +242,29 @@ fn shards_split_a_bag_list_without_overlap() {
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let mut merged: Vec<String> = Manifest::load(&all)
-        .unwrap()
-        .recordings
-        .into_iter()
-        .map(|e| e.meta.name)
-        .collect();
-    merged.sort();
-    assert_eq!(merged, vec!["b0", "b1", "b2"]);
+    let (merged, one) = (
+        Dataset::open(&all).unwrap(),
+        Dataset::open(dir.join("one")).unwrap(),
+    );
+    assert_eq!(merged.recordings().len(), whole.len());
+    for (r, rec) in one.recordings().iter().enumerate() {
+        let m = merged
+            .recordings()
+            .iter()
+            .position(|x| x.meta.name == rec.meta.name)
+            .unwrap();
+        let got = &merged.recordings()[m];
+        assert_eq!(got.meta.source_hash, rec.meta.source_hash);
+        assert_eq!(got.ticks, rec.ticks, "{}", rec.meta.name);
+        assert_eq!(got.frame_times_ns, rec.frame_times_ns);
+        assert!(!rec.frame_times_ns.is_empty());
+        for f in 0..rec.frame_times_ns.len() as u32 {
+            assert_eq!(
+                merged.frame_bytes(m, f).unwrap(),
+                one.frame_bytes(r, f).unwrap()
+            );
+        }
+    }
 }
 
 #[test]
@@ -259,6 +288,29 @@ fn unknown_profile_and_bad_shard_are_usage_errors() {
         "3/2",
     ]);
     assert_eq!(code, 1, "a bad argument is a usage error");
+    // `auto` outside an array job says which variables it looked for.
+    let out = bin()
+        .args([
+            "import",
+            sample().to_str().unwrap(),
+            "--profile",
+            "bit-bots",
+        ])
+        .args(["-o", "/tmp/x", "--shard", "auto"])
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("SGE_TASK_ID")
+        .env_remove("LSB_JOBINDEX")
+        .env_remove("PBS_ARRAY_INDEX")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .env_remove("AWS_BATCH_JOB_ARRAY_INDEX")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        text.contains("not in an array job") && text.contains("SLURM_ARRAY_TASK_ID"),
+        "{text}"
+    );
 }
 
 /// `embed` with torchvision's ResNet-18 (random weights, random batch-norm statistics)

@@ -17,6 +17,7 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence
 
 import numpy as np
 import torch
+import torch.distributed
 import torch.utils.data
 
 from . import Dataset, Windows
@@ -78,9 +79,32 @@ class WindowDataset(torch.utils.data.Dataset):
         return state
 
 
+def _world(rank: Optional[int], world_size: Optional[int]) -> "tuple[int, int]":
+    """The rank and world size given, else those of `torch.distributed` when its process
+    group is initialised, else one process."""
+    dist = torch.distributed
+    if dist.is_available() and dist.is_initialized():
+        rank = dist.get_rank() if rank is None else rank
+        world_size = dist.get_world_size() if world_size is None else world_size
+    rank = 0 if rank is None else int(rank)
+    world_size = 1 if world_size is None else int(world_size)
+    if world_size < 1 or not 0 <= rank < world_size:
+        raise ValueError(f"rank={rank}, world_size={world_size}: need 0 <= rank < world_size")
+    return rank, world_size
+
+
 class BatchSampler(torch.utils.data.Sampler):
     """Index lists of `batch_size` from `indices`; with `shuffle`, each epoch in the order
-    `soccerdata train` takes (`Windows.epoch_order`: seed and epoch, set by `set_epoch`)."""
+    `soccerdata train` takes (`Windows.epoch_order`: seed and epoch, set by `set_epoch`).
+
+    Across the `world_size` processes of a distributed run (given, or `torch.distributed`'s
+    when initialised), every step takes the next `batch_size * world_size` windows of the
+    epoch's order and rank `r` the `r`-th of its `world_size` parts: the ranks' batches are
+    disjoint, together they are the epoch's windows once, every rank takes the same number
+    of steps (as DDP needs), and the union of a step's batches is the batch one process
+    with `batch_size * world_size` takes. A last step with fewer windows than ranks is
+    filled from the start of the epoch's order, as `DistributedSampler` pads; with
+    `drop_last` a last step short of `batch_size * world_size` is left out."""
 
     def __init__(
         self,
@@ -90,6 +114,8 @@ class BatchSampler(torch.utils.data.Sampler):
         shuffle: bool = False,
         seed: int = 0,
         drop_last: bool = False,
+        rank: Optional[int] = None,
+        world_size: Optional[int] = None,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size={batch_size}: take 1 or more")
@@ -98,6 +124,7 @@ class BatchSampler(torch.utils.data.Sampler):
         self.shuffle = shuffle
         self.seed = seed
         self.drop_last = drop_last
+        self.rank, self.world_size = _world(rank, world_size)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -108,23 +135,28 @@ class BatchSampler(torch.utils.data.Sampler):
         order = self.indices
         if self.shuffle:
             order = Windows.epoch_order(order, seed=self.seed, epoch=self.epoch)
-        for start in range(0, len(order), self.batch_size):
-            chunk = order[start : start + self.batch_size]
-            if len(chunk) < self.batch_size and self.drop_last:
-                return
-            yield chunk
+        step, ranks = self.batch_size * self.world_size, self.world_size
+        short = len(order) % step
+        if short and short < ranks and not self.drop_last:
+            order = order + (order * ranks)[: ranks - short]
+        for i in range(len(self)):
+            chunk = order[i * step : (i + 1) * step]
+            share, extra = divmod(len(chunk), ranks)
+            start = self.rank * share + min(self.rank, extra)
+            yield chunk[start : start + share + (self.rank < extra)]
 
     def __len__(self) -> int:
-        n = len(self.indices)
-        return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+        n, step = len(self.indices), self.batch_size * self.world_size
+        return n // step if self.drop_last else -(-n // step)
 
 
 class WindowStream(torch.utils.data.IterableDataset):
     """Whole batches as a stream, for `DataLoader(stream, batch_size=None, num_workers=n)`:
     the batches of `indices` (default: every window), in the order `soccerdata train` takes
-    with `shuffle` (`set_epoch` picks the epoch). Worker `i` of `n` builds batches `i`,
-    `i + n`, ...; torch takes them from the workers in turn, so any number of workers yields
-    the same batches in the same order. Takes `Windows`' keyword arguments."""
+    with `shuffle` (`set_epoch` picks the epoch), this rank's share of them in a distributed
+    run (see `BatchSampler`). Worker `i` of `n` builds batches `i`, `i + n`, ...; torch
+    takes them from the workers in turn, so any number of workers yields the same batches
+    in the same order. Takes `Windows`' keyword arguments."""
 
     def __init__(
         self,
@@ -135,11 +167,21 @@ class WindowStream(torch.utils.data.IterableDataset):
         shuffle: bool = False,
         seed: int = 0,
         drop_last: bool = False,
+        rank: Optional[int] = None,
+        world_size: Optional[int] = None,
         **spec: Any,
     ) -> None:
         self.data = WindowDataset(path, **spec)
         every = range(len(self.data)) if indices is None else indices
-        self.sampler = BatchSampler(every, batch_size, shuffle=shuffle, seed=seed, drop_last=drop_last)
+        self.sampler = BatchSampler(
+            every,
+            batch_size,
+            shuffle=shuffle,
+            seed=seed,
+            drop_last=drop_last,
+            rank=rank,
+            world_size=world_size,
+        )
 
     def set_epoch(self, epoch: int) -> None:
         self.sampler.set_epoch(epoch)
@@ -164,17 +206,22 @@ def loader(
     seed: int = 0,
     drop_last: bool = False,
     num_workers: int = 0,
+    rank: Optional[int] = None,
+    world_size: Optional[int] = None,
     **kwargs: Any,
 ) -> torch.utils.data.DataLoader:
     """A `DataLoader` whose every item is a whole batch built by one Rust call (each worker
-    builds whole batches), over `indices` (default: every window). Other keyword
-    arguments go to `DataLoader` (`pin_memory`, `prefetch_factor`, ...)."""
+    builds whole batches), over `indices` (default: every window); in a distributed run
+    this rank's share of every epoch (see `BatchSampler`). Other keyword arguments go to
+    `DataLoader` (`pin_memory`, `prefetch_factor`, ...)."""
     sampler = BatchSampler(
         range(len(dataset)) if indices is None else indices,
         batch_size,
         shuffle=shuffle,
         seed=seed,
         drop_last=drop_last,
+        rank=rank,
+        world_size=world_size,
     )
     return torch.utils.data.DataLoader(
         dataset, batch_size=None, sampler=sampler, num_workers=num_workers, **kwargs

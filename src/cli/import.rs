@@ -25,9 +25,11 @@ pub struct Args {
     /// Re-import bags already in the dataset.
     #[arg(long)]
     force: bool,
-    /// Import only part K of N of the bag list (1-based), for independent parallel jobs.
+    /// Import only part K of N of the bag list (1-based), for independent parallel jobs;
+    /// `auto` reads K and N from a scheduler's array job (Slurm, Grid Engine, LSF), `auto/N`
+    /// only K (PBS, Kubernetes, AWS Batch give no N).
     #[arg(long, value_parser = parse_shard)]
-    shard: Option<(usize, usize)>,
+    shard: Option<Shard>,
     #[arg(long, default_value_t = 90)]
     jpeg_quality: u8,
     /// Leave camera frames out.
@@ -48,14 +50,32 @@ pub struct Args {
     json: bool,
 }
 
-fn parse_shard(s: &str) -> Result<(usize, usize), String> {
-    let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 2/8")?;
-    let k: usize = k.parse().map_err(|_| "K is not a number")?;
+#[derive(Debug, Clone, Copy)]
+enum Shard {
+    Given(usize, usize),
+    /// From the array job's environment, N given or not.
+    Auto(Option<usize>),
+}
+
+fn parse_shard(s: &str) -> Result<Shard, String> {
+    if s == "auto" {
+        return Ok(Shard::Auto(None));
+    }
+    let (k, n) = s
+        .split_once('/')
+        .ok_or("expected K/N (e.g. 2/8), auto or auto/N")?;
     let n: usize = n.parse().map_err(|_| "N is not a number")?;
+    if k == "auto" {
+        return match n {
+            0 => Err("auto/0: need N >= 1".into()),
+            n => Ok(Shard::Auto(Some(n))),
+        };
+    }
+    let k: usize = k.parse().map_err(|_| "K is not a number")?;
     if n == 0 || k == 0 || k > n {
         return Err(format!("shard {k}/{n}: need 1 <= K <= N"));
     }
-    Ok((k, n))
+    Ok(Shard::Given(k, n))
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {
@@ -71,7 +91,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
         tick_spool: None,
     };
     let bags = match args.shard {
-        Some((k, n)) => import::shard(&args.bags, k, n),
+        Some(Shard::Given(k, n)) => import::shard(&args.bags, k, n),
+        Some(Shard::Auto(count)) => {
+            let (k, n) =
+                import::array_shard(count, |v| std::env::var(v).ok()).context("--shard auto")?;
+            eprintln!("array job: shard {k}/{n}");
+            import::shard(&args.bags, k, n)
+        }
         None => args.bags,
     };
     let dataset = store::create(&args.output, args.format, args.jpeg_quality)

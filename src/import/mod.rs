@@ -8,6 +8,7 @@
 //! converts them in parallel, streaming them to the store, after the first of them were
 //! converted beside pass one ([`early`]).
 
+mod array_job;
 mod batch;
 pub(crate) mod build;
 pub mod early;
@@ -20,6 +21,7 @@ use std::sync::mpsc::Sender;
 
 use rayon::prelude::*;
 
+pub use array_job::{array_shard, ArrayJobError};
 pub use batch::{import_all, shard, BagOutcome, ImportStatus, RecordingOutcome};
 pub use live::{LiveInputs, Waiting};
 pub use profile::{GameStateRule, ImportProfile, ImuRule, ImuSourceRule, TimeSource, Topics};

@@ -324,7 +324,25 @@ pub struct WindowFigures {
     pub dataset: String,
     pub recorded_minutes: f64,
     pub windows_in_dataset: usize,
+    /// `Dataset::open` (the manifest and every recording's ticks), and the window index
+    /// without images built on it, each with the process's resident memory after it:
+    /// what a training run pays before its first batch.
+    pub open_seconds: f64,
+    pub resident_mb_after_open: f64,
+    pub index_seconds: f64,
+    pub resident_mb_after_index: f64,
     pub runs: Vec<WindowRun>,
+}
+
+/// This process's resident memory now (MB), from `/proc/self/statm`; 0 where there is none.
+fn resident_mb() -> f64 {
+    let pages: f64 = std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| s.split_whitespace().nth(1)?.parse().ok())
+        .unwrap_or(0.0);
+    // SAFETY: sysconf only reads a configuration value.
+    let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) } as f64;
+    pages * page / 1e6
 }
 
 impl fmt::Display for WindowFigures {
@@ -333,6 +351,14 @@ impl fmt::Display for WindowFigures {
             f,
             "{} ({:.1} recorded minutes, {} windows)",
             self.dataset, self.recorded_minutes, self.windows_in_dataset
+        )?;
+        writeln!(
+            f,
+            "  opened in {:.3} s ({:.0} MB resident), window index in {:.3} s ({:.0} MB resident)",
+            self.open_seconds,
+            self.resident_mb_after_open,
+            self.index_seconds,
+            self.resident_mb_after_index
         )?;
         for r in &self.runs {
             writeln!(
@@ -349,7 +375,17 @@ impl fmt::Display for WindowFigures {
 pub fn windows(path: &Path, count: usize) -> anyhow::Result<WindowFigures> {
     use rayon::prelude::*;
     use soccerdata::window::{WindowSpec, Windows};
+    let t = Instant::now();
     let ds = std::sync::Arc::new(soccerdata::store::Dataset::open(path)?);
+    let (open_seconds, resident_mb_after_open) = (t.elapsed().as_secs_f64(), resident_mb());
+    let t = Instant::now();
+    let spec = WindowSpec {
+        images: false,
+        ..WindowSpec::default()
+    };
+    let index = Windows::new(ds.clone(), spec)?;
+    let (index_seconds, resident_mb_after_index) = (t.elapsed().as_secs_f64(), resident_mb());
+    drop(index);
     let minutes: f64 = ds
         .recordings()
         .iter()
@@ -438,6 +474,10 @@ pub fn windows(path: &Path, count: usize) -> anyhow::Result<WindowFigures> {
         dataset: path.display().to_string(),
         recorded_minutes: minutes,
         windows_in_dataset: total,
+        open_seconds,
+        resident_mb_after_open,
+        index_seconds,
+        resident_mb_after_index,
         runs,
     })
 }
