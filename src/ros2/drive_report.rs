@@ -126,3 +126,48 @@ impl std::fmt::Display for DriveReport {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(score: ExecutionScore) -> DriveReport {
+        DriveReport {
+            topics: BTreeMap::new(),
+            command_topic: "/DynamixelController/command".into(),
+            command_type: "bitbots_msgs/msg/JointCommand".into(),
+            waited_s: 0.5,
+            ticks: 500,
+            published: 500,
+            timing: EngineTiming::default(),
+            score,
+            stale_input_ticks: 0,
+            late_ticks: 0,
+            wait_ms_p50: 0.0,
+            wait_ms_p99: 0.0,
+            dropped_ticks: 0,
+            dropped_frames: 0,
+            write_errors: 0,
+            bad_messages: 0,
+        }
+    }
+
+    /// Alone on the robot, the node's own commands are the history: nothing independent to
+    /// score against, and the report says so rather than printing an MSE of zero.
+    #[test]
+    fn a_run_with_nothing_to_score_says_so() {
+        let text = report(ExecutionScore::default()).to_string();
+        assert!(
+            text.contains("executed commands not scored (its own commands are the history)"),
+            "{text}"
+        );
+        assert!(!text.contains("MSE"), "{text}");
+        let mut scored = ExecutionScore::default();
+        (scored.executed_ticks, scored.executed_mse, scored.hold_mse) = (10, 0.00123, 0.00456);
+        let text = report(scored).to_string();
+        assert!(
+            text.contains("executed MSE 0.00123 rad^2 (hold 0.00456)"),
+            "{text}"
+        );
+    }
+}
