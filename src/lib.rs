@@ -68,6 +68,8 @@
 //! - [`synth`]: [`write_fixture`](synth::write_fixture) writes a generated bag.
 //! - [`tools`]: [`stats`](tools::stats), [`html_report`](tools::html_report),
 //!   [`filter`](tools::filter), [`export`](tools::export), [`copy_into`](tools::copy_into).
+//! - [`lerobot`]: [`export`](lerobot::export) writes a dataset as a LeRobotDataset v3.0
+//!   (Parquet rows, an H.264 MP4 of the camera, LeRobot's statistics).
 //! - [`picture`] draws a window ([`window_picture`](picture::window_picture)), sampled
 //!   futures ([`sample_picture`](picture::sample_picture)), loss curves
 //!   ([`loss_svg`](picture::loss_svg)).
@@ -91,6 +93,7 @@ pub mod fuzzing;
 pub mod huge_pages;
 pub mod import;
 pub mod joints;
+pub mod lerobot;
 pub mod model;
 pub mod names;
 mod orientation;

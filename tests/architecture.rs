@@ -32,6 +32,7 @@ fn allowed() -> BTreeMap<&'static str, Vec<&'static str>> {
     m.insert("window", vec!["store"]);
     m.insert("picture", vec!["window"]);
     m.insert("tools", vec!["bag", "picture", "store", "window"]);
+    m.insert("lerobot", vec!["store"]);
     m.insert("model", vec!["bag", "import", "picture", "store", "window"]);
     m.insert("fuzzing", vec!["bag", "import"]);
     m.insert("ros2", vec!["bag", "import", "model"]);

@@ -56,7 +56,7 @@ enum Command {
     Stats(stats::Args),
     /// Finds standing-still windows, reports them and stores the mask in the dataset.
     Filter(filter::Args),
-    /// Copies a dataset into the other backend.
+    /// Copies a dataset into the other backend, or exports it as a LeRobot v3 dataset.
     Convert(convert::Args),
     /// Merges datasets (e.g. the shards of `import --shard`) into one.
     Merge(merge::Args),

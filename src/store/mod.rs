@@ -12,6 +12,7 @@ mod tick_spool;
 
 pub use dataset::Dataset;
 pub use manifest::{Entry, FrameFormat, Manifest, Rates, Rows, Stats, FORMAT_VERSION, MANIFEST};
+pub(crate) use parquet::{aerr, perr};
 pub use still_mask::StillInfo;
 pub use tick_spool::TickSpool;
 

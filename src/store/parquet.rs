@@ -64,14 +64,14 @@ fn props(row_group: usize) -> WriterProperties {
         .build()
 }
 
-fn perr(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> StoreError + '_ {
+pub(crate) fn perr(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> StoreError + '_ {
     move |source| StoreError::Parquet {
         path: path.to_path_buf(),
         source,
     }
 }
 
-fn aerr(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> StoreError + '_ {
+pub(crate) fn aerr(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> StoreError + '_ {
     move |source| StoreError::Arrow {
         path: path.to_path_buf(),
         source,
