@@ -28,7 +28,7 @@ use crate::recording::{Recording, TICK_HZ};
 use crate::store::{sync_dir, write_atomic, Dataset, StoreError};
 use features::{Column, Video};
 use tables::{DataFiles, Episode, Rows, VideoSpan};
-use video::{EpisodeEncoder, EpisodeVideo, VideoFiles};
+use video::{EncodedRun, RunEncoder, VideoFiles};
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -249,13 +249,48 @@ fn write_export(
     });
     progress.set_length(rows_total);
 
-    // The camera: every episode encoded in parallel into a spool, with its image statistics.
-    let encoded: Vec<Option<(EpisodeVideo, FeatureStats, u64)>> = match video {
+    // The camera: runs of whole groups of pictures (every episode's, all at once) encoded
+    // in parallel into spools, with the pixel counts of LeRobot's sampled rows.
+    let encoded: Vec<Option<CameraRows>> = match video {
         None => plans.iter().map(|_| None).collect(),
-        Some(v) => plans
-            .par_iter()
-            .map(|p| encode_episode(ds, p, root, v, fps, options.video, progress).map(Some))
-            .collect::<Result<_, _>>()?,
+        Some(v) => {
+            let run_rows = (RUN_ROWS / options.video.gop.max(1) as usize).max(1)
+                * options.video.gop.max(1) as usize;
+            let runs: Vec<(usize, std::ops::Range<usize>)> = plans
+                .iter()
+                .enumerate()
+                .flat_map(|(p, plan)| {
+                    let n = plan.rec.ticks.len();
+                    (0..n)
+                        .step_by(run_rows)
+                        .map(move |start| (p, start..(start + run_rows).min(n)))
+                })
+                .collect();
+            let done: Vec<(usize, CameraRows)> = runs
+                .par_iter()
+                .map(|(p, rows)| {
+                    encode_rows(
+                        ds,
+                        &plans[*p],
+                        rows.clone(),
+                        root,
+                        v,
+                        fps,
+                        options.video,
+                        progress,
+                    )
+                    .map(|c| (*p, c))
+                })
+                .collect::<Result<_, _>>()?;
+            let mut per_plan: Vec<Option<CameraRows>> = plans.iter().map(|_| None).collect();
+            for (p, c) in done {
+                match &mut per_plan[p] {
+                    Some(all) => all.join(c),
+                    slot => *slot = Some(c),
+                }
+            }
+            per_plan
+        }
     };
 
     // Tasks by first appearance, then the rows and their statistics, episode by episode.
@@ -323,10 +358,11 @@ fn write_export(
             })
             .collect();
         let mut spans = Vec::new();
-        if let Some((ep_video, image_stats, black)) = enc {
+        if let Some(camera) = enc {
             camera_frames += p.rec.frames_until(t.time_ns[t.len() - 1]) as u64;
-            black_frames += black;
-            let (at, from, to) = videos.append(ep_video)?;
+            black_frames += camera.black;
+            let image_stats = FeatureStats::of_pixels(&camera.counts, camera.sampled);
+            let (at, from, to) = videos.append(camera.runs)?;
             spans.push(VideoSpan {
                 key: CAMERA.into(),
                 at,
@@ -397,57 +433,91 @@ fn f32_as_f64(v: f64) -> f64 {
     v as f32 as f64
 }
 
-/// Encodes one episode's camera rows: each row shows the newest kept frame at or before its
-/// tick (black before the first). Gives the video, LeRobot's image statistics of its
-/// sampled rows, and how many rows were black.
-fn encode_episode(
+/// Rows a video job encodes: 10 s, rounded to whole groups of pictures.
+const RUN_ROWS: usize = 500;
+
+/// An episode's camera rows encoded: its runs in order, the pixel counts of the rows LeRobot
+/// samples for statistics, how many were sampled, and how many rows were black.
+struct CameraRows {
+    runs: Vec<EncodedRun>,
+    counts: [[u64; 256]; 3],
+    sampled: u64,
+    black: u64,
+}
+
+impl CameraRows {
+    /// Appends the next run of the same episode.
+    fn join(&mut self, next: CameraRows) {
+        self.runs.extend(next.runs);
+        for (a, b) in self.counts.iter_mut().zip(next.counts) {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        self.sampled += next.sampled;
+        self.black += next.black;
+    }
+}
+
+/// Encodes the camera for `rows` of one episode: each row shows the newest kept frame at or
+/// before its tick (black before the first), and the rows LeRobot's `sample_indices` picks
+/// are counted for the image statistics.
+#[allow(clippy::too_many_arguments)]
+fn encode_rows(
     ds: &Dataset,
     p: &Plan<'_>,
+    rows: std::ops::Range<usize>,
     root: &Path,
     v: Video,
     fps: u32,
     options: VideoOptions,
     progress: &indicatif::ProgressBar,
-) -> Result<(EpisodeVideo, FeatureStats, u64), LeRobotError> {
-    let spool = root.join(format!(".episode-{:06}.h264", p.episode));
-    let mut enc = EpisodeEncoder::create(&spool, v.width, v.height, fps, options)?;
+) -> Result<CameraRows, LeRobotError> {
+    let spool = root.join(format!(".episode-{:06}-{:09}.h264", p.episode, rows.start));
+    let mut enc = RunEncoder::create(&spool, v.width, v.height, fps, options)?;
     let ticks = &p.rec.ticks;
-    let sampled = stats::sample_indices(ticks.len());
+    let sampled: Vec<usize> = stats::sample_indices(ticks.len())
+        .into_iter()
+        .filter(|k| rows.contains(k))
+        .collect();
     let stride = stats::image_stride(v.width, v.height);
-    let mut counts = [[0u64; 256]; 3];
+    let mut camera = CameraRows {
+        runs: Vec::new(),
+        counts: [[0u64; 256]; 3],
+        sampled: sampled.len() as u64,
+        black: 0,
+    };
     let black = vec![0u8; (v.width * v.height * 3) as usize];
     let mut shown: Option<(usize, Vec<u8>)> = None;
-    let mut black_rows = 0;
     let mut next_sample = 0;
-    for (k, &t) in ticks.time_ns.iter().enumerate() {
-        let seen = p.rec.frames_until(t);
-        let px: &[u8] = if seen == 0 {
-            black_rows += 1;
-            &black
-        } else {
-            if shown.as_ref().is_none_or(|(f, _)| *f != seen - 1) {
-                let rgb = ds.frame_rgb(p.recording, (seen - 1) as u32)?;
-                let rgb = if (rgb.width, rgb.height) == (v.width, v.height) {
-                    rgb
-                } else {
-                    resize(&rgb, v.width, v.height)
-                };
-                shown = Some((seen - 1, rgb.data));
+    for k in rows {
+        let seen = p.rec.frames_until(ticks.time_ns[k]);
+        if seen > 0 && shown.as_ref().is_none_or(|(f, _)| *f != seen - 1) {
+            let rgb = ds.frame_rgb(p.recording, (seen - 1) as u32)?;
+            let rgb = if (rgb.width, rgb.height) == (v.width, v.height) {
+                rgb
+            } else {
+                resize(&rgb, v.width, v.height)
+            };
+            shown = Some((seen - 1, rgb.data));
+        }
+        let px: &[u8] = match &shown {
+            Some((_, px)) if seen > 0 => px,
+            _ => {
+                camera.black += 1;
+                &black
             }
-            shown
-                .as_ref()
-                .map(|(_, px)| px.as_slice())
-                .unwrap_or(&black)
         };
         enc.push(px)?;
+        // sample_indices may pick a row twice (rounding): it is counted each time.
         while next_sample < sampled.len() && sampled[next_sample] == k {
-            count_pixels(px, v.width as usize, stride, &mut counts);
+            count_pixels(px, v.width as usize, stride, &mut camera.counts);
             next_sample += 1;
         }
         progress.inc(1);
     }
-    let image_stats = FeatureStats::of_pixels(&counts, sampled.len() as u64);
-    Ok((enc.finish()?, image_stats, black_rows))
+    camera.runs.push(enc.finish()?);
+    Ok(camera)
 }
 
 /// Adds every `stride`-th pixel of every `stride`-th row, as LeRobot's

@@ -39,9 +39,11 @@ impl Default for VideoOptions {
     }
 }
 
-/// One episode's frames encoded: the H.264 samples spooled to a file beside the export,
-/// so episodes encode in parallel and are muxed into the chunk files afterwards in order.
-pub struct EpisodeVideo {
+/// A run of an episode's frames encoded: the H.264 samples spooled to a file beside the
+/// export, so runs encode in parallel and are muxed into the chunk files afterwards, in
+/// order. A run starts on a key frame and spans whole groups of pictures, so consecutive
+/// runs join into the stream one encoder would have written.
+pub struct EncodedRun {
     spool: PathBuf,
     /// Per frame: its sample's bytes and whether it is a key frame.
     samples: Vec<(u32, bool)>,
@@ -50,15 +52,15 @@ pub struct EpisodeVideo {
     pub height: u32,
 }
 
-impl EpisodeVideo {
+impl EncodedRun {
     /// The bytes its samples take in an MP4.
     pub fn bytes(&self) -> u64 {
         self.samples.iter().map(|(n, _)| *n as u64).sum()
     }
 }
 
-/// Encodes one episode's frames, the first a key frame.
-pub struct EpisodeEncoder {
+/// Encodes a run of frames, the first a key frame.
+pub struct RunEncoder {
     spool_path: PathBuf,
     spool: BufWriter<File>,
     width: usize,
@@ -69,7 +71,7 @@ pub struct EpisodeEncoder {
     parameter_sets: Option<(Vec<u8>, Vec<u8>)>,
 }
 
-impl EpisodeEncoder {
+impl RunEncoder {
     /// Starts encoding `width x height` RGB frames (both even) at `fps`, spooled to `spool`.
     pub fn create(
         spool: &Path,
@@ -114,7 +116,7 @@ impl EpisodeEncoder {
             );
         }
         let file = File::create(spool).map_err(LeRobotError::io(spool))?;
-        Ok(EpisodeEncoder {
+        Ok(RunEncoder {
             spool_path: spool.to_path_buf(),
             spool: BufWriter::new(file),
             width: width as usize,
@@ -201,14 +203,14 @@ impl EpisodeEncoder {
         }
     }
 
-    pub fn finish(mut self) -> Result<EpisodeVideo, LeRobotError> {
+    pub fn finish(mut self) -> Result<EncodedRun, LeRobotError> {
         self.spool
             .flush()
             .map_err(LeRobotError::io(&self.spool_path))?;
         let Some(parameter_sets) = self.parameter_sets.take() else {
-            return Err(self.invalid("an episode with no frames".into()));
+            return Err(self.invalid("a run with no frames".into()));
         };
-        Ok(EpisodeVideo {
+        Ok(EncodedRun {
             spool: self.spool_path,
             samples: self.samples,
             parameter_sets,
@@ -251,21 +253,37 @@ impl VideoFiles {
         }
     }
 
-    /// Appends an episode's samples (and removes its spool); gives its file and its span
-    /// of seconds in it.
+    /// Appends an episode, its runs in order (and removes their spools); gives its file
+    /// and its span of seconds in it.
     pub fn append(
         &mut self,
-        episode: EpisodeVideo,
+        runs: Vec<EncodedRun>,
     ) -> Result<((u64, u64), f64, f64), LeRobotError> {
+        let Some(first) = runs.first() else {
+            return Err(LeRobotError::Invalid {
+                path: self.root.clone(),
+                reason: "an episode with no video".into(),
+            });
+        };
+        if let Some(other) = runs
+            .iter()
+            .find(|r| r.parameter_sets != first.parameter_sets)
+        {
+            return Err(LeRobotError::Invalid {
+                path: other.spool.clone(),
+                reason: "the encoder's parameter sets differ between runs of one episode".into(),
+            });
+        }
+        let bytes: u64 = runs.iter().map(EncodedRun::bytes).sum();
         let fits = self.open.as_ref().is_some_and(|o| {
-            o.parameter_sets == episode.parameter_sets && o.bytes + episode.bytes() < self.limit
+            o.parameter_sets == first.parameter_sets && o.bytes + bytes < self.limit
         });
         if !fits && self.open.is_some() {
             self.close()?;
             self.at = super::features::next_file(self.at);
         }
         if self.open.is_none() {
-            self.open = Some(self.start(&episode)?);
+            self.open = Some(self.start(first)?);
         }
         let Some(open) = self.open.as_mut() else {
             return Err(LeRobotError::Invalid {
@@ -274,34 +292,36 @@ impl VideoFiles {
             });
         };
         let from = open.frames as f64 / self.fps as f64;
-        let mut spool = std::io::BufReader::new(
-            File::open(&episode.spool).map_err(LeRobotError::io(&episode.spool))?,
-        );
-        for (len, key) in &episode.samples {
-            let mut bytes = vec![0u8; *len as usize];
-            spool
-                .read_exact(&mut bytes)
-                .map_err(LeRobotError::io(&episode.spool))?;
-            let sample = mp4::Mp4Sample {
-                start_time: open.frames * TICKS_PER_FRAME as u64,
-                duration: TICKS_PER_FRAME,
-                rendering_offset: 0,
-                is_sync: *key,
-                bytes: bytes::Bytes::from(bytes),
-            };
-            open.mp4
-                .write_sample(1, &sample)
-                .map_err(|e| mp4_error(&open.path, e))?;
-            open.frames += 1;
-            open.bytes += *len as u64;
+        for run in &runs {
+            let mut spool = std::io::BufReader::new(
+                File::open(&run.spool).map_err(LeRobotError::io(&run.spool))?,
+            );
+            for (len, key) in &run.samples {
+                let mut bytes = vec![0u8; *len as usize];
+                spool
+                    .read_exact(&mut bytes)
+                    .map_err(LeRobotError::io(&run.spool))?;
+                let sample = mp4::Mp4Sample {
+                    start_time: open.frames * TICKS_PER_FRAME as u64,
+                    duration: TICKS_PER_FRAME,
+                    rendering_offset: 0,
+                    is_sync: *key,
+                    bytes: bytes::Bytes::from(bytes),
+                };
+                open.mp4
+                    .write_sample(1, &sample)
+                    .map_err(|e| mp4_error(&open.path, e))?;
+                open.frames += 1;
+                open.bytes += *len as u64;
+            }
+            drop(spool);
+            std::fs::remove_file(&run.spool).map_err(LeRobotError::io(&run.spool))?;
         }
-        drop(spool);
-        std::fs::remove_file(&episode.spool).map_err(LeRobotError::io(&episode.spool))?;
         let to = open.frames as f64 / self.fps as f64;
         Ok((self.at, from, to))
     }
 
-    fn start(&self, episode: &EpisodeVideo) -> Result<OpenVideo, LeRobotError> {
+    fn start(&self, episode: &EncodedRun) -> Result<OpenVideo, LeRobotError> {
         let path = self.root.join(super::features::chunked(
             &format!("videos/{}", self.key),
             self.at.0,
