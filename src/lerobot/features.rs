@@ -24,6 +24,10 @@ pub const GAME_STATE: &str = "observation.game_state";
 /// The one camera every recording has (whatever its topic was called).
 pub const CAMERA: &str = "observation.images.camera";
 
+/// Where the camera stands among the features: after the recorded ones, before LeRobot's
+/// defaults (`timestamp` and the indices), as LeRobot orders a camera.
+pub const CAMERA_AT: usize = 5;
+
 /// The game states in the order of their codes in `observation.game_state`.
 pub const GAME_STATES: [GameState; 4] = [
     GameState::Playing,
@@ -150,9 +154,8 @@ pub fn info(
         features.insert(c.key().into(), c.feature());
     }
     if let Some(v) = video {
-        // Before the defaults, as LeRobot orders a camera among its own features.
         let mut ordered = serde_json::Map::new();
-        for (k, f) in features.iter().take(5) {
+        for (k, f) in features.iter().take(CAMERA_AT) {
             ordered.insert(k.clone(), f.clone());
         }
         ordered.insert(
@@ -173,7 +176,7 @@ pub fn info(
                 },
             }),
         );
-        for (k, f) in features.iter().skip(5) {
+        for (k, f) in features.iter().skip(CAMERA_AT) {
             ordered.insert(k.clone(), f.clone());
         }
         features = ordered;
@@ -237,8 +240,8 @@ mod tests {
             }),
         );
         let keys: Vec<&String> = i["features"].as_object().unwrap().keys().collect();
-        assert_eq!(keys[5], CAMERA);
-        assert_eq!(keys[6], "timestamp");
+        assert_eq!(keys[CAMERA_AT], CAMERA);
+        assert_eq!(keys[CAMERA_AT + 1], "timestamp");
         assert_eq!(i["features"][STATE]["names"][19], "RAnkleRoll");
         assert!(info("x", 50, 0, 0, 0, None)["video_path"].is_null());
     }

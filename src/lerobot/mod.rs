@@ -318,10 +318,9 @@ fn write_export(
             })
             .collect();
         let data_at = data.begin_episode(t.len() as u64)?;
-        let mut block = Rows::new();
-        let mut all = Rows::new();
+        let mut rows = Rows::new();
         for (k, task_k) in task_of.iter().enumerate() {
-            let row = |c: Column, rows: &mut Rows| match c {
+            let mut row = |c: Column| match c {
                 Column::State => rows.push(c, &t.joint_state[k].map(f32_as_f64)),
                 Column::Action => rows.push(c, &t.joint_command[k].map(f32_as_f64)),
                 Column::Orientation => rows.push(c, &t.orientation[k].map(f32_as_f64)),
@@ -335,25 +334,18 @@ fn write_export(
                 Column::TaskIndex => rows.push(c, &[*task_k as f64]),
             };
             for c in Column::ALL {
-                row(c, &mut block);
-                row(c, &mut all);
-            }
-            if block.len() == 10_000 {
-                data.write(&block)?;
-                block = Rows::new();
+                row(c);
             }
             if video.is_none() {
                 progress.inc(1);
             }
         }
-        if !block.is_empty() {
-            data.write(&block)?;
-        }
+        data.write(&rows)?;
         data.end_episode()?;
         let mut stats: Vec<(String, FeatureStats, bool)> = Column::ALL
             .iter()
             .map(|c| {
-                let s = FeatureStats::of(all.column(*c), c.dims(), t.len() as u64);
+                let s = FeatureStats::of(rows.column(*c), c.dims(), t.len() as u64);
                 (c.key().to_string(), s, false)
             })
             .collect();
@@ -370,7 +362,7 @@ fn write_export(
                 to_timestamp: to,
             });
             // The camera's statistics sit among the features as `info.json` orders them.
-            stats.insert(5, (CAMERA.into(), image_stats, true));
+            stats.insert(features::CAMERA_AT, (CAMERA.into(), image_stats, true));
         }
         episodes.push(Episode {
             index: p.episode,

@@ -69,12 +69,8 @@ impl Rows {
         self.columns[c as usize].extend_from_slice(values);
     }
 
-    pub fn len(&self) -> usize {
+    fn len(&self) -> usize {
         self.columns[Column::FrameIndex as usize].len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
     }
 
     fn arrays(&self) -> Vec<ArrayRef> {
@@ -254,8 +250,10 @@ pub fn write_episodes(path: &Path, episodes: &[Episode]) -> Result<(), LeRobotEr
     // stats/<feature>/<statistic>, in the first episode's order.
     if let Some(first) = episodes.first() {
         for (f, (key, stats, image)) in first.stats.iter().enumerate() {
+            // Each episode's statistics of this feature, named, once.
+            let named: Vec<_> = episodes.iter().map(|e| e.stats[f].1.named()).collect();
             for (s, (name, _)) in stats.named().iter().enumerate() {
-                let values = |e: &Episode| e.stats[f].1.named()[s].1.clone();
+                let values = |e: usize| named[e][s].1.clone();
                 let array: ArrayRef = if *name == "count" {
                     let mut b = ListBuilder::new(Int64Builder::new());
                     for e in episodes {
@@ -267,7 +265,7 @@ pub fn write_episodes(path: &Path, episodes: &[Episode]) -> Result<(), LeRobotEr
                     // Shape (3, 1, 1): a list of channels, each [[v]].
                     let mut b =
                         ListBuilder::new(ListBuilder::new(ListBuilder::new(Float64Builder::new())));
-                    for e in episodes {
+                    for e in 0..episodes.len() {
                         for v in values(e) {
                             let channel = b.values();
                             channel.values().values().append_value(v);
@@ -279,7 +277,7 @@ pub fn write_episodes(path: &Path, episodes: &[Episode]) -> Result<(), LeRobotEr
                     Arc::new(b.finish())
                 } else {
                     let mut b = ListBuilder::new(Float64Builder::new());
-                    for e in episodes {
+                    for e in 0..episodes.len() {
                         b.values().append_slice(&values(e));
                         b.append(true);
                     }
