@@ -45,6 +45,7 @@ pub use network::net::{FrameInput, Inputs, Memory, SoccerDiffusion};
 pub use network::resnet::ResNet18;
 pub use network::synthetic::{batch as synthetic_batch, Jitter};
 pub use policy::sample::{ddim_from_latents, ddim_with, one_step};
+pub use training::adamw::adamw;
 pub use training::gradients::gradients;
 pub use training::train::{diffusion_loss, Noised};
 

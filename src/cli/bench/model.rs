@@ -4,8 +4,6 @@
 use std::fmt;
 use std::time::Instant;
 
-use burn::optim::AdamWConfig;
-
 use soccerdata::joints::JOINT_COUNT;
 use soccerdata::model::Config;
 use soccerdata::model::ModelError;
@@ -63,7 +61,7 @@ pub fn train(
     let mut net = SoccerDiffusion::new(&config.model, &device);
     let norm = Normalization::identity(config.model.orientation.dims());
     let schedule = NoiseSchedule::for_model(&config.model);
-    let mut optim = AdamWConfig::new().init();
+    let mut optim = soccerdata::model::adamw(1e-4, 0.0);
     let b = soccerdata::model::synthetic_batch(&config, batch, images, 1);
     let mut rng = SplitMix(2);
     let mut began = Instant::now();

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use burn::module::Module;
-use burn::optim::{AdamWConfig, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use serde_json::{json, Value};
 
@@ -629,7 +629,11 @@ impl Ours {
             // weights (the reference trains from the saved ones).
             let device = soccerdata::model::training_device();
             let net = SoccerDiffusion::new(&trained.config.model, &device);
-            Some((net, case.tensors(&device), AdamWConfig::new().init()))
+            Some((
+                net,
+                case.tensors(&device),
+                soccerdata::model::adamw(1e-4, 0.0),
+            ))
         } else {
             None
         };

@@ -30,6 +30,7 @@ use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::flex_host::{contiguous, f32s, tensor};
+use super::product::product;
 use super::winograd::Winograd;
 
 /// The convolutions this operation covers: square kernels, one stride and one padding for
@@ -399,55 +400,6 @@ fn frame_by_frame(side: &[f32], (c, p): (usize, usize), dst: &mut [f32]) {
     }
 }
 
-/// `dst [m, n] (+)= lhs [m, k] rhs [k, n]` on the calling thread, each operand given by
-/// its row and column strides.
-#[allow(clippy::too_many_arguments)]
-fn product(
-    (m, n, k): (usize, usize, usize),
-    dst: &mut [f32],
-    accumulate: bool,
-    lhs: &[f32],
-    (lhs_rs, lhs_cs): (usize, usize),
-    rhs: &[f32],
-    (rhs_rs, rhs_cs): (usize, usize),
-) {
-    let last = |rs: usize, cs: usize, rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs;
-    if m == 0 || n == 0 || k == 0 {
-        if !accumulate {
-            dst[..m * n].fill(0.0);
-        }
-        return;
-    }
-    assert!(dst.len() >= m * n);
-    assert!(lhs.len() > last(lhs_rs, lhs_cs, m, k));
-    assert!(rhs.len() > last(rhs_rs, rhs_cs, k, n));
-    // SAFETY: the asserts above keep every index the product reads or writes inside the
-    // slices; `dst` is borrowed mutably and does not alias the operands.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            lhs.as_ptr(),
-            lhs_cs as isize,
-            lhs_rs as isize,
-            rhs.as_ptr(),
-            rhs_cs as isize,
-            rhs_rs as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
 /// The geometry of convolving `x` by `weight`, or `None` where the kernels do not apply
 /// (another dtype or shape).
 fn prepared(
@@ -494,7 +446,15 @@ impl ConvBackend for Flex {
                 }
             };
             let dims = (g.cout, width, depth);
-            product(dims, dst, false, ws, (depth, 1), &s.cols, (width, 1));
+            product(
+                dims,
+                (dst, width),
+                false,
+                ws,
+                (depth, 1),
+                &s.cols,
+                (width, 1),
+            );
             if frames > 1 {
                 frame_by_frame(&s.side, (g.cout, positions), y);
             }
@@ -553,7 +513,7 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
         s.cols.resize(depth * width, 0.0);
         product(
             (depth, width, g.cout),
-            &mut s.cols,
+            (&mut s.cols, width),
             false,
             ws,
             (1, depth),
@@ -626,7 +586,15 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
                 let dy = side_by_side(dy, (g.cout, positions), &mut s.side);
                 // dW [Cout, Cin k k] += dY [Cout, frames OH OW] colsᵀ [frames OH OW, Cin k k]
                 let dims = (g.cout, depth, width);
-                product(dims, &mut dw, true, dy, (width, 1), &s.cols, (1, width));
+                product(
+                    dims,
+                    (&mut dw, depth),
+                    true,
+                    dy,
+                    (width, 1),
+                    &s.cols,
+                    (1, width),
+                );
             }
             dw
         })

@@ -4,6 +4,7 @@
 //! the decoder can reuse the latents' keys and values and dropout draws its masks fast.
 
 use burn::module::Module;
+use burn::nn::activation::Activation;
 use burn::nn::attention::MultiHeadAttention;
 use burn::nn::transformer::{
     PositionWiseFeedForward, TransformerDecoderLayer, TransformerEncoder, TransformerEncoderConfig,
@@ -12,8 +13,10 @@ use burn::nn::{Dropout, Linear, LinearConfig};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 
 use super::config::ModelConfig;
+use crate::model::kernels::attention::attention_heads;
+use crate::model::kernels::dropout::{dropout_masked, Dropping};
+use crate::model::kernels::gelu::gelu;
 use crate::model::kernels::layer_norm::layer_norm;
-use crate::model::kernels::softmax::softmax;
 use crate::rng::SplitMix;
 
 /// `[len, dim]` sinusoidal table of `positions` (Vaswani et al.): sin on the first half of
@@ -72,7 +75,7 @@ impl PatchEncoder {
         let [b, t, d] = x.dims();
         let tokens = t / self.patch;
         let x = x.reshape([b, tokens, self.patch * d]);
-        let x = self.embed.forward(x);
+        let x = linear(&self.embed, x);
         let [_, _, h] = x.dims();
         let device = x.device();
         let x = x + positions(tokens, h, &device);
@@ -80,50 +83,36 @@ impl PatchEncoder {
     }
 }
 
-/// `[B, N, d]` to the heads of `mha`: `[B, heads, N, d_k]`.
-fn split_heads(mha: &MultiHeadAttention, x: Tensor<3>) -> Tensor<4> {
-    let [b, n, _] = x.dims();
-    x.reshape([b, n, mha.n_heads, mha.d_k]).swap_dims(1, 2)
+/// `l` applied to `[B, N, d]` as one product of `B N` rows. burn's `Linear` broadcasts
+/// its weight to a batched product of `B` multiplies unless the rows fill its tiles (a
+/// multiple of 32), and then takes the weight's gradient as `B` products summed: at patch 1
+/// (100 rows a window) every projection of the history encoders went that way.
+pub fn linear(l: &Linear, x: Tensor<3>) -> Tensor<3> {
+    let [b, n, d] = x.dims();
+    let y = l.forward(x.reshape([b * n, d]));
+    let [_, out] = y.dims();
+    y.reshape([b, n, out])
 }
 
-/// Keys and values of one attention's memory, split into heads.
-pub type KeysValues = (Tensor<4>, Tensor<4>);
+/// Keys and values `[B, M, d]` of one attention's memory.
+pub type KeysValues = (Tensor<3>, Tensor<3>);
 
 /// The keys and values `mha` computes from `memory`.
 pub fn keys_values(mha: &MultiHeadAttention, memory: Tensor<3>) -> KeysValues {
-    (
-        split_heads(mha, mha.key.forward(memory.clone())),
-        split_heads(mha, mha.value.forward(memory)),
-    )
+    (linear(&mha.key, memory.clone()), linear(&mha.value, memory))
 }
 
-/// burn's `Dropout`, with the mask drawn on the host: burn's flex backend draws a mask one
-/// element at a time through a distribution sampler, which was a fifth of a training step.
-/// Active, as burn's, only in a training module on an autodiff device; the seed comes
-/// from the device's generator, so `device.seed` still makes a run repeat.
+/// burn's `Dropout` through `kernels::dropout` (burn's flex backend drew a mask one
+/// element at a time through a distribution sampler, a fifth of a training step). Active,
+/// as burn's, only in a training module on an autodiff device; the seed comes from this
+/// thread's dropout stream or the device's generator, so `device.seed` still makes a run
+/// repeat.
 pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
     if !drops(d, &x.device()) {
         return x;
     }
-    let device = x.device();
-    let seed = next_seed(&device);
-    let shape = x.shape();
-    let n = shape.num_elements();
-    let keep = 1.0 - d.prob;
-    // 16 bits per element: the drop probability is resolved to 1/65536.
-    let threshold = (d.prob * 65536.0).round() as u64;
-    let scale = (1.0 / keep) as f32;
-    let mut rng = SplitMix(seed);
-    let mut mask = Vec::with_capacity(n + 3);
-    while mask.len() < n {
-        let word = rng.next_u64();
-        for lane in 0..4 {
-            let r = (word >> (16 * lane)) & 0xffff;
-            mask.push(if r >= threshold { scale } else { 0.0 });
-        }
-    }
-    mask.truncate(n);
-    x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
+    let seed = next_seed(&x.device());
+    dropout_masked(x, Dropping { prob: d.prob, seed })
 }
 
 std::thread_local! {
@@ -177,32 +166,41 @@ fn drops(d: &Dropout, device: &Device) -> bool {
 
 /// `mha(query, memory, memory)` where the memory's keys and values are `cached` (when
 /// given) followed by those of `tail`: burn's multi-head attention, term for term, with the
-/// part of the memory that does not change across a DDIM run projected once.
+/// part of the memory that does not change across a DDIM run projected once. The heads
+/// attend in one operation of the backend (`kernels::attention`), its dropout drawn from
+/// this thread's stream as `dropout`'s.
 pub fn attention(
     mha: &MultiHeadAttention,
     query: Tensor<3>,
     cached: Option<&KeysValues>,
     tail: Tensor<3>,
 ) -> Tensor<3> {
-    let [b, n, d] = query.dims();
-    let q = split_heads(mha, mha.query.forward(query));
+    let q = linear(&mha.query, query);
     let (mut k, mut v) = keys_values(mha, tail);
     if let Some((ck, cv)) = cached {
-        k = Tensor::cat(vec![ck.clone(), k], 2);
-        v = Tensor::cat(vec![cv.clone(), v], 2);
+        k = Tensor::cat(vec![ck.clone(), k], 1);
+        v = Tensor::cat(vec![cv.clone(), v], 1);
     }
-    // burn's fused `module::attention` measured slower at these sizes (10-312 keys):
-    // DDIM-30 of sd-default 43 ms against 29 ms.
-    let scores = q.matmul(k.transpose()).div_scalar((mha.d_k as f32).sqrt());
-    let context = dropout(&mha.dropout, softmax(scores)).matmul(v);
-    let context = context.swap_dims(1, 2).reshape([b, n, d]);
-    mha.output.forward(context)
+    let device = q.device();
+    let dropping = match drops(&mha.dropout, &device) {
+        true => Dropping {
+            prob: mha.dropout.prob,
+            seed: next_seed(&device),
+        },
+        false => Dropping::NONE,
+    };
+    let context = attention_heads(q, k, v, mha.n_heads, dropping);
+    linear(&mha.output, context)
 }
 
-/// burn's position-wise feed-forward.
+/// burn's position-wise feed-forward (its GELU through `kernels::gelu`).
 fn feed_forward(ff: &PositionWiseFeedForward, x: Tensor<3>) -> Tensor<3> {
-    let x = ff.activation.forward(ff.linear_inner.forward(x));
-    ff.linear_outer.forward(dropout(&ff.dropout, x))
+    let x = linear(&ff.linear_inner, x);
+    let x = match &ff.activation {
+        Activation::Gelu(_) => gelu(x),
+        other => other.forward(x),
+    };
+    linear(&ff.linear_outer, dropout(&ff.dropout, x))
 }
 
 /// A pre-norm encoder (burn's `TransformerEncoder` with `norm_first`: each layer's norm_2

@@ -88,6 +88,14 @@ pub struct Memory {
     layers: Vec<KeysValues>,
 }
 
+/// What a decoder pass attends to: the latents' keys and values computed once for many
+/// passes, or the latents themselves.
+#[derive(Clone, Copy)]
+enum MemoryOf<'a> {
+    Cached(&'a Memory),
+    Latents(Option<&'a Tensor<3>>),
+}
+
 /// What the image encoder is given for a batch.
 #[derive(Debug, Clone)]
 #[allow(clippy::large_enum_variant)] // one per batch; boxing would only add a hop
@@ -269,7 +277,12 @@ impl SoccerDiffusion {
     /// The decoder's output `[B, F, 20]` for the noisy trajectory `x_t` at diffusion steps
     /// `t`, read as the noise or the clean trajectory (the model's `prediction`).
     pub fn decode(&self, latents: Option<&Tensor<3>>, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
-        self.decode_with(&self.memory(latents), x_t, t)
+        match x_t.is_autodiff() {
+            // A training pass decodes its latents once: the step token joins them once,
+            // instead of its keys and values joining theirs in every layer.
+            true => self.decoder_pass(MemoryOf::Latents(latents), x_t, t),
+            false => self.decode_with(&self.memory(latents), x_t, t),
+        }
     }
 
     /// What every decoder pass over the same latents shares: each layer's cross-attention
@@ -295,6 +308,10 @@ impl SoccerDiffusion {
 
     /// `decode` from the latents' keys and values.
     pub fn decode_with(&self, memory: &Memory, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        self.decoder_pass(MemoryOf::Cached(memory), x_t, t)
+    }
+
+    fn decoder_pass(&self, memory: MemoryOf<'_>, x_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
         let device = x_t.device();
         let [_, f, _] = x_t.dims();
         let steps: Vec<f64> = t.iter().map(|&t| t as f64).collect();
@@ -306,10 +323,17 @@ impl SoccerDiffusion {
         // added to every trajectory token, so the noise level reaches each token directly
         // instead of only through one of ~60 attended keys.
         let mut y = self.traj_in.forward(x_t) + positions(f, self.hidden, &device) + step.clone();
-        // The memory is the latents followed by the step token; only the token changes
-        // from step to step.
+        // The memory is the latents followed by the step token.
+        let whole = match memory {
+            MemoryOf::Latents(Some(l)) => Tensor::cat(vec![l.clone(), step.clone()], 1),
+            _ => step.clone(),
+        };
         for (i, layer) in self.decoder.layers.iter().enumerate() {
-            y = decoder_layer(layer, y, memory.layers.get(i), step.clone());
+            let cached = match memory {
+                MemoryOf::Cached(m) => m.layers.get(i),
+                MemoryOf::Latents(_) => None,
+            };
+            y = decoder_layer(layer, y, cached, whole.clone());
         }
         // No final layer norm: it normalises away the magnitude of the trajectory tokens,
         // which the head has to reproduce. On the two-mode task (400 steps, epsilon

@@ -14,9 +14,9 @@ use std::path::Path;
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::AdamWConfig;
 use burn::tensor::Tensor;
 
+use super::adamw::adamw;
 use super::curve;
 use super::gradients::gradients;
 use super::split::stored_split;
@@ -139,9 +139,7 @@ pub fn distill(
     student.rotation = student.rotation.map(|e| e.freeze());
     student.images = student.images.map(|e| e.freeze());
     student.game_state = student.game_state.map(|e| e.freeze());
-    let mut optim = AdamWConfig::new()
-        .with_weight_decay(tc.weight_decay as f32)
-        .init();
+    let mut optim = adamw(tc.weight_decay, 0.0);
     let bar = crate::model::progress(opts.progress, total as u64, "distill", "steps");
     let mut state = teacher.state.clone();
     state.distilled = true;

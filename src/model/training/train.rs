@@ -9,13 +9,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use burn::grad_clipping::GradientClippingConfig;
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::model::network::weights::load_image_weights;
 
+use super::adamw::adamw;
 use super::curve;
 use super::gradients::gradients;
 use super::split::{split, stored_split, Split};
@@ -469,12 +469,7 @@ fn check_stored_features(split: &Split, trained: &Trained) -> Result<(), ModelEr
 /// The optimizer, with its state from `out` when resuming.
 fn optimizer(config: &Config, out: &Path, resume: bool) -> Result<ModuleOptimizer, ModelError> {
     let tc = &config.train;
-    let mut optim: ModuleOptimizer = AdamWConfig::new()
-        .with_weight_decay(tc.weight_decay as f32)
-        .with_grad_clipping(
-            (tc.grad_clip > 0.0).then_some(GradientClippingConfig::Norm(tc.grad_clip as f32)),
-        )
-        .init();
+    let mut optim = adamw(tc.weight_decay, tc.grad_clip);
     if resume && out.join(OPTIMIZER).exists() {
         let path = out.join(OPTIMIZER);
         optim = optim
