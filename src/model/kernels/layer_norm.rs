@@ -358,18 +358,29 @@ mod tests {
     use crate::model::kernels::conv::tests::gap;
     use burn::module::Param;
     use burn::nn::LayerNormConfig;
-    use burn::tensor::{Device, Distribution};
+    use burn::tensor::Device;
 
     /// The operation against burn's layer norm: output and the gradients of the input,
     /// gamma and beta, over more rows than one task takes (the partial sums), rows whose
     /// mean is away from zero and a spread small enough that the epsilon shows.
     #[test]
     fn equals_burns_layer_norm() {
+        // Drawn on the host: the device's generator is shared with the tests beside this one,
+        // whose draws once gave rows so narrow for their mean (a spread of 0.02 about a mean
+        // of up to ~6) that f32's rounding in either norm passed the tolerance. A spread of
+        // 0.05 still lets the epsilon show (it moves `rstd` by 0.2%).
         let device = Device::flex().autodiff();
-        device.seed(7);
+        let mut rng = crate::rng::SplitMix(7);
+        let mut draw = |dims: Vec<usize>, f: &mut dyn FnMut(&mut crate::rng::SplitMix) -> f64| {
+            let v: Vec<f32> = (0..dims.iter().product())
+                .map(|_| f(&mut rng) as f32)
+                .collect();
+            burn::tensor::TensorData::new(v, dims)
+        };
         let width = 24;
-        let gamma = Tensor::<1>::random([width], Distribution::Uniform(0.5, 1.5), &device);
-        let beta = Tensor::<1>::random([width], Distribution::Normal(0.0, 0.5), &device);
+        let gamma =
+            Tensor::<1>::from_data(draw(vec![width], &mut |r| r.uniform(0.5, 1.5)), &device);
+        let beta = Tensor::<1>::from_data(draw(vec![width], &mut |r| 0.5 * r.gaussian()), &device);
         let layer = || {
             let mut ln = LayerNormConfig::new(width).init(&device);
             ln.gamma = Param::from_tensor(gamma.clone());
@@ -377,10 +388,16 @@ mod tests {
             ln
         };
         let (ln, reference) = (layer(), layer());
-        let base = Tensor::<3>::random([3, 50, width], Distribution::Normal(0.0, 0.02), &device);
-        let offset = Tensor::<3>::random([3, 50, 1], Distribution::Normal(0.0, 2.0), &device);
+        let base = Tensor::<3>::from_data(
+            draw(vec![3, 50, width], &mut |r| 0.05 * r.gaussian()),
+            &device,
+        );
+        let offset = Tensor::<3>::from_data(draw(vec![3, 50, 1], &mut |r| r.gaussian()), &device);
         let input = (base + offset).detach();
-        let weights = Tensor::<3>::random([3, 50, width], Distribution::Default, &device);
+        let weights = Tensor::<3>::from_data(
+            draw(vec![3, 50, width], &mut |r| r.uniform(0.0, 1.0)),
+            &device,
+        );
 
         let x = input.clone().require_grad();
         let ours = layer_norm(&ln, x.clone());
