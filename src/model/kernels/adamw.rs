@@ -5,7 +5,7 @@
 
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::Autodiff;
-use burn::backend::flex::{Flex, FlexTensor};
+use burn::backend::flex::Flex;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{
     backend_extension, AutodiffBackend, Backend, Dispatch, ExtensionType, TensorMetadata,
@@ -157,9 +157,8 @@ impl AdamWBackend for Flex {
         if !same {
             return composite(param, grad, m1, m2, hyper);
         }
-        let contiguous_all = |t: FlexTensor| contiguous(t);
-        let (param, grad) = (contiguous_all(param), contiguous_all(grad));
-        let (m1, m2) = (contiguous_all(m1), contiguous_all(m2));
+        let (param, grad) = (contiguous(param), contiguous(grad));
+        let (m1, m2) = (contiguous(m1), contiguous(m2));
         let (ps, gs, m1s, m2s) = (f32s(&param), f32s(&grad), f32s(&m1), f32s(&m2));
         let (decay, lr, c1, c2) = hyper.factors();
         let (b1, b2, eps) = (hyper.beta_1, hyper.beta_2, hyper.epsilon);

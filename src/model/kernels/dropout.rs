@@ -53,17 +53,12 @@ impl Dropping {
         }
     }
 
-    /// The mask of block `block` itself.
-    pub fn mask(self, block: usize, out: &mut [f32]) {
-        let ones = vec![1f32; out.len()];
-        self.apply(block, &ones, out);
-    }
-
-    /// The masks of `blocks` blocks of `len`, `[blocks, len]`.
+    /// The masks of `blocks` blocks of `len`, `[blocks, len]`: ones through [`apply`](Dropping::apply).
     pub fn masks(self, blocks: usize, len: usize) -> Vec<f32> {
+        let ones = vec![1f32; len];
         let mut out = vec![0f32; blocks * len];
         for (block, m) in out.chunks_mut(len.max(1)).enumerate() {
-            self.mask(block, m);
+            self.apply(block, &ones, m);
         }
         out
     }
