@@ -6,7 +6,8 @@
 #   scripts/objectives.sh [STEPS] [BIN]   (STEPS: tiny's own budget when left out or "-";
 #                                          BIN: target/release/soccerdata)
 # PAIRS="epsilon:plain sample:truncated_min_snr" runs only those pairs; DATA=varied trains on
-# scripts/varied-walks.sh's dataset instead (five recordings unlike the fixture's walking).
+# scripts/varied-walks.sh's dataset instead (five recordings unlike the fixture's walking);
+# DROPOUT=0.1 trains with that dropout (tiny's own is none).
 set -euo pipefail
 steps=${1:--}
 bin=${2:-target/release/soccerdata}
@@ -26,7 +27,8 @@ fi
 printf '%-10s %-18s %10s %10s %7s\n' prediction weighting sample_mse hold_mse ratio
 for objective in ${PAIRS:-epsilon:plain epsilon:min_snr sample:plain sample:min_snr sample:truncated_min_snr}; do
   set -- ${objective/:/ }
-  printf '{"base":"tiny","model":{"prediction":"%s","weighting":"%s"}}' "$1" "$2" >"$work/c.json"
+  printf '{"base":"tiny","model":{"prediction":"%s","weighting":"%s"%s}}' "$1" "$2" \
+    "${DROPOUT:+,\"dropout\":$DROPOUT}" >"$work/c.json"
   "$bin" train "$work/ds" --config "$work/c.json" "${budget[@]}" --seed 1 \
     -o "$work/m" --json 2>/dev/null >"$work/r.json"
   python3 - "$1" "$2" "$work/r.json" <<'PY'

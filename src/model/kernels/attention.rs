@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use super::dropout::Dropping;
 use super::flex_host::{contiguous, f32s, tensor};
 use super::product::product;
-use super::vector_math::{exp, map_in_place};
+use super::vector_math::{dot, exp, map_in_place, max, sum};
 
 /// What the forward pass hands out: the output `[B, N, D]` and the attention weights
 /// `[B, heads, N, M]` before dropout, which the backward pass needs.
@@ -325,9 +325,9 @@ fn dropped<'a>(
 /// Each row of `s` (`width` wide) to `softmax(scale s)`, in place.
 fn softmax_rows(s: &mut [f32], width: usize, scale: f32) {
     for row in s.chunks_exact_mut(width) {
-        let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+        let max = max(row);
         map_in_place(row, |v| exp((v - max) * scale));
-        let inv = 1.0 / row.iter().sum::<f32>();
+        let inv = 1.0 / sum(row);
         row.iter_mut().for_each(|v| *v *= inv);
     }
 }
@@ -448,7 +448,7 @@ impl AttentionBackend for Flex {
                         .chunks_exact_mut(z.m.max(1))
                         .zip(p.chunks_exact(z.m.max(1)));
                     for (dp, p) in rows {
-                        let dot: f32 = dp.iter().zip(p).map(|(d, p)| d * p).sum();
+                        let dot = dot(dp, p);
                         dp.iter_mut()
                             .zip(p)
                             .for_each(|(d, &p)| *d = p * (*d - dot) * scale);

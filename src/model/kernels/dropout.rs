@@ -15,7 +15,19 @@ use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
 use super::flex_host::{contiguous, f32s, tensor};
+use super::vector_math::map_indexed;
 use crate::rng::SplitMix;
+
+/// A 32-bit integer hash, a bijection whose output bits each depend on every input bit (Chris
+/// Wellons' `lowbias32`).
+#[inline(always)]
+fn hash32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^ (x >> 16)
+}
 
 /// Elements per block of the mask (and per rayon task): each block draws from a stream of
 /// its own, so blocks are drawn in any order.
@@ -36,21 +48,22 @@ impl Dropping {
         self.prob > 0.0
     }
 
-    /// `out[i] = x[i] · mask[i]` for the mask of block `block`: 0 or the scale, 16 bits of
-    /// SplitMix an element (the probability resolved to 1/65536).
+    /// `out[i] = x[i] · mask[i]` for the mask of block `block`: 0 or the scale, the top 16
+    /// bits of a hash of the element's index and the block's key (the probability resolved
+    /// to 1/65536). A hash of the index rather than a generator's stream, so that the loop
+    /// has no state from element to element and runs eight elements an instruction; and
+    /// without a branch, as whether an element is kept is a coin flip a branch would
+    /// mispredict half the time (drawn from SplitMix a word at a time, with a branch, the
+    /// masks were 6% of a training step).
     pub fn apply(self, block: usize, x: &[f32], out: &mut [f32]) {
-        let threshold = (self.prob * 65536.0).round() as u64;
+        let threshold = (self.prob * 65536.0).round() as u32;
         let scale = (1.0 / (1.0 - self.prob)) as f32;
-        let mut rng = SplitMix(self.seed ^ (block as u64 + 1).wrapping_mul(0xA24B_AED4_963E_E407));
-        for (o, x) in out.chunks_mut(4).zip(x.chunks(4)) {
-            let word = rng.next_u64();
-            // Without a branch: whether an element is kept is a coin flip, which a branch
-            // would mispredict half the time (the loop was 6% of a training step).
-            for (i, (o, &x)) in o.iter_mut().zip(x).enumerate() {
-                let keep = u8::from((word >> (16 * i)) & 0xffff >= threshold);
-                *o = x * (scale * f32::from(keep));
-            }
-        }
+        let key = SplitMix(self.seed ^ (block as u64 + 1).wrapping_mul(0xA24B_AED4_963E_E407))
+            .next_u64() as u32;
+        map_indexed(x, out, |i, x| {
+            let h = hash32(key ^ (i as u32).wrapping_mul(0x9E37_79B9));
+            x * (scale * f32::from(u8::from(h >> 16 >= threshold)))
+        });
     }
 
     /// The masks of `blocks` blocks of `len`, `[blocks, len]`: ones through [`apply`](Dropping::apply).

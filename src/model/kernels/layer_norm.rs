@@ -23,6 +23,7 @@ use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::flex_host::{contiguous, f32s, tensor};
+use super::vector_math::{sum, sum_zip};
 
 /// The epsilon of burn's `LayerNormConfig` default, which every transformer layer uses
 /// (burn keeps a layer's own private).
@@ -242,8 +243,8 @@ fn applies(x: &FlexTensor) -> bool {
 /// A row's mean and `1 / sqrt(biased variance + epsilon)`, as burn's composite takes them.
 fn row_stats(row: &[f32], epsilon: f32) -> (f32, f32) {
     let d = row.len() as f32;
-    let mean = row.iter().sum::<f32>() / d;
-    let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d;
+    let mean = sum(row) / d;
+    let var = sum_zip(row, row, |v, _| (v - mean) * (v - mean)) / d;
     (mean, 1.0 / (var + epsilon).sqrt())
 }
 
@@ -311,16 +312,17 @@ impl LayerNormBackend for Flex {
             .map(|(task, ((dx, x), g))| {
                 let mut d_gamma = vec![0f32; width];
                 let mut d_beta = vec![0f32; width];
+                let mut h = vec![0f32; width];
                 let rows = dx.chunks_exact_mut(width).zip(x.chunks_exact(width));
                 for (r, ((dx, x), g)) in rows.zip(g.chunks_exact(width)).enumerate() {
                     let row = task * ROWS_PER_TASK + r;
                     let (m, s) = (means[row], rstds[row]);
-                    let (mut h_sum, mut hx_sum) = (0f32, 0f32);
-                    for ((&x, &g), &gamma) in x.iter().zip(g).zip(gammas) {
-                        let h = g * gamma;
-                        h_sum += h;
-                        hx_sum += h * (x - m) * s;
-                    }
+                    // The sums in lanes (vector code), over `h = g gamma`.
+                    h.iter_mut()
+                        .zip(g.iter().zip(gammas))
+                        .for_each(|(h, (&g, &gamma))| *h = g * gamma);
+                    let h_sum = sum(&h);
+                    let hx_sum = sum_zip(&h, x, |h, x| h * (x - m) * s);
                     let (h_mean, hx_mean) = (h_sum / d, hx_sum / d);
                     let lanes = dx.iter_mut().zip(x).zip(g).zip(gammas);
                     let sums = d_gamma.iter_mut().zip(d_beta.iter_mut());

@@ -1,19 +1,46 @@
-//! One matrix product on the calling thread, every operand given by its strides: the
-//! kernels' multiplies (convolution, attention heads) read and write their operands in
-//! place, without copying a transposed or interleaved block out first.
+//! One matrix product, every operand given by its strides: the kernels' multiplies
+//! (convolution, attention heads, linear layers) read and write their operands in place,
+//! without copying a transposed or interleaved block out first.
+
+/// Products of at least this many multiply-adds are split over rayon's threads (burn-flex's
+/// own threshold): below it the split costs more than it saves.
+const PARALLEL_FROM: usize = 192 * 192 * 192;
 
 /// `dst [m, n] (+)= lhs [m, k] rhs [k, n]` on the calling thread. `dst`'s rows are
 /// `dst_rs` apart (its columns adjacent); `lhs` and `rhs` are given by their row and
 /// column strides. Only `dst`'s `m x n` block is written.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn product(
+    sizes: (usize, usize, usize),
+    dst: (&mut [f32], usize),
+    accumulate: bool,
+    lhs: &[f32],
+    lhs_strides: (usize, usize),
+    rhs: &[f32],
+    rhs_strides: (usize, usize),
+) {
+    let operands = (lhs, lhs_strides, rhs, rhs_strides);
+    product_on(gemm::Parallelism::None, sizes, dst, accumulate, operands);
+}
+
+/// rayon's threads for a product of `(m, n, k)` large enough to gain from them, else none.
+pub(crate) fn threads_for((m, n, k): (usize, usize, usize)) -> gemm::Parallelism {
+    match m.saturating_mul(n).saturating_mul(k) >= PARALLEL_FROM {
+        true => gemm::Parallelism::Rayon(0),
+        false => gemm::Parallelism::None,
+    }
+}
+
+/// The operands of a product: `lhs` and its row and column strides, `rhs` and its.
+pub(crate) type Operands<'a> = (&'a [f32], (usize, usize), &'a [f32], (usize, usize));
+
+/// [`product`] on `parallelism`'s threads.
+pub(crate) fn product_on(
+    parallelism: gemm::Parallelism,
     (m, n, k): (usize, usize, usize),
     (dst, dst_rs): (&mut [f32], usize),
     accumulate: bool,
-    lhs: &[f32],
-    (lhs_rs, lhs_cs): (usize, usize),
-    rhs: &[f32],
-    (rhs_rs, rhs_cs): (usize, usize),
+    (lhs, (lhs_rs, lhs_cs), rhs, (rhs_rs, rhs_cs)): Operands,
 ) {
     let last = |rs: usize, cs: usize, rows: usize, cols: usize| (rows - 1) * rs + (cols - 1) * cs;
     if m == 0 || n == 0 {
@@ -52,7 +79,7 @@ pub(crate) fn product(
             false,
             false,
             false,
-            gemm::Parallelism::None,
+            parallelism,
         );
     }
 }

@@ -1,5 +1,5 @@
 //! `exp` and `erf` without branches, so that a loop over a slice compiles to vector code:
-//! the softmax of the attention and GELU, forward and backward. glibc's `expf` and libm's
+//! the softmax of the attention and GELU, forward and backward; and sums in lanes. glibc's `expf` and libm's
 //! `erff` are called once an element; these run eight elements an instruction on AVX2.
 //!
 //! `exp` is Cephes' `expf` (range reduction by `ln 2` in two parts, a degree-5 polynomial,
@@ -70,6 +70,70 @@ pub fn map_in_place(v: &mut [f32], f: impl Fn(f32) -> f32 + Copy) {
     v.iter_mut().for_each(|v| *v = f(*v));
 }
 
+/// `out[i] = f(i, x[i])` over the slices (the shorter's length), in vector code where the
+/// CPU has AVX2 and FMA.
+pub fn map_indexed(x: &[f32], out: &mut [f32], f: impl Fn(usize, f32) -> f32 + Copy) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has the features the function is compiled for.
+        return unsafe { map_indexed_avx2(x, out, f) };
+    }
+    map_indexed_portable(x, out, f)
+}
+
+/// `Σ x[i]`, in eight sums side by side (a vector's lanes) added at the end: a sum in
+/// order, one element after another, compiles to scalar code.
+pub fn sum(x: &[f32]) -> f32 {
+    sum_zip(x, x, |x, _| x)
+}
+
+/// `Σ x[i] y[i]` (the shorter's length), in eight sums side by side as [`sum`].
+pub fn dot(x: &[f32], y: &[f32]) -> f32 {
+    sum_zip(x, y, |x, y| x * y)
+}
+
+/// The largest element (`-inf` for none), eight lanes side by side.
+pub fn max(x: &[f32]) -> f32 {
+    let mut lanes = [f32::NEG_INFINITY; 8];
+    let chunks = x.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (l, &v) in lanes.iter_mut().zip(c) {
+            *l = if v > *l { v } else { *l };
+        }
+    }
+    let m = tail.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+    lanes.iter().fold(m, |m, &v| m.max(v))
+}
+
+/// `Σ f(x[i], y[i])` (the shorter's length), in eight sums side by side as [`sum`].
+#[inline(always)]
+pub fn sum_zip(x: &[f32], y: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let mut lanes = [0f32; 8];
+    let (xc, yc) = (x.chunks_exact(8), y.chunks_exact(8));
+    let tail: f32 = xc
+        .remainder()
+        .iter()
+        .zip(yc.remainder())
+        .map(|(&x, &y)| f(x, y))
+        .sum();
+    for (xc, yc) in xc.zip(yc) {
+        for ((l, &x), &y) in lanes.iter_mut().zip(xc).zip(yc) {
+            *l += f(x, y);
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
+}
+
+#[inline(always)]
+fn map_indexed_portable(x: &[f32], out: &mut [f32], f: impl Fn(usize, f32) -> f32) {
+    for (i, (o, &x)) in out.iter_mut().zip(x).enumerate() {
+        *o = f(i, x);
+    }
+}
+
 #[inline(always)]
 fn zip_map_portable(x: &[f32], y: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32) {
     for (o, (&x, &y)) in out.iter_mut().zip(x.iter().zip(y)) {
@@ -81,6 +145,12 @@ fn zip_map_portable(x: &[f32], y: &[f32], out: &mut [f32], f: impl Fn(f32, f32) 
 #[target_feature(enable = "avx2,fma")]
 unsafe fn zip_map_avx2(x: &[f32], y: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32) {
     zip_map_portable(x, y, out, f)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn map_indexed_avx2(x: &[f32], out: &mut [f32], f: impl Fn(usize, f32) -> f32) {
+    map_indexed_portable(x, out, f)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -111,6 +181,31 @@ mod tests {
         assert!(erf(0.0).abs() < 1e-6 && erf(-1e-3) < 0.0);
     }
 
+    /// The sums in lanes are the sums in order (to rounding), over lengths with and without
+    /// a tail; the largest element is found wherever it is.
+    #[test]
+    fn reductions_in_lanes() {
+        for n in [0usize, 5, 8, 37, 1000] {
+            let x: Vec<f32> = (0..n)
+                .map(|i| ((i * 7919) % 113) as f32 * 0.01 - 0.5)
+                .collect();
+            let y: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+            let want_sum: f64 = x.iter().map(|&v| v as f64).sum();
+            let want_dot: f64 = x.iter().zip(&y).map(|(&a, &b)| a as f64 * b as f64).sum();
+            assert!((sum(&x) as f64 - want_sum).abs() < 1e-4, "sum of {n}");
+            assert!((dot(&x, &y) as f64 - want_dot).abs() < 1e-4, "dot of {n}");
+            for at in [0, n / 2, n.saturating_sub(1)]
+                .into_iter()
+                .filter(|_| n > 0)
+            {
+                let mut z = x.clone();
+                z[at] = 9.0;
+                assert_eq!(max(&z), 9.0, "max at {at} of {n}");
+            }
+        }
+        assert_eq!(max(&[]), f32::NEG_INFINITY);
+    }
+
     /// The vector and portable loops agree.
     #[test]
     fn the_loops_apply_the_function() {
@@ -120,9 +215,12 @@ mod tests {
         zip_map(&x, &y, &mut out, |x, y| erf(x) * y);
         let mut v = x.clone();
         map_in_place(&mut v, exp);
+        let mut indexed = vec![0f32; 37];
+        map_indexed(&x, &mut indexed, |i, x| x * i as f32);
         for i in 0..37 {
             assert_eq!(out[i], erf(x[i]) * y[i]);
             assert_eq!(v[i], exp(x[i]));
+            assert_eq!(indexed[i], x[i] * i as f32);
         }
     }
 }

@@ -17,6 +17,7 @@ use crate::model::kernels::attention::attention_heads;
 use crate::model::kernels::dropout::{dropout_masked, Dropping};
 use crate::model::kernels::gelu::gelu;
 use crate::model::kernels::layer_norm::layer_norm;
+use crate::model::kernels::linear::linear_rows;
 use crate::rng::SplitMix;
 
 /// `[len, dim]` sinusoidal table of `positions` (Vaswani et al.): sin on the first half of
@@ -86,10 +87,15 @@ impl PatchEncoder {
 /// `l` applied to `[B, N, d]` as one product of `B N` rows. burn's `Linear` broadcasts
 /// its weight to a batched product of `B` multiplies unless the rows fill its tiles (a
 /// multiple of 32), and then takes the weight's gradient as `B` products summed: at patch 1
-/// (100 rows a window) every projection of the history encoders went that way.
+/// (100 rows a window) every projection of the history encoders went that way. The layer
+/// is one operation of the backend (`kernels::linear`), its bias added in the product.
 pub fn linear(l: &Linear, x: Tensor<3>) -> Tensor<3> {
     let [b, n, d] = x.dims();
-    let y = l.forward(x.reshape([b * n, d]));
+    let x = x.reshape([b * n, d]);
+    let y = match &l.bias {
+        Some(bias) => linear_rows(x, l.weight.val(), bias.val()),
+        None => l.forward(x),
+    };
     let [_, out] = y.dims();
     y.reshape([b, n, out])
 }
