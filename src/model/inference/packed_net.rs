@@ -20,6 +20,7 @@ use crate::model::kernels::host::host;
 use crate::model::kernels::layer_norm::NORM_EPSILON;
 use crate::model::kernels::packed::{Activation::Gelu, PackedLinear, SharedOut};
 use crate::model::kernels::team::Team;
+use crate::model::kernels::vector_math::dot;
 use crate::model::network::layers::{sinusoidal_table, PatchEncoder};
 use crate::model::network::net::SoccerDiffusion;
 
@@ -241,36 +242,6 @@ fn head_attention_body(job: &Attend, h: usize, context: &SharedOut) {
             out.iter_mut().zip(vj).for_each(|(o, x)| *o += w * x);
         }
     }
-}
-
-/// A dot product in 16 independent lanes (a sum in one would be one long dependency chain,
-/// which the compiler may not reorder).
-#[inline(always)]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut lanes = [0f32; 16];
-    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
-    let tail: f32 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for l in 0..16 {
-            lanes[l] += x[l] * y[l];
-        }
-    }
-    // Halves added pairwise (a few vector adds), not the 16 lanes one after another: a
-    // chain of 15 dependent adds cost more than the products (attention's scores are
-    // 64-long dots).
-    let mut width = 16;
-    while width > 1 {
-        width /= 2;
-        for l in 0..width {
-            lanes[l] += lanes[l + width];
-        }
-    }
-    lanes[0] + tail
 }
 
 /// The position-wise feed-forward: GELU applied as the inner product stores its outputs.

@@ -18,7 +18,7 @@ use burn::backend::{backend_extension, Backend, Dispatch, ExtensionType, TensorM
 use burn::tensor::{DType, Shape, Tensor};
 
 use super::flex_host::{contiguous, f32s, tensor};
-use super::product::{product_on, threads_for};
+use super::product::threaded_product;
 
 /// The gradients of a linear layer's weight `[I, O]` and bias `[O]`.
 #[derive(ExtensionType)]
@@ -160,12 +160,11 @@ impl<B: Backend + LinearBackend, C: CheckpointStrategy> LinearBackend for Autodi
     }
 }
 
-/// `[R, I]` and `[I, O]` `f32` operands that agree: `(R, I, O)`.
-fn sizes(x: &FlexTensor, weight: &FlexTensor) -> Option<(usize, usize, usize)> {
-    let (xs, ws) = (x.shape(), weight.shape());
-    let f32s = x.dtype() == DType::F32 && weight.dtype() == DType::F32;
-    let ranks = xs.num_dims() == 2 && ws.num_dims() == 2;
-    (f32s && ranks && xs[1] == ws[0]).then(|| (xs[0], xs[1], ws[1]))
+/// The sizes of two `f32` matrices, where both are.
+fn matrices(a: &FlexTensor, b: &FlexTensor) -> Option<([usize; 2], [usize; 2])> {
+    let f32s = a.dtype() == DType::F32 && b.dtype() == DType::F32;
+    let (sa, sb) = (a.shape(), b.shape());
+    (f32s && sa.num_dims() == 2 && sb.num_dims() == 2).then(|| ([sa[0], sa[1]], [sb[0], sb[1]]))
 }
 
 impl LinearBackend for Flex {
@@ -175,7 +174,8 @@ impl LinearBackend for Flex {
         bias: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
         let bias_fits = bias.dtype() == DType::F32 && bias.shape().num_dims() == 1;
-        let Some((r, i, o)) = sizes(&x, &weight).filter(|s| bias_fits && bias.shape()[0] == s.2)
+        let Some(([r, i], [_, o])) = matrices(&x, &weight)
+            .filter(|([_, i], [wi, o])| i == wi && bias_fits && bias.shape()[0] == *o)
         else {
             return composite::<Self>(x, weight, bias);
         };
@@ -183,8 +183,7 @@ impl LinearBackend for Flex {
         // The bias's rows, which the product adds to.
         let mut out = f32s(&bias).repeat(r);
         let operands = (f32s(&x), (i, 1), f32s(&weight), (o, 1));
-        let sizes = (r, o, i);
-        product_on(threads_for(sizes), sizes, (&mut out, o), true, operands);
+        threaded_product((r, o, i), (&mut out, o), true, operands);
         tensor(out, Shape::new([r, o]))
     }
 
@@ -192,24 +191,15 @@ impl LinearBackend for Flex {
         grad: FloatTensor<Self>,
         weight: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        let (gs, ws) = (grad.shape(), weight.shape());
-        let fits = grad.dtype() == DType::F32 && weight.dtype() == DType::F32;
-        if !fits || gs.num_dims() != 2 || ws.num_dims() != 2 || gs[1] != ws[1] {
+        let Some(([r, o], [i, _])) = matrices(&grad, &weight).filter(|([_, o], [_, wo])| o == wo)
+        else {
             return input_grad::<Self>(grad, weight);
-        }
-        let (r, o, i) = (gs[0], gs[1], ws[0]);
+        };
         let (grad, weight) = (contiguous(grad), contiguous(weight));
         let mut dx = vec![0f32; r * i];
         // Wᵀ [O, I] read in place: element (p, j) is W's (j, p).
-        let (g, w) = (f32s(&grad), f32s(&weight));
-        let sizes = (r, i, o);
-        product_on(
-            threads_for(sizes),
-            sizes,
-            (&mut dx, i),
-            false,
-            (g, (o, 1), w, (1, o)),
-        );
+        let operands = (f32s(&grad), (o, 1), f32s(&weight), (1, o));
+        threaded_product((r, i, o), (&mut dx, i), false, operands);
         tensor(dx, Shape::new([r, i]))
     }
 
@@ -217,23 +207,18 @@ impl LinearBackend for Flex {
         x: FloatTensor<Self>,
         grad: FloatTensor<Self>,
     ) -> ParameterGradients<Self> {
-        let (xs, gs) = (x.shape(), grad.shape());
-        let fits = x.dtype() == DType::F32 && grad.dtype() == DType::F32;
-        if !fits || xs.num_dims() != 2 || gs.num_dims() != 2 || xs[0] != gs[0] {
+        let Some(([r, i], [_, o])) = matrices(&x, &grad).filter(|([r, _], [gr, _])| r == gr) else {
             return parameter_grads::<Self>(x, grad);
-        }
-        let (r, i, o) = (xs[0], xs[1], gs[1]);
+        };
         let (x, grad) = (contiguous(x), contiguous(grad));
-        let (xv, g) = (f32s(&x), f32s(&grad));
+        let g = f32s(&grad);
         let mut dw = vec![0f32; i * o];
         // Xᵀ [I, R] read in place: element (a, c) is X's (c, a).
-        let sizes = (i, o, r);
-        product_on(
-            threads_for(sizes),
-            sizes,
+        threaded_product(
+            (i, o, r),
             (&mut dw, o),
             false,
-            (xv, (1, i), g, (o, 1)),
+            (f32s(&x), (1, i), g, (o, 1)),
         );
         let mut db = vec![0f32; o];
         for row in g.chunks_exact(o.max(1)) {

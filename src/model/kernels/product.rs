@@ -23,19 +23,27 @@ pub(crate) fn product(
     product_on(gemm::Parallelism::None, sizes, dst, accumulate, operands);
 }
 
-/// rayon's threads for a product of `(m, n, k)` large enough to gain from them, else none.
-pub(crate) fn threads_for((m, n, k): (usize, usize, usize)) -> gemm::Parallelism {
-    match m.saturating_mul(n).saturating_mul(k) >= PARALLEL_FROM {
+/// [`product`] over rayon's threads where it is large enough to gain from them, its
+/// operands as [`Operands`].
+pub(crate) fn threaded_product(
+    sizes: (usize, usize, usize),
+    dst: (&mut [f32], usize),
+    accumulate: bool,
+    operands: Operands,
+) {
+    let (m, n, k) = sizes;
+    let threads = match m.saturating_mul(n).saturating_mul(k) >= PARALLEL_FROM {
         true => gemm::Parallelism::Rayon(0),
         false => gemm::Parallelism::None,
-    }
+    };
+    product_on(threads, sizes, dst, accumulate, operands);
 }
 
 /// The operands of a product: `lhs` and its row and column strides, `rhs` and its.
 pub(crate) type Operands<'a> = (&'a [f32], (usize, usize), &'a [f32], (usize, usize));
 
 /// [`product`] on `parallelism`'s threads.
-pub(crate) fn product_on(
+fn product_on(
     parallelism: gemm::Parallelism,
     (m, n, k): (usize, usize, usize),
     (dst, dst_rs): (&mut [f32], usize),

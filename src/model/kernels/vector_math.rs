@@ -81,13 +81,15 @@ pub fn map_indexed(x: &[f32], out: &mut [f32], f: impl Fn(usize, f32) -> f32 + C
     map_indexed_portable(x, out, f)
 }
 
-/// `Σ x[i]`, in eight sums side by side (a vector's lanes) added at the end: a sum in
-/// order, one element after another, compiles to scalar code.
+/// `Σ x[i]`, in sums side by side ([`sum_zip`]): a sum in order, one element after
+/// another, compiles to scalar code.
+#[inline(always)]
 pub fn sum(x: &[f32]) -> f32 {
     sum_zip(x, x, |x, _| x)
 }
 
-/// `Σ x[i] y[i]` (the shorter's length), in eight sums side by side as [`sum`].
+/// `Σ x[i] y[i]` (the shorter's length), in sums side by side ([`sum_zip`]).
+#[inline(always)]
 pub fn dot(x: &[f32], y: &[f32]) -> f32 {
     sum_zip(x, y, |x, y| x * y)
 }
@@ -106,13 +108,14 @@ pub fn max(x: &[f32]) -> f32 {
     lanes.iter().fold(m, |m, &v| m.max(v))
 }
 
-/// `Σ f(x[i], y[i])` (the shorter's length), in eight sums side by side as [`sum`].
+/// `Σ f(x[i], y[i])` (the shorter's length), in 16 sums side by side: a sum in one would be
+/// a long dependency chain, which the compiler may not reorder.
 #[inline(always)]
 pub fn sum_zip(x: &[f32], y: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
     let n = x.len().min(y.len());
     let (x, y) = (&x[..n], &y[..n]);
-    let mut lanes = [0f32; 8];
-    let (xc, yc) = (x.chunks_exact(8), y.chunks_exact(8));
+    let mut lanes = [0f32; 16];
+    let (xc, yc) = (x.chunks_exact(16), y.chunks_exact(16));
     let tail: f32 = xc
         .remainder()
         .iter()
@@ -124,7 +127,17 @@ pub fn sum_zip(x: &[f32], y: &[f32], f: impl Fn(f32, f32) -> f32) -> f32 {
             *l += f(x, y);
         }
     }
-    lanes.iter().sum::<f32>() + tail
+    // Halves added pairwise (a few vector adds), not the 16 lanes one after another: a
+    // chain of 15 dependent adds cost more than the products (the inference attention's
+    // scores are 64-long dots).
+    let mut width = 16;
+    while width > 1 {
+        width /= 2;
+        for l in 0..width {
+            lanes[l] += lanes[l + width];
+        }
+    }
+    lanes[0] + tail
 }
 
 #[inline(always)]
