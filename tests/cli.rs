@@ -1,6 +1,6 @@
 //! The command-line contract (DESIGN §9) as scripts rely on it.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

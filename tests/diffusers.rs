@@ -4,7 +4,7 @@
 //! the same noise under the same fixed decoder, for the noise and the sample predictions
 //! (`tests/python/check_diffusers.py`).
 
-mod common;
+use crate::common;
 
 use burn::tensor::Tensor;
 use serde_json::json;

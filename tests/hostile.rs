@@ -1,7 +1,7 @@
 //! Crashes and bad input: a killed import leaves only whole recordings and a rerun finishes
 //! the job; a batch with broken bags imports the rest; a reader never sees a partial one.
 
-mod common;
+use crate::common;
 
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};

@@ -1,7 +1,7 @@
 //! Import: causality against a brute-force reference, writer independence, command layouts,
 //! IMU from tf, and both stores.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -2,7 +2,7 @@
 //! the batch path predicts for the same window, frames are encoded once, a distilled
 //! student stays close to its teacher, and replay writes what it executed.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -5,7 +5,7 @@
 //! on it. Hostile: a non-empty target is refused without `--force`; a dataset without
 //! frames exports without the video feature.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -1,6 +1,6 @@
 //! The foxglove/mcap conformance suite (streamed reads) and the `mcap` crate's own odd files.
 
-mod common;
+use crate::common;
 
 use common::shared;
 use mcap::records::Record;

@@ -3,7 +3,7 @@
 //!
 //! Run with `--nocapture` to see the figures the closing notes quote.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

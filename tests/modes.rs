@@ -4,7 +4,7 @@
 //!
 //! Run with `--ignored --nocapture` to see the figures the closing notes quote.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -3,7 +3,7 @@
 //! with torch against this build's CLI, whose `window`, `sample` and `stats` JSON are the
 //! oracles of every field.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,6 +1,6 @@
 //! Bit-Bots-shaped bags from two independent writers decode to their ground truth exactly.
 
-mod common;
+use crate::common;
 
 use common::{cat, ground_truth, json_diff, shared};
 use soccerdata::bag::Bag;

@@ -1,6 +1,6 @@
 //! Real rosbag2 test bags: counts, every primitive, skipped channels, `.db3` twins.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! Standing-still detection against generated recordings with known phases, and statistics
 //! against counts taken straight from the SQLite tables.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::sync::Arc;

@@ -1,7 +1,7 @@
 //! Both stores: the SQLite schema is SoccerDiffusion's to the byte, Python reads it, Parquet
 //! reads back what was written; the CLI imports batches, skips, forces and shards.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,7 +1,7 @@
 //! Bags from our own generator: knobs do what they say, truncation recovers every complete
 //! message, indexed reads equal filtered linear reads.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

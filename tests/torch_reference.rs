@@ -2,7 +2,7 @@
 //! from the package registry): the reference loads each preset's `model.safetensors` by our
 //! names, strictly, and must compute our outputs on the same inputs.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -1,7 +1,7 @@
 //! Windows: equal to a brute-force reference, the same from either backend, exported and
 //! re-imported unchanged, and readable from SoccerDiffusion's own SQLite.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
