@@ -31,6 +31,7 @@ use rayon::prelude::*;
 
 use super::flex_host::{contiguous, f32s, tensor};
 use super::product::product;
+use super::transpose::transpose;
 use super::winograd::Winograd;
 
 /// The convolutions this operation covers: square kernels, one stride and one padding for
@@ -540,21 +541,6 @@ fn winograd(g: Geometry, xs: &[f32], weight: &[f32], (cin, cout): (usize, usize)
             transpose(&conv.forward(last, (g.h, g.w), None, false), plane, dst);
         });
     y
-}
-
-/// `dst [cols, rows]` = `src [rows, cols]`ᵀ, in blocks that stay in cache.
-fn transpose(src: &[f32], rows: usize, dst: &mut [f32]) {
-    const BLOCK: usize = 32;
-    let cols = src.len() / rows.max(1);
-    for r0 in (0..rows).step_by(BLOCK) {
-        for c0 in (0..cols).step_by(BLOCK) {
-            for r in r0..(r0 + BLOCK).min(rows) {
-                for c in c0..(c0 + BLOCK).min(cols) {
-                    dst[c * rows + r] = src[r * cols + c];
-                }
-            }
-        }
-    }
 }
 
 /// `dW`: the sum over frames of `dY colsᵀ`, each thread summing its own frames.

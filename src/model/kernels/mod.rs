@@ -14,5 +14,6 @@ pub(super) mod linear;
 pub(super) mod packed;
 pub(super) mod product;
 pub(super) mod team;
+pub(super) mod transpose;
 pub(super) mod vector_math;
 pub(super) mod winograd;
