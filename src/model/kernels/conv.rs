@@ -12,7 +12,8 @@
 //! gradient of the weights, summed at the end. The 3x3 convolutions of stride one (most of
 //! ResNet-18's) run forward and back to the input by Winograd's F(4x4, 3x3) or F(2x2,
 //! 3x3) instead ([`Winograd`], 4x or 2.25x fewer multiplies), each frame through a
-//! channels-last copy.
+//! channels-last copy, and (up to 256 channels) to the weights by F(2x2, 3x3) run the other
+//! way ([`weight_gradient`], 2.25x fewer).
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -32,7 +33,7 @@ use rayon::prelude::*;
 use super::flex_host::{contiguous, f32s, tensor};
 use super::product::product;
 use super::transpose::transpose;
-use super::winograd::Winograd;
+use super::winograd::{gradient_pays, weight_gradient, Winograd};
 
 /// The convolutions this operation covers: square kernels, one stride and one padding for
 /// both axes, no dilation, no groups, no bias (ResNet's).
@@ -543,11 +544,16 @@ fn winograd(g: Geometry, xs: &[f32], weight: &[f32], (cin, cout): (usize, usize)
     y
 }
 
-/// `dW`: the sum over frames of `dY colsᵀ`, each thread summing its own frames.
+/// `dW`: the sum over frames of `dY colsᵀ`, each thread summing its own frames; for the
+/// 3x3 convolutions that go by Winograd's forward, by its blocks as well.
 fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> FlexTensor {
     let x = contiguous(x);
     let grad = contiguous(grad);
     let (xs, gs) = (f32s(&x), f32s(&grad));
+    if g.winograd() && gradient_pays(g.cin, g.cout) {
+        let dw = weight_gradient(xs, gs, (g.cin, g.cout), (g.h, g.w));
+        return tensor(dw, shape);
+    }
     let (depth, positions) = (g.depth(), g.positions());
     let size = g.cout * depth;
     // One gradient per thread over a contiguous run of frames (rayon's own splitting of a

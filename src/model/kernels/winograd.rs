@@ -10,11 +10,14 @@
 //! matrix product per position ξ of the block, `M_ξ [tiles, cout] = V_ξ [tiles, cin] U_ξ
 //! [cin, cout]`, with `U = G g Gᵀ` packed once. m = 2's transforms only add, subtract and
 //! halve; m = 4's multiply by small integers and sixths, which leaves the result within
-//! ~1e-6 of the direct product's scale.
+//! ~1e-6 of the direct product's scale. Training's weights' gradient of the same
+//! convolutions goes by m = 2's transforms too ([`weight_gradient`]).
 
 use rayon::prelude::*;
 
 use super::packed::PackedLinear;
+use super::product::product;
+use super::transpose::transpose;
 
 /// The output block's side: F(2x2, 3x3) or F(4x4, 3x3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -465,9 +468,202 @@ fn combine<const N: usize, const R: usize>(
     }
 }
 
+/// `A` of F(2x2, 3x3) (`AT2` transposed): a 2-long run of the gradient into its 4-long
+/// transform.
+const A2: [[f32; 2]; 4] = [[1., 0.], [1., 1.], [1., -1.], [0., -1.]];
+
+/// Bytes of transformed blocks a task holds at once (`V` and `H` of its frames): frames
+/// are taken together until their products are this deep, so that ResNet's 14 x 14 maps
+/// (49 blocks a frame) do not sum 256 x 256 products of depth 49.
+const GRADIENT_GROUP_BYTES: usize = 8 << 20;
+
+/// Whether [`weight_gradient`] takes a 3x3 convolution of `cin` channels in and `cout`
+/// out: each task sums 16 `cout x cin` products, at most 4 MB of them (ResNet-18's first
+/// three stages; the last, 512 x 512, stays a product of patches).
+pub(crate) fn gradient_pays(cin: usize, cout: usize) -> bool {
+    cin * cout <= 256 * 256
+}
+
+/// The weights' gradient `[cout, cin, 3, 3]` of a 3x3 convolution of stride and padding
+/// one over frames `x [frames, cin, h, w]`, given its output's gradient `dy [frames, cout,
+/// h, w]` (channels first, as training holds them): `dW = Σ dY ⋆ X`.
+///
+/// F(2x2, 3x3) run the other way (F(3x3, 2x2) by Lavin and Gray's duality: the filter's
+/// 3x3 is the output, a 2x2 block of the gradient the filter): for every 2x2 block of the
+/// output, `V = Bᵀ d B` of the 4x4 input block under it (the forward pass's transform) and
+/// `H = A h Aᵀ` of the block's gradient; `M_ξ = Σ H_ξᵀ V_ξ` over blocks (16 products as deep
+/// as there are blocks), then `dW = Gᵀ M G`. 16 multiplies a block and channel pair where
+/// the patches' product takes 36.
+pub(crate) fn weight_gradient(
+    x: &[f32],
+    dy: &[f32],
+    channels: (usize, usize),
+    size: (usize, usize),
+) -> Vec<f32> {
+    gradient_in_groups(x, dy, channels, size, GRADIENT_GROUP_BYTES)
+}
+
+/// [`weight_gradient`] taking frames together up to `group_bytes` of transformed blocks.
+fn gradient_in_groups(
+    x: &[f32],
+    dy: &[f32],
+    (cin, cout): (usize, usize),
+    (h, w): (usize, usize),
+    group_bytes: usize,
+) -> Vec<f32> {
+    let plane = h * w;
+    let frames = x.len() / (cin * plane).max(1);
+    let blocks = h.div_ceil(2) * w.div_ceil(2);
+    let group = (group_bytes / (blocks * 16 * (cin + cout) * 4)).clamp(1, frames.max(1));
+    // One sum per thread over a contiguous run of frames, added at the end.
+    let parts = rayon::current_num_threads().clamp(1, frames.max(1));
+    let per_part = frames.div_ceil(parts);
+    let size = 16 * cout * cin;
+    let sums: Vec<Vec<f32>> = (0..parts)
+        .into_par_iter()
+        .map(|part| {
+            let mut m = vec![0f32; size];
+            let mut s = GradientScratch::default();
+            s.zeros.resize(cin.max(cout), 0.0);
+            let end = ((part + 1) * per_part).min(frames);
+            for first in (part * per_part..end).step_by(group) {
+                let n = group.min(end - first);
+                s.v.resize(n * blocks * 16 * cin, 0.0);
+                s.h.resize(n * blocks * 16 * cout, 0.0);
+                for f in 0..n {
+                    let b = first + f;
+                    s.x.resize(plane * cin, 0.0);
+                    transpose(&x[b * cin * plane..][..cin * plane], cin, &mut s.x);
+                    s.dy.resize(plane * cout, 0.0);
+                    transpose(&dy[b * cout * plane..][..cout * plane], cout, &mut s.dy);
+                    let v = &mut s.v[f * blocks * 16 * cin..][..blocks * 16 * cin];
+                    let hh = &mut s.h[f * blocks * 16 * cout..][..blocks * 16 * cout];
+                    let maps = (&s.x[..], &s.dy[..], &s.zeros[..]);
+                    frame_blocks(maps, (h, w), (cin, cout), (v, hh), &mut s.half);
+                }
+                let t = n * blocks;
+                for (xi, m) in m.chunks_exact_mut(cout * cin).enumerate() {
+                    // M_ξ [cout, cin] += H_ξᵀ [cout, blocks] V_ξ [blocks, cin]
+                    product(
+                        (cout, cin, t),
+                        (m, cin),
+                        true,
+                        &s.h[xi * cout..],
+                        (1, 16 * cout),
+                        &s.v[xi * cin..],
+                        (16 * cin, 1),
+                    );
+                }
+            }
+            m
+        })
+        .collect();
+    let mut sums = sums.into_iter();
+    let mut m = sums.next().unwrap_or_else(|| vec![0f32; size]);
+    for part in sums {
+        m.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
+    }
+    filters(&m, (cin, cout))
+}
+
+/// What one task of [`weight_gradient`] reuses from group to group.
+#[derive(Default)]
+struct GradientScratch {
+    /// A frame channels last, and its gradient.
+    x: Vec<f32>,
+    dy: Vec<f32>,
+    /// The group's `V` and `H`, block by block: `[blocks][ξ][cin]`, `[blocks][ξ][cout]`.
+    v: Vec<f32>,
+    h: Vec<f32>,
+    /// A block between its two axes.
+    half: Vec<f32>,
+    /// A pixel of the padding.
+    zeros: Vec<f32>,
+}
+
+/// Every 2x2 block of one frame (`x [h, w, cin]`, `dy [h, w, cout]`, channels last):
+/// its `V` into `v` and its `H` into `hh`, block by block.
+fn frame_blocks(
+    (x, dy, zeros): (&[f32], &[f32], &[f32]),
+    (h, w): (usize, usize),
+    (cin, cout): (usize, usize),
+    (v, hh): (&mut [f32], &mut [f32]),
+    half: &mut Vec<f32>,
+) {
+    let across = w.div_ceil(2);
+    half.resize(16 * cin.max(cout), 0.0);
+    let blocks = v
+        .chunks_exact_mut(16 * cin)
+        .zip(hh.chunks_exact_mut(16 * cout));
+    for (k, (v, hh)) in blocks.enumerate() {
+        let (y0, x0) = (2 * (k / across), 2 * (k % across));
+        let pixel = |a: usize, b: usize| {
+            let (y, x_) = ((y0 + a).wrapping_sub(1), (x0 + b).wrapping_sub(1));
+            match y < h && x_ < w {
+                true => &x[(y * w + x_) * cin..][..cin],
+                false => &zeros[..cin],
+            }
+        };
+        input_axes(&BT2, pixel, &mut half[..16 * cin], v);
+        let grad = |a: usize, b: usize| {
+            let (y, x_) = (y0 + a, x0 + b);
+            match y < h && x_ < w {
+                true => &dy[(y * w + x_) * cout..][..cout],
+                false => &zeros[..cout],
+            }
+        };
+        // Along the columns: half[b][a'] = Σ_a A[a'][a] h[a][b]; then along the rows:
+        // H[a'][b'] = Σ_b A[b'][b] half[b][a'].
+        let half = &mut half[..8 * cout];
+        for (b, out) in half.chunks_exact_mut(4 * cout).enumerate() {
+            combine(&A2, [grad(0, b), grad(1, b)], out);
+        }
+        for (a, out) in hh.chunks_exact_mut(4 * cout).enumerate() {
+            let runs = [0, 1].map(|b| &half[(b * 4 + a) * cout..][..cout]);
+            combine(&A2, runs, out);
+        }
+    }
+}
+
+/// `dW [cout, cin, 3, 3] = Gᵀ M G` for every channel pair, from `M_ξ` (`[ξ][cout][cin]`),
+/// in f64.
+fn filters(m: &[f32], (cin, cout): (usize, usize)) -> Vec<f32> {
+    let pairs = cin * cout;
+    let mut dw = vec![0f32; pairs * 9];
+    for (pair, filter) in dw.chunks_exact_mut(9).enumerate() {
+        let at = |a: usize, b: usize| f64::from(m[(a * 4 + b) * pairs + pair]);
+        for (t, out) in filter.iter_mut().enumerate() {
+            let (j, k) = (t / 3, t % 3);
+            let mut sum = 0f64;
+            for (a, ga) in G2.iter().enumerate() {
+                for (b, gb) in G2.iter().enumerate() {
+                    let coeff = f64::from(ga[j]) * f64::from(gb[k]);
+                    if coeff != 0.0 {
+                        sum += coeff * at(a, b);
+                    }
+                }
+            }
+            *out = sum as f32;
+        }
+    }
+    dw
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `n` values in [-1, 1) from a linear congruential generator at `state`.
+    fn uniform(state: &mut u64, n: usize) -> Vec<f32> {
+        (0..n)
+            .map(|_| {
+                *state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((*state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
 
     /// The direct convolution, one multiply-add at a time.
     fn direct(
@@ -508,16 +704,7 @@ mod tests {
     #[test]
     fn equals_the_direct_convolution() {
         let mut state = 7u64;
-        let mut random = |n: usize| -> Vec<f32> {
-            (0..n)
-                .map(|_| {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-                })
-                .collect()
-        };
+        let mut random = |n: usize| uniform(&mut state, n);
         for (h, w, cin, cout) in [
             (5, 7, 3, 5),
             (6, 4, 8, 16),
@@ -551,6 +738,60 @@ mod tests {
                         "{tile:?} {h}x{w}x{cin}->{cout}: {worst} of {scale}"
                     );
                 }
+            }
+        }
+    }
+
+    /// The weights' gradient by blocks equals the sum written out (in f64), over frames of
+    /// odd and even sides, one frame and several, and groups of frames split between tasks.
+    #[test]
+    fn weight_gradient_is_the_direct_sum() {
+        let mut state = 11u64;
+        let mut random = |n: usize| uniform(&mut state, n);
+        for (frames, h, w, cin, cout) in [
+            (1, 5, 7, 3, 5),
+            (3, 6, 4, 8, 16),
+            (5, 1, 1, 4, 4),
+            (4, 15, 14, 16, 24),
+        ] {
+            let plane = h * w;
+            let x = random(frames * cin * plane);
+            let dy = random(frames * cout * plane);
+            let mut want = vec![0f64; cout * cin * 9];
+            for f in 0..frames {
+                for o in 0..cout {
+                    for i in 0..cin {
+                        for t in 0..9 {
+                            let (ky, kx) = (t / 3, t % 3);
+                            let mut sum = 0f64;
+                            for oy in 0..h {
+                                for ox in 0..w {
+                                    let (iy, ix) =
+                                        ((oy + ky).wrapping_sub(1), (ox + kx).wrapping_sub(1));
+                                    if iy < h && ix < w {
+                                        let g = dy[(f * cout + o) * plane + oy * w + ox];
+                                        let v = x[(f * cin + i) * plane + iy * w + ix];
+                                        sum += f64::from(g) * f64::from(v);
+                                    }
+                                }
+                            }
+                            want[(o * cin + i) * 9 + t] += sum;
+                        }
+                    }
+                }
+            }
+            let scale = want.iter().fold(1f64, |m, v| m.max(v.abs()));
+            // Every frame a group of its own, and the default (all of them here).
+            for bytes in [1, GRADIENT_GROUP_BYTES] {
+                let ours = gradient_in_groups(&x, &dy, (cin, cout), (h, w), bytes);
+                let worst = ours
+                    .iter()
+                    .zip(&want)
+                    .fold(0f64, |m, (&a, &b)| m.max((f64::from(a) - b).abs()));
+                assert!(
+                    worst <= 1e-6 * scale,
+                    "{frames} x {h}x{w}x{cin}->{cout} in groups of {bytes} B: {worst} of {scale}"
+                );
             }
         }
     }
