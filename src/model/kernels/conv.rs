@@ -31,7 +31,7 @@ use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::flex_host::{contiguous, f32s, tensor};
-use super::product::product;
+use super::product::{product, summed_over_threads};
 use super::transpose::transpose;
 use super::winograd::{gradient_pays, weight_gradient, Winograd};
 
@@ -555,47 +555,23 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
         return tensor(dw, shape);
     }
     let (depth, positions) = (g.depth(), g.positions());
-    let size = g.cout * depth;
-    // One gradient per thread over a contiguous run of frames (rayon's own splitting of a
-    // fold would make one per piece, each as large as the weights), summed at the end.
-    let parts = rayon::current_num_threads().clamp(1, g.n.max(1));
-    let per_part = g.n.div_ceil(parts);
-    let partial: Vec<Vec<f32>> = (0..parts)
-        .into_par_iter()
-        .map(|part| {
-            let mut dw = vec![0f32; size];
-            let mut s = Scratch::default();
-            let end = ((part + 1) * per_part).min(g.n);
-            let group = g.group();
-            for b in (part * per_part..end).step_by(group) {
-                let frames = group.min(end - b);
-                let width = frames * positions;
-                g.im2col(
-                    &xs[b * g.frame_in()..][..frames * g.frame_in()],
-                    &mut s.cols,
-                );
-                let dy = &gs[b * g.frame_out()..][..frames * g.frame_out()];
-                let dy = side_by_side(dy, (g.cout, positions), &mut s.side);
-                // dW [Cout, Cin k k] += dY [Cout, frames OH OW] colsᵀ [frames OH OW, Cin k k]
-                let dims = (g.cout, depth, width);
-                product(
-                    dims,
-                    (&mut dw, depth),
-                    true,
-                    dy,
-                    (width, 1),
-                    &s.cols,
-                    (1, width),
-                );
-            }
-            dw
-        })
-        .collect();
-    let mut parts = partial.into_iter();
-    let mut dw = parts.next().unwrap_or_else(|| vec![0f32; size]);
-    for part in parts {
-        dw.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
-    }
+    let group = g.group();
+    let dw = summed_over_threads(g.n, g.cout * depth, |run, dw| {
+        let mut s = Scratch::default();
+        for b in run.clone().step_by(group) {
+            let frames = group.min(run.end - b);
+            let width = frames * positions;
+            g.im2col(
+                &xs[b * g.frame_in()..][..frames * g.frame_in()],
+                &mut s.cols,
+            );
+            let dy = &gs[b * g.frame_out()..][..frames * g.frame_out()];
+            let dy = side_by_side(dy, (g.cout, positions), &mut s.side);
+            // dW [Cout, Cin k k] += dY [Cout, frames OH OW] colsᵀ [frames OH OW, Cin k k]
+            let dims = (g.cout, depth, width);
+            product(dims, (dw, depth), true, dy, (width, 1), &s.cols, (1, width));
+        }
+    });
     tensor(dw, shape)
 }
 

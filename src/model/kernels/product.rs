@@ -39,6 +39,36 @@ pub(crate) fn threaded_product(
     product_on(threads, sizes, dst, accumulate, operands);
 }
 
+/// The sum of what `f(run, sum)` adds into `sum` (`size` zeros to begin with) for each
+/// thread's contiguous run of `items` (a batch's frames), the threads' sums added at the
+/// end: a weights' gradient summed over frames. rayon's own splitting of a fold would make
+/// a sum per piece, each as large as the result.
+pub(crate) fn summed_over_threads<F>(items: usize, size: usize, f: F) -> Vec<f32>
+where
+    F: Fn(std::ops::Range<usize>, &mut [f32]) + Sync,
+{
+    use rayon::prelude::*;
+    let parts = rayon::current_num_threads().clamp(1, items.max(1));
+    let per_part = items.div_ceil(parts);
+    let sums: Vec<Vec<f32>> = (0..parts)
+        .into_par_iter()
+        .map(|part| {
+            let mut sum = vec![0f32; size];
+            f(
+                part * per_part..((part + 1) * per_part).min(items),
+                &mut sum,
+            );
+            sum
+        })
+        .collect();
+    let mut sums = sums.into_iter();
+    let mut total = sums.next().unwrap_or_else(|| vec![0f32; size]);
+    for part in sums {
+        total.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
+    }
+    total
+}
+
 /// The operands of a product: `lhs` and its row and column strides, `rhs` and its.
 pub(crate) type Operands<'a> = (&'a [f32], (usize, usize), &'a [f32], (usize, usize));
 

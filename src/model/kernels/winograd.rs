@@ -16,7 +16,7 @@
 use rayon::prelude::*;
 
 use super::packed::PackedLinear;
-use super::product::product;
+use super::product::{product, summed_over_threads};
 use super::transpose::transpose;
 
 /// The output block's side: F(2x2, 3x3) or F(4x4, 3x3).
@@ -515,54 +515,39 @@ fn gradient_in_groups(
     let frames = x.len() / (cin * plane).max(1);
     let blocks = h.div_ceil(2) * w.div_ceil(2);
     let group = (group_bytes / (blocks * 16 * (cin + cout) * 4)).clamp(1, frames.max(1));
-    // One sum per thread over a contiguous run of frames, added at the end.
-    let parts = rayon::current_num_threads().clamp(1, frames.max(1));
-    let per_part = frames.div_ceil(parts);
-    let size = 16 * cout * cin;
-    let sums: Vec<Vec<f32>> = (0..parts)
-        .into_par_iter()
-        .map(|part| {
-            let mut m = vec![0f32; size];
-            let mut s = GradientScratch::default();
-            s.zeros.resize(cin.max(cout), 0.0);
-            let end = ((part + 1) * per_part).min(frames);
-            for first in (part * per_part..end).step_by(group) {
-                let n = group.min(end - first);
-                s.v.resize(n * blocks * 16 * cin, 0.0);
-                s.h.resize(n * blocks * 16 * cout, 0.0);
-                for f in 0..n {
-                    let b = first + f;
-                    s.x.resize(plane * cin, 0.0);
-                    transpose(&x[b * cin * plane..][..cin * plane], cin, &mut s.x);
-                    s.dy.resize(plane * cout, 0.0);
-                    transpose(&dy[b * cout * plane..][..cout * plane], cout, &mut s.dy);
-                    let v = &mut s.v[f * blocks * 16 * cin..][..blocks * 16 * cin];
-                    let hh = &mut s.h[f * blocks * 16 * cout..][..blocks * 16 * cout];
-                    let maps = (&s.x[..], &s.dy[..], &s.zeros[..]);
-                    frame_blocks(maps, (h, w), (cin, cout), (v, hh), &mut s.half);
-                }
-                let t = n * blocks;
-                for (xi, m) in m.chunks_exact_mut(cout * cin).enumerate() {
-                    // M_ξ [cout, cin] += H_ξᵀ [cout, blocks] V_ξ [blocks, cin]
-                    product(
-                        (cout, cin, t),
-                        (m, cin),
-                        true,
-                        &s.h[xi * cout..],
-                        (1, 16 * cout),
-                        &s.v[xi * cin..],
-                        (16 * cin, 1),
-                    );
-                }
+    let m = summed_over_threads(frames, 16 * cout * cin, |run, m| {
+        let mut s = GradientScratch::default();
+        s.zeros.resize(cin.max(cout), 0.0);
+        for first in run.clone().step_by(group) {
+            let n = group.min(run.end - first);
+            s.v.resize(n * blocks * 16 * cin, 0.0);
+            s.h.resize(n * blocks * 16 * cout, 0.0);
+            for f in 0..n {
+                let b = first + f;
+                s.x.resize(plane * cin, 0.0);
+                transpose(&x[b * cin * plane..][..cin * plane], cin, &mut s.x);
+                s.dy.resize(plane * cout, 0.0);
+                transpose(&dy[b * cout * plane..][..cout * plane], cout, &mut s.dy);
+                let v = &mut s.v[f * blocks * 16 * cin..][..blocks * 16 * cin];
+                let hh = &mut s.h[f * blocks * 16 * cout..][..blocks * 16 * cout];
+                let maps = (&s.x[..], &s.dy[..], &s.zeros[..]);
+                frame_blocks(maps, (h, w), (cin, cout), (v, hh), &mut s.half);
             }
-            m
-        })
-        .collect();
-    let mut sums = sums.into_iter();
-    let mut m = sums.next().unwrap_or_else(|| vec![0f32; size]);
-    for part in sums {
-        m.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
-    }
+            let t = n * blocks;
+            for (xi, m) in m.chunks_exact_mut(cout * cin).enumerate() {
+                // M_ξ [cout, cin] += H_ξᵀ [cout, blocks] V_ξ [blocks, cin]
+                product(
+                    (cout, cin, t),
+                    (m, cin),
+                    true,
+                    &s.h[xi * cout..],
+                    (1, 16 * cout),
+                    &s.v[xi * cin..],
+                    (16 * cin, 1),
+                );
+            }
+        }
+    });
     filters(&m, (cin, cout))
 }
 
