@@ -11,6 +11,7 @@ use burn::tensor::activation::relu;
 
 use crate::model::kernels::batch_norm::batch_norm;
 use crate::model::kernels::conv::conv2d;
+use crate::model::kernels::max_pool::max_pool2d;
 use burn::tensor::{Device, Tensor};
 
 /// Width of the features ResNet-18 hands out.
@@ -112,9 +113,10 @@ impl ResNet18 {
 
     /// The last stage's map before the pool: `[N, 512, S/32, S/32]`.
     pub fn feature_map(&self, x: Tensor<4>) -> Tensor<4> {
-        let mut x = self
-            .maxpool
-            .forward(batch_norm(&self.bn1, conv2d(&self.conv1, x), true));
+        let mut x = max_pool2d(
+            &self.maxpool,
+            batch_norm(&self.bn1, conv2d(&self.conv1, x), true),
+        );
         for block in self
             .layer1
             .iter()
