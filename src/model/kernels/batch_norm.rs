@@ -23,7 +23,7 @@ use burn::nn::BatchNorm;
 use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor};
+use super::flex_host::{contiguous, f32s, tensor, unwritten};
 
 /// What the forward pass hands out: the output and the batch's per-channel mean and
 /// (biased) variance, which feed the running statistics.
@@ -402,7 +402,8 @@ impl BatchNormBackend for Flex {
             .map(|&v| 1.0 / (v as f64 + epsilon).sqrt() as f32)
             .collect();
         let ab = affine(f32s(&gamma), f32s(&beta), &mean, &inv_std);
-        let mut out = vec![0f32; xs.len()];
+        // SAFETY: every plane of `out` is written below, element by element.
+        let mut out = unsafe { unwritten(xs.len()) };
         out.par_chunks_mut(spatial)
             .zip(xs.par_chunks(spatial))
             .enumerate()
@@ -462,7 +463,8 @@ impl BatchNormBackend for Flex {
             d_gamma.push(dg as f32);
             terms.push((ab[ch], (s / count) as f32, (istd * dg / count) as f32));
         }
-        let mut dx = vec![0f32; xs.len()];
+        // SAFETY: every plane of `dx` is written below, element by element.
+        let mut dx = unsafe { unwritten(xs.len()) };
         dx.par_chunks_mut(spatial)
             .zip(xs.par_chunks(spatial).zip(gs.par_chunks(spatial)))
             .enumerate()

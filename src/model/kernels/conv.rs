@@ -30,7 +30,7 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor};
+use super::flex_host::{contiguous, f32s, tensor, unwritten};
 use super::product::{product, summed_over_threads};
 use super::transpose::transpose;
 use super::winograd::{gradient_pays, weight_gradient, Winograd};
@@ -432,7 +432,8 @@ impl ConvBackend for Flex {
             return tensor(y, Shape::new([g.n, g.cout, g.oh, g.ow]));
         }
         let (depth, positions) = (g.depth(), g.positions());
-        let mut y = vec![0f32; g.n * g.frame_out()];
+        // SAFETY: each group's product (or its copy frame by frame) overwrites its frames.
+        let mut y = unsafe { unwritten(g.n * g.frame_out()) };
         g.groups(&mut y, g.frame_out(), |b, y, s| {
             let frames = y.len() / g.frame_out();
             let width = frames * positions;
@@ -533,7 +534,8 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
 fn winograd(g: Geometry, xs: &[f32], weight: &[f32], (cin, cout): (usize, usize)) -> Vec<f32> {
     let conv = Winograd::new(weight, cin, cout, None);
     let plane = g.h * g.w;
-    let mut y = vec![0f32; g.n * cout * plane];
+    // SAFETY: each frame's transpose overwrites its whole output.
+    let mut y = unsafe { unwritten(g.n * cout * plane) };
     y.par_chunks_mut(cout * plane)
         .enumerate()
         .for_each_init(Vec::new, |last, (b, dst)| {

@@ -18,6 +18,22 @@ pub(crate) fn f32s(x: &FlexTensor) -> &[f32] {
     x.as_slice::<f32>().unwrap_or_default()
 }
 
+/// A buffer of `len` floats for an output its kernel writes whole, not cleared first as
+/// `vec![0.0; len]` clears it: in training the outputs come from reused blocks of glibc's
+/// heap, which `calloc` clears with a `memset` (4.5% of a training step's samples without
+/// images, 3.5% with them).
+///
+/// # Safety
+/// The caller writes every element before anything reads one (a product that overwrites
+/// its output, a map over every chunk), and lets no element be read before that.
+pub(crate) unsafe fn unwritten(len: usize) -> Vec<f32> {
+    let mut v = Vec::with_capacity(len);
+    // SAFETY: the capacity is `len`; an `f32` has no invalid bit patterns, and the caller
+    // writes every element before any is read.
+    unsafe { v.set_len(len) };
+    v
+}
+
 /// A contiguous `f32` tensor of `shape` holding `values`.
 pub(crate) fn tensor(values: Vec<f32>, shape: Shape) -> FlexTensor {
     FlexTensor::new(
