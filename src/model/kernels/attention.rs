@@ -24,7 +24,7 @@ use burn::tensor::{DType, Shape, Tensor, TensorData};
 use rayon::prelude::*;
 
 use super::dropout::Dropping;
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor};
 use super::product::product;
 use super::vector_math::{dot, exp, map_in_place, max, sum};
 
@@ -346,10 +346,8 @@ impl AttentionBackend for Flex {
         let (q, k, v) = (contiguous(q), contiguous(k), contiguous(v));
         let (qs, ks, vs) = (f32s(&q), f32s(&k), f32s(&v));
         let (dk, block, scale) = (z.dk(), z.block(), scale_of(z.d, heads));
-        // SAFETY: each window's heads overwrite their columns of `out` (`heads` of `dk`
-        // make `d`) and their blocks of `weights`, by products, before anything reads them.
-        let mut out = unsafe { unwritten(z.b * z.n * z.d) };
-        let mut weights = unsafe { unwritten(z.b * heads * block) };
+        let mut out = vec![0f32; z.b * z.n * z.d];
+        let mut weights = vec![0f32; z.b * heads * block];
         // A window per task: it owns its rows of the output and its heads' weights.
         out.par_chunks_mut((z.n * z.d).max(1))
             .zip(weights.par_chunks_mut((heads * block).max(1)))

@@ -23,7 +23,7 @@ use burn::nn::BatchNorm;
 use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor, written_by_planes};
 
 /// What the forward pass hands out: the output and the batch's per-channel mean and
 /// (biased) variance, which feed the running statistics.
@@ -402,22 +402,20 @@ impl BatchNormBackend for Flex {
             .map(|&v| 1.0 / (v as f64 + epsilon).sqrt() as f32)
             .collect();
         let ab = affine(f32s(&gamma), f32s(&beta), &mean, &inv_std);
-        // SAFETY: every plane of `out` is written below, element by element.
-        let mut out = unsafe { unwritten(xs.len()) };
-        out.par_chunks_mut(spatial)
-            .zip(xs.par_chunks(spatial))
-            .enumerate()
-            .with_min_len(min_planes(spatial))
-            .for_each(|(p, (o, x))| {
+        // SAFETY: each plane's loop writes every element of it (`x` is as long).
+        let out = unsafe {
+            written_by_planes(xs.len(), spatial, min_planes(spatial), |p, o| {
                 let (a, b) = ab[p % c];
+                let x = &xs[p * spatial..][..o.len()];
                 for (o, &x) in o.iter_mut().zip(x) {
                     let y = x * a + b;
-                    *o = match relu && y <= 0.0 {
+                    o.write(match relu && y <= 0.0 {
                         true => 0.0,
                         false => y,
-                    };
+                    });
                 }
-            });
+            })
+        };
         Normalized {
             output: tensor(out, shape),
             mean: tensor(mean, Shape::new([c])),
@@ -463,20 +461,18 @@ impl BatchNormBackend for Flex {
             d_gamma.push(dg as f32);
             terms.push((ab[ch], (s / count) as f32, (istd * dg / count) as f32));
         }
-        // SAFETY: every plane of `dx` is written below, element by element.
-        let mut dx = unsafe { unwritten(xs.len()) };
-        dx.par_chunks_mut(spatial)
-            .zip(xs.par_chunks(spatial).zip(gs.par_chunks(spatial)))
-            .enumerate()
-            .with_min_len(min_planes(spatial))
-            .for_each(|(p, (d, (x, g)))| {
+        // SAFETY: each plane's loop writes every element of it (`x` and `g` are as long).
+        let dx = unsafe {
+            written_by_planes(xs.len(), spatial, min_planes(spatial), |p, d| {
                 let ch = p % c;
                 let ((a, b), g_mean, slope, m) = (terms[ch].0, terms[ch].1, terms[ch].2, ms[ch]);
+                let (x, g) = (&xs[p * spatial..][..d.len()], &gs[p * spatial..][..d.len()]);
                 for ((d, &x), &g) in d.iter_mut().zip(x).zip(g) {
                     let g = masked(g, x, a, b, relu);
-                    *d = a * (g - g_mean - (x - m) * slope);
+                    d.write(a * (g - g_mean - (x - m) * slope));
                 }
-            });
+            })
+        };
         NormGradients {
             x: tensor(dx, shape),
             gamma: tensor(d_gamma, Shape::new([c])),

@@ -30,7 +30,7 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor};
 use super::product::{product, summed_over_threads};
 use super::transpose::transpose;
 use super::winograd::{gradient_pays, weight_gradient, Winograd};
@@ -47,11 +47,7 @@ impl Square {
     /// `conv`'s shape, if it is one of these.
     fn of(conv: &Conv2d) -> Option<Square> {
         let [kh, kw] = conv.kernel_size;
-        let padding = match conv.padding {
-            PaddingConfig2d::Explicit(t, l, b, r) if t == l && t == b && t == r => t,
-            PaddingConfig2d::Valid => 0,
-            _ => return None,
-        };
+        let padding = even_padding(&conv.padding)?;
         let plain = kh == kw
             && conv.stride[0] == conv.stride[1]
             && conv.dilation == [1, 1]
@@ -65,6 +61,15 @@ impl Square {
 
     fn options(self) -> ConvOptions<2> {
         ConvOptions::new([self.stride; 2], [self.padding; 2], [1, 1], 1)
+    }
+}
+
+/// The padding of a config that pads all four sides alike (ResNet's), else `None`.
+pub(super) fn even_padding(padding: &PaddingConfig2d) -> Option<usize> {
+    match *padding {
+        PaddingConfig2d::Explicit(t, l, b, r) if t == l && t == b && t == r => Some(t),
+        PaddingConfig2d::Valid => Some(0),
+        _ => None,
     }
 }
 
@@ -432,8 +437,7 @@ impl ConvBackend for Flex {
             return tensor(y, Shape::new([g.n, g.cout, g.oh, g.ow]));
         }
         let (depth, positions) = (g.depth(), g.positions());
-        // SAFETY: each group's product (or its copy frame by frame) overwrites its frames.
-        let mut y = unsafe { unwritten(g.n * g.frame_out()) };
+        let mut y = vec![0f32; g.n * g.frame_out()];
         g.groups(&mut y, g.frame_out(), |b, y, s| {
             let frames = y.len() / g.frame_out();
             let width = frames * positions;
@@ -534,8 +538,7 @@ fn input_grad(g: Geometry, shape: Shape, weight: FlexTensor, grad: FlexTensor) -
 fn winograd(g: Geometry, xs: &[f32], weight: &[f32], (cin, cout): (usize, usize)) -> Vec<f32> {
     let conv = Winograd::new(weight, cin, cout, None);
     let plane = g.h * g.w;
-    // SAFETY: each frame's transpose overwrites its whole output.
-    let mut y = unsafe { unwritten(g.n * cout * plane) };
+    let mut y = vec![0f32; g.n * cout * plane];
     y.par_chunks_mut(cout * plane)
         .enumerate()
         .for_each_init(Vec::new, |last, (b, dst)| {

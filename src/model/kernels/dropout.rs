@@ -14,7 +14,7 @@ use burn::backend::{backend_extension, Backend, Dispatch, TensorMetadata};
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor};
 use super::vector_math::map_indexed;
 use crate::rng::SplitMix;
 
@@ -78,8 +78,7 @@ impl Dropping {
 
     /// `x` times the mask, `x`'s elements in blocks of [`BLOCK`] over rayon's threads.
     fn apply_all(self, x: &[f32]) -> Vec<f32> {
-        // SAFETY: `apply` writes every element of each block.
-        let mut out = unsafe { unwritten(x.len()) };
+        let mut out = vec![0f32; x.len()];
         out.par_chunks_mut(BLOCK)
             .zip(x.par_chunks(BLOCK))
             .enumerate()

@@ -3,6 +3,8 @@
 
 use burn::backend::flex::{FlexTensor, Layout};
 use burn::tensor::{Bytes, DType, Shape};
+use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// `x` with its elements contiguous from the start of its storage (a copy only where
 /// they are not).
@@ -18,18 +20,30 @@ pub(crate) fn f32s(x: &FlexTensor) -> &[f32] {
     x.as_slice::<f32>().unwrap_or_default()
 }
 
-/// A buffer of `len` floats for an output its kernel writes whole, not cleared first as
-/// `vec![0.0; len]` clears it: in training the outputs come from reused blocks of glibc's
-/// heap, which `calloc` clears with a `memset` (4.5% of a training step's samples without
-/// images, 3.5% with them).
+/// `len` floats written plane by plane, `write(p, plane)` writing plane `p` (of `plane`
+/// floats; at least `min_planes` to a task) on rayon's threads, without clearing them
+/// first as `vec![0.0; len]` does: in training the outputs come from reused blocks of
+/// glibc's heap, which `calloc` clears with a `memset` (batch norm's two outputs: 1.5% of
+/// an image training step's samples).
 ///
 /// # Safety
-/// The caller writes every element before anything reads one (a product that overwrites
-/// its output, a map over every chunk), and lets no element be read before that.
-pub(crate) unsafe fn unwritten(len: usize) -> Vec<f32> {
+/// `write` must write every element of each plane it is given.
+pub(crate) unsafe fn written_by_planes<F>(
+    len: usize,
+    plane: usize,
+    min_planes: usize,
+    write: F,
+) -> Vec<f32>
+where
+    F: Fn(usize, &mut [MaybeUninit<f32>]) + Sync,
+{
     let mut v = Vec::with_capacity(len);
-    // SAFETY: the capacity is `len`; an `f32` has no invalid bit patterns, and the caller
-    // writes every element before any is read.
+    v.spare_capacity_mut()[..len]
+        .par_chunks_mut(plane.max(1))
+        .enumerate()
+        .with_min_len(min_planes.max(1))
+        .for_each(|(p, out)| write(p, out));
+    // SAFETY: the first `len` elements are written (the caller's contract on `write`).
     unsafe { v.set_len(len) };
     v
 }

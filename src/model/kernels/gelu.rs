@@ -15,7 +15,7 @@ use burn::backend::{backend_extension, Backend, Dispatch, TensorMetadata};
 use burn::tensor::{DType, Tensor};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor};
 use super::vector_math::{erf, exp, zip_map};
 
 /// Elements per rayon task: a task of some 256 KB.
@@ -98,8 +98,7 @@ fn elementwise(
     let g = g.map(contiguous);
     let xs = f32s(&x);
     let gs = g.as_ref().map_or(xs, f32s);
-    // SAFETY: `zip_map` writes every element of each chunk.
-    let mut out = unsafe { unwritten(xs.len()) };
+    let mut out = vec![0f32; xs.len()];
     out.par_chunks_mut(ELEMENTS_PER_TASK)
         .zip(
             xs.par_chunks(ELEMENTS_PER_TASK)

@@ -22,7 +22,7 @@ use burn::nn::LayerNorm;
 use burn::tensor::{DType, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor};
 use super::vector_math::{sum, sum_zip};
 
 /// The epsilon of burn's `LayerNormConfig` default, which every transformer layer uses
@@ -263,8 +263,7 @@ impl LayerNormBackend for Flex {
         let (x, gamma, beta) = (contiguous(x), contiguous(gamma), contiguous(beta));
         let (xs, gs, bs) = (f32s(&x), f32s(&gamma), f32s(&beta));
         let rows = xs.len() / width;
-        // SAFETY: every row of `out` is written below, element by element.
-        let mut out = unsafe { unwritten(xs.len()) };
+        let mut out = vec![0f32; xs.len()];
         let mut stats = vec![(0f32, 0f32); rows];
         out.par_chunks_mut(width * ROWS_PER_TASK)
             .zip(xs.par_chunks(width * ROWS_PER_TASK))
@@ -303,8 +302,7 @@ impl LayerNormBackend for Flex {
         let (xs, gammas, gs) = (f32s(&x), f32s(&gamma), f32s(&grad));
         let (means, rstds) = (f32s(&mean), f32s(&rstd));
         let d = width as f32;
-        // SAFETY: every row of `dx` is written below, element by element.
-        let mut dx = unsafe { unwritten(xs.len()) };
+        let mut dx = vec![0f32; xs.len()];
         // Each task's sums of g x̂ and g over its rows, added in task order: a run repeats.
         let partials: Vec<(Vec<f32>, Vec<f32>)> = dx
             .par_chunks_mut(width * ROWS_PER_TASK)

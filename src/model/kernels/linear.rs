@@ -17,7 +17,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Backend, Dispatch, ExtensionType, TensorMetadata};
 use burn::tensor::{DType, Shape, Tensor};
 
-use super::flex_host::{contiguous, f32s, tensor, unwritten};
+use super::flex_host::{contiguous, f32s, tensor};
 use super::product::threaded_product;
 
 /// The gradients of a linear layer's weight `[I, O]` and bias `[O]`.
@@ -196,8 +196,7 @@ impl LinearBackend for Flex {
             return input_grad::<Self>(grad, weight);
         };
         let (grad, weight) = (contiguous(grad), contiguous(weight));
-        // SAFETY: the product below overwrites all of `dx`.
-        let mut dx = unsafe { unwritten(r * i) };
+        let mut dx = vec![0f32; r * i];
         // Wᵀ [O, I] read in place: element (p, j) is W's (j, p).
         let operands = (f32s(&grad), (o, 1), f32s(&weight), (1, o));
         threaded_product((r, i, o), (&mut dx, i), false, operands);
@@ -213,8 +212,7 @@ impl LinearBackend for Flex {
         };
         let (x, grad) = (contiguous(x), contiguous(grad));
         let g = f32s(&grad);
-        // SAFETY: the product below overwrites all of `dw`.
-        let mut dw = unsafe { unwritten(i * o) };
+        let mut dw = vec![0f32; i * o];
         // Xᵀ [I, R] read in place: element (a, c) is X's (c, a).
         threaded_product(
             (i, o, r),

@@ -20,10 +20,10 @@ use burn::backend::ops::ModuleOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Backend, Dispatch, TensorMetadata};
 use burn::nn::pool::MaxPool2d;
-use burn::nn::PaddingConfig2d;
 use burn::tensor::{DType, IntDType, Shape, Tensor};
 use rayon::prelude::*;
 
+use super::conv::even_padding;
 use super::flex_host::{contiguous, f32s, tensor};
 
 /// The window: `k x k`, moved `stride` at a time over the input padded by `padding`.
@@ -38,11 +38,7 @@ impl Window {
     /// `pool`'s window, if it is one of these (square, no dilation, no ceil mode).
     fn of(pool: &MaxPool2d) -> Option<Window> {
         let [kh, kw] = pool.kernel_size;
-        let padding = match pool.padding {
-            PaddingConfig2d::Explicit(t, l, b, r) if t == l && t == b && t == r => t,
-            PaddingConfig2d::Valid => 0,
-            _ => return None,
-        };
+        let padding = even_padding(&pool.padding)?;
         let plain = kh == kw
             && pool.stride[0] == pool.stride[1]
             && pool.dilation == [1, 1]
@@ -76,24 +72,33 @@ pub trait MaxPoolBackend: Backend {
     }
 
     /// The gradient of [`max_pool_square`](MaxPoolBackend::max_pool_square) with respect to
-    /// `x`, given its output `y` and the gradient `grad` of that output.
+    /// `x`, given its output (`_y`: Flex's kernel finds the maxima by it; burn's pools
+    /// again) and the gradient `grad` of that output.
     fn max_pool_square_backward(
         x: FloatTensor<Self>,
-        y: FloatTensor<Self>,
+        _y: FloatTensor<Self>,
         grad: FloatTensor<Self>,
         k: usize,
         stride: usize,
         padding: usize,
     ) -> FloatTensor<Self> {
-        let _ = y;
-        let (k, s, p, d, ceil) = Window { k, stride, padding }.burn();
-        let pooled = Self::max_pool2d_with_indices(x.clone(), k, s, p, d, ceil, IntDType::I64);
-        Self::max_pool2d_with_indices_backward(x, k, s, p, d, ceil, grad, pooled.indices).x_grad
+        burns_backward::<Self>(x, grad, Window { k, stride, padding })
     }
 }
 
 #[cfg(feature = "cuda")]
 impl MaxPoolBackend for burn::backend::Cube {}
+
+/// burn's gradient of its pool: the pool again with indices, scattered back by them.
+fn burns_backward<B: Backend>(
+    x: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    w: Window,
+) -> FloatTensor<B> {
+    let (k, s, p, d, ceil) = w.burn();
+    let pooled = B::max_pool2d_with_indices(x.clone(), k, s, p, d, ceil, IntDType::I64);
+    B::max_pool2d_with_indices_backward(x, k, s, p, d, ceil, grad, pooled.indices).x_grad
+}
 
 /// `pool` applied to `x`: through this operation where it covers the pool, else burn's
 /// (the unit tests below hold the two equal).
@@ -279,20 +284,7 @@ impl MaxPoolBackend for Flex {
         let plane = Plane::new(&x.shape(), window)
             .filter(|p| f32s_all && y.shape() == grad.shape() && y.shape()[2..] == [p.oh, p.ow]);
         let Some(p) = plane else {
-            let (k, s, pad, d, ceil) = window.burn();
-            let pooled =
-                Flex::max_pool2d_with_indices(x.clone(), k, s, pad, d, ceil, IntDType::I64);
-            return Flex::max_pool2d_with_indices_backward(
-                x,
-                k,
-                s,
-                pad,
-                d,
-                ceil,
-                grad,
-                pooled.indices,
-            )
-            .x_grad;
+            return burns_backward::<Flex>(x, grad, window);
         };
         let shape = x.shape();
         let (x, y, grad) = (contiguous(x), contiguous(y), contiguous(grad));
@@ -312,6 +304,7 @@ mod tests {
     use super::*;
     use crate::model::kernels::conv::tests::gap;
     use burn::nn::pool::MaxPool2dConfig;
+    use burn::nn::PaddingConfig2d;
     use burn::tensor::{Device, TensorData};
 
     /// The operation against burn's pool on an autodiff device, output and gradient of the
