@@ -16,7 +16,6 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::autodiff::Autodiff;
 use burn::backend::flex::Flex;
-use burn::backend::ops::ModuleOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Backend, Dispatch, TensorMetadata};
 use burn::nn::pool::MaxPool2d;
@@ -67,8 +66,7 @@ pub trait MaxPoolBackend: Backend {
         stride: usize,
         padding: usize,
     ) -> FloatTensor<Self> {
-        let (k, s, p, d, ceil) = Window { k, stride, padding }.burn();
-        Self::max_pool2d(x, k, s, p, d, ceil)
+        burns_forward::<Self>(x, Window { k, stride, padding })
     }
 
     /// The gradient of [`max_pool_square`](MaxPoolBackend::max_pool_square) with respect to
@@ -88,6 +86,12 @@ pub trait MaxPoolBackend: Backend {
 
 #[cfg(feature = "cuda")]
 impl MaxPoolBackend for burn::backend::Cube {}
+
+/// burn's pool.
+fn burns_forward<B: Backend>(x: FloatTensor<B>, w: Window) -> FloatTensor<B> {
+    let (k, s, p, d, ceil) = w.burn();
+    B::max_pool2d(x, k, s, p, d, ceil)
+}
 
 /// burn's gradient of its pool: the pool again with indices, scattered back by them.
 fn burns_backward<B: Backend>(
@@ -184,12 +188,10 @@ impl Plane {
     /// nothing but padding).
     fn new(shape: &Shape, window: Window) -> Option<Plane> {
         let Window { k, stride, padding } = window;
-        let ok = shape.num_dims() == 4 && stride > 0 && k > 0 && 2 * padding < k;
-        let (h, w) = if ok {
-            (shape[2], shape[3])
-        } else {
+        if shape.num_dims() != 4 || stride == 0 || k == 0 || 2 * padding >= k {
             return None;
-        };
+        }
+        let (h, w) = (shape[2], shape[3]);
         if h == 0 || w == 0 || h + 2 * padding < k || w + 2 * padding < k {
             return None;
         }
@@ -258,8 +260,7 @@ impl MaxPoolBackend for Flex {
         let window = Window { k, stride, padding };
         let plane = Plane::new(&x.shape(), window).filter(|_| x.dtype() == DType::F32);
         let Some(p) = plane else {
-            let (k, s, p, d, ceil) = window.burn();
-            return Flex::max_pool2d(x, k, s, p, d, ceil);
+            return burns_forward::<Flex>(x, window);
         };
         let shape = x.shape();
         let x = contiguous(x);
