@@ -242,25 +242,51 @@ fn shards_split_a_bag_list_and_merge_into_one_import() {
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let (merged, one) = (
+    // SQLite, imported in two runs, the last bag first.
+    let db = dir.join("d.sqlite");
+    for part in [&bag_args[2..], &bag_args[..2]] {
+        let (code, text) = import(
+            &[
+                part,
+                &[
+                    "--profile",
+                    "bit-bots",
+                    "-o",
+                    db.to_str().unwrap(),
+                    "--format",
+                    "sqlite",
+                ]
+                .map(String::from),
+            ]
+            .concat()
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        );
+        assert_eq!(code, 0, "{text}");
+    }
+    let (merged, one, sqlite) = (
         Dataset::open(&all).unwrap(),
         Dataset::open(dir.join("one")).unwrap(),
+        Dataset::open(&db).unwrap(),
     );
-    assert_eq!(merged.recordings().len(), whole.len());
-    for (r, rec) in one.recordings().iter().enumerate() {
-        let m = merged
-            .recordings()
-            .iter()
-            .position(|x| x.meta.name == rec.meta.name)
-            .unwrap();
-        let got = &merged.recordings()[m];
+    // Each lists its recordings in one order, whatever order they were committed in (the
+    // merge wrote b0, b2, b1; one import's bags finish in a race): a seeded training run
+    // follows that order.
+    let names = |d: &Dataset| -> Vec<String> {
+        d.recordings().iter().map(|r| r.meta.name.clone()).collect()
+    };
+    assert_eq!(names(&merged), whole);
+    assert_eq!(names(&one), whole);
+    assert_eq!(names(&sqlite), whole);
+    for (r, (got, rec)) in merged.recordings().iter().zip(one.recordings()).enumerate() {
         assert_eq!(got.meta.source_hash, rec.meta.source_hash);
         assert_eq!(got.ticks, rec.ticks, "{}", rec.meta.name);
         assert_eq!(got.frame_times_ns, rec.frame_times_ns);
         assert!(!rec.frame_times_ns.is_empty());
         for f in 0..rec.frame_times_ns.len() as u32 {
             assert_eq!(
-                merged.frame_bytes(m, f).unwrap(),
+                merged.frame_bytes(r, f).unwrap(),
                 one.frame_bytes(r, f).unwrap()
             );
         }

@@ -64,6 +64,13 @@ impl GroupCache {
     }
 }
 
+/// Puts a dataset's recordings in name order. An import commits its bags as they finish
+/// (in parallel), so the order stored is the order of a race; windows, batches and so a
+/// training run with a seed follow the order the dataset lists.
+fn by_name<T>(recordings: &mut [T], name: impl Fn(&T) -> &String) {
+    recordings.sort_by(|a, b| name(a).cmp(name(b)));
+}
+
 /// A dataset open for reading.
 pub struct Dataset {
     path: PathBuf,
@@ -82,7 +89,8 @@ impl Dataset {
         })?;
         match format {
             Format::Parquet => {
-                let manifest = Manifest::load(path)?;
+                let mut manifest = Manifest::load(path)?;
+                by_name(&mut manifest.recordings, |e| &e.meta.name);
                 let recordings = manifest
                     .recordings
                     .iter()
@@ -110,7 +118,9 @@ impl Dataset {
                     source,
                 };
                 conn.execute_batch("BEGIN").map_err(sql)?;
-                for r in sqlite::list(&conn, path)? {
+                let mut listed = sqlite::list(&conn, path)?;
+                by_name(&mut listed, |r| &r.meta.name);
+                for r in listed {
                     let (rec, ids) = sqlite::load(&conn, path, &r)?;
                     recordings.push(rec);
                     image_ids.push(ids);
