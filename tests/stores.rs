@@ -245,25 +245,15 @@ fn shards_split_a_bag_list_and_merge_into_one_import() {
     // SQLite, imported in two runs, the last bag first.
     let db = dir.join("d.sqlite");
     for part in [&bag_args[2..], &bag_args[..2]] {
-        let (code, text) = import(
-            &[
-                part,
-                &[
-                    "--profile",
-                    "bit-bots",
-                    "-o",
-                    db.to_str().unwrap(),
-                    "--format",
-                    "sqlite",
-                ]
-                .map(String::from),
-            ]
-            .concat()
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
-        );
-        assert_eq!(code, 0, "{text}");
+        let out = bin()
+            .arg("import")
+            .args(part)
+            .args(["--profile", "bit-bots", "--format", "sqlite", "-o"])
+            .arg(&db)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{err}");
     }
     let (merged, one, sqlite) = (
         Dataset::open(&all).unwrap(),
