@@ -484,10 +484,11 @@ impl BatchNormBackend for Flex {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::kernels::conv::tests::gap;
+    use crate::model::kernels::conv::tests::{drawn, gap};
+    use crate::rng::SplitMix;
     use burn::module::Param;
     use burn::nn::BatchNormConfig;
-    use burn::tensor::{Device, Distribution, Tensor};
+    use burn::tensor::{Device, Tensor};
 
     /// The fused operation against burn's batch norm and ReLU: output, running statistics and
     /// the gradients of the input, gamma and beta, on planes whose size is not a multiple of
@@ -495,10 +496,10 @@ mod tests {
     #[test]
     fn equals_burns_batch_norm_and_relu() {
         let device = Device::flex().autodiff();
-        device.seed(3);
+        let mut rng = SplitMix(3);
         for relu in [false, true] {
-            let gamma = Tensor::<1>::random([4], Distribution::Uniform(0.5, 1.5), &device);
-            let beta = Tensor::<1>::random([4], Distribution::Normal(0.0, 0.5), &device);
+            let gamma = drawn(&mut rng, [4], [0.5, 1.5], &device);
+            let beta = drawn(&mut rng, [4], [-0.8, 0.8], &device);
             // Two layers with their own parameters and running statistics.
             let layer = || {
                 let mut bn = BatchNormConfig::new(4).init(&device);
@@ -507,10 +508,10 @@ mod tests {
                 bn
             };
             let (bn, reference) = (layer(), layer());
-            let base = Tensor::<4>::random([3, 4, 5, 7], Distribution::Normal(0.0, 2.0), &device);
+            let base = drawn(&mut rng, [3, 4, 5, 7], [-3.5, 3.5], &device);
             let offset = Tensor::<1>::from_floats([0.0, 40.0, -3.0, 0.5], &device);
             let input = (base + offset.reshape([1, 4, 1, 1])).detach();
-            let weights = Tensor::<4>::random([3, 4, 5, 7], Distribution::Default, &device);
+            let weights = drawn(&mut rng, [3, 4, 5, 7], [0.0, 1.0], &device);
 
             let x = input.clone().require_grad();
             let ours = fused(&bn, x.clone(), relu);

@@ -583,8 +583,26 @@ fn weight_grad(g: Geometry, x: FlexTensor, shape: Shape, grad: FlexTensor) -> Fl
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use burn::module::Param;
     use burn::nn::conv::Conv2dConfig;
-    use burn::tensor::{Device, Distribution};
+    use burn::tensor::{Device, TensorData};
+
+    use crate::rng::SplitMix;
+
+    /// A tensor of `shape` drawn uniformly from `[lo, hi)` by the test's own `rng`, not by
+    /// the device's generator, which the tests running beside it draw from too (so that a
+    /// failure repeats).
+    pub(in crate::model) fn drawn<const D: usize>(
+        rng: &mut SplitMix,
+        shape: [usize; D],
+        [lo, hi]: [f64; 2],
+        device: &Device,
+    ) -> Tensor<D> {
+        let values: Vec<f32> = (0..shape.iter().product())
+            .map(|_| rng.uniform(lo, hi) as f32)
+            .collect();
+        Tensor::from_data(TensorData::new(values, shape), device)
+    }
 
     /// The largest difference between two tensors, against the first one's scale.
     pub(in crate::model) fn gap<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
@@ -597,7 +615,7 @@ pub(crate) mod tests {
     #[test]
     fn equals_burns_convolution() {
         let device = Device::flex().autodiff();
-        device.seed(11);
+        let mut rng = SplitMix(11);
         // 3x3 of stride one: Winograd's on the 17 x 18 maps, the direct product on the
         // 9 x 10 ones, where it does not pay (asserted below).
         let cases = [
@@ -609,13 +627,15 @@ pub(crate) mod tests {
         ];
         let mut winograd = Vec::new();
         for (k, stride, pad, size) in cases {
-            let conv = Conv2dConfig::new([3, 5], [k, k])
+            let mut conv = Conv2dConfig::new([3, 5], [k, k])
                 .with_stride([stride, stride])
                 .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
                 .with_bias(false)
                 .init(&device);
+            let weight = drawn(&mut rng, [5, 3, k, k], [-0.5, 0.5], &device);
+            conv.weight = Param::from_tensor(weight);
             let square = Square::of(&conv).expect("a square convolution");
-            let input = Tensor::<4>::random([2, 3, size, size + 1], Distribution::Default, &device);
+            let input = drawn(&mut rng, [2, 3, size, size + 1], [-1.0, 1.0], &device);
             let geometry = Geometry::new(&input.shape(), &conv.weight.shape(), stride, pad);
             winograd.push(geometry.expect("a geometry").winograd());
             let x = input.clone().require_grad();
@@ -627,7 +647,7 @@ pub(crate) mod tests {
                 gap(theirs.clone(), ours.clone()) < 1e-5,
                 "output, k {k} stride {stride}"
             );
-            let upstream = Tensor::<4>::random(ours.dims(), Distribution::Default, &device);
+            let upstream = drawn(&mut rng, ours.dims(), [-1.0, 1.0], &device);
             let g_ours = (ours * upstream.clone()).sum().backward();
             let g_theirs = (theirs * upstream).sum().backward();
             let input_grad = |t: &Tensor<4>, g| t.grad(g).expect("a gradient");
