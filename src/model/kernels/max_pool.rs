@@ -303,7 +303,7 @@ impl MaxPoolBackend for Flex {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::kernels::conv::tests::gap;
+    use crate::model::kernels::conv::tests::{drawn, gap};
     use burn::nn::pool::MaxPool2dConfig;
     use burn::nn::PaddingConfig2d;
     use burn::tensor::{Device, TensorData};
@@ -321,19 +321,13 @@ mod tests {
             (3, 1, 1, [1, 3, 5, 8]),
             (5, 3, 2, [1, 1, 11, 13]),
         ] {
-            let values: Vec<f32> = (0..n * c * h * w)
-                .map(|_| rng.uniform(-2.0, 2.0) as f32)
-                .collect();
-            let input = || {
-                Tensor::<4>::from_data(TensorData::new(values.clone(), [n, c, h, w]), &device)
-                    .require_grad()
-            };
+            let input = drawn(&mut rng, [n, c, h, w], [-2.0, 2.0], &device);
             let pool = MaxPool2dConfig::new([k, k])
                 .with_strides([s, s])
                 .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
                 .init();
             assert!(Window::of(&pool).is_some());
-            let (ours, theirs) = (input(), input());
+            let (ours, theirs) = (input.clone().require_grad(), input.require_grad());
             let (y, want) = (
                 max_pool2d(&pool, ours.clone()),
                 pool.forward(theirs.clone()),
